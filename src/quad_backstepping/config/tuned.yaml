@@ -1,0 +1,10 @@
+# Gains for the 100 Hz stack (replaced by the GA's result, see README "Tuning").
+/**:
+  ros__parameters:
+    k1: 5.0
+    k2: 5.0
+    k3: 5.0
+    k4: 5.0
+    k5: 5.0
+    k6: 5.0
+    max_tilt_deg: 35.0

@@ -1,0 +1,27 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'quad_backstepping'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Quad control team',
+    maintainer_email='dev@example.com',
+    description='Position loop: Lyapunov backstepping controller producing desired roll, pitch and thrust U1.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'controller = quad_backstepping.backstepping_node:main',
+        ],
+    },
+)

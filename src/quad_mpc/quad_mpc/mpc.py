@@ -1,0 +1,297 @@
+"""Attitude loop: linear-parameter-varying MPC (section 3.3, eqs. 34-40) on OSQP.
+
+Per step: freeze rho = (phi_dot, theta_dot, psi_dot, Omega_d) at the measurement, build
+(A_d, B_d) (:mod:`quad_mpc.lpv`), and solve
+
+    min  sum_{i=1}^{Np-1} (x_i - x_r)' Q (x_i - x_r) + (x_Np - x_r)' P (x_Np - x_r)
+         + sum_{j=0}^{Nu-1} u_j' R u_j + w_s |s|^2 + w_s1 sum(s)                   (eq. 37)
+    s.t. x_0 = x(k), x_{i+1} = A_d x_i + B_d u_min(i, Nu-1)   (hold the last move)    (eq. 35)
+         u_min <= u_j <= u_max                                                     (eq. 38)
+         -angle_max - s <= phi_i, theta_i <= angle_max + s, s >= 0   (softened: always feasible)
+
+x_r = (phi_d, 0, theta_d, 0, psi_d, 0). The paper's Q, P weigh the angle errors only; the
+rate weights ``q_rate`` (0 in the paper preset) add damping terms on the rates. Only u_0
+is applied (eq. 40). The QP is sparse (states and inputs both decision variables), set up
+once; each step updates A's values inside a fixed sparsity pattern (every entry of A_d and
+B_d is structural, so nothing the scheduling makes nonzero is ever missing), the bounds
+and the linear cost, then solves warm-started from the previous solution.
+
+If OSQP does not return a solution, the controller answers with a fallback: the previous
+plan shifted by one step if there is one, else a saturated PD law towards the setpoint. The
+status names which, and the failure is counted; it never raises.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+import osqp
+from scipy import sparse
+
+from quad_mpc import lpv
+from quad_sim.rotation import wrap_angle
+
+NX, NU = lpv.NX, lpv.NU
+
+
+@dataclass
+class MpcConfig:
+    """Design parameters. Defaults are Table 1 (Ts 0.1 s, Np 6, Nu 5, P = Q = 5 I, R = 10 I)."""
+
+    ts: float = 0.1                          # s, prediction sample time
+    horizon: int = 6                         # Np
+    control_horizon: int = 5                 # Nu <= Np
+    q: tuple = (5.0, 5.0, 5.0)               # stage weights on roll, pitch, yaw errors
+    p: tuple = (5.0, 5.0, 5.0)               # terminal weights
+    r: tuple = (10.0, 10.0, 10.0)            # input weights on U2, U3, U4
+    q_rate: tuple = (0.0, 0.0, 0.0)          # weights on the Euler rates (not in the paper)
+    u_max: tuple = (1.0, 1.0, 0.1)           # N m, |U2|, |U3|, |U4| bounds
+    angle_max: float = math.radians(45.0)    # rad, soft bound on |roll|, |pitch|
+    slack_weight: float = 1.0e4
+    discretization: str = "euler"            # "euler" (paper) or "zoh"
+    ixx: float = 0.022
+    iyy: float = 0.022
+    izz: float = 0.0439
+    rotor_inertia: float = 1.38e-5
+    eps: float = 1.0e-5                      # OSQP eps_abs = eps_rel
+    max_iter: int = 4000
+
+    def validate(self) -> None:
+        """Raise ValueError with the reason for the first inconsistent value."""
+        def finite(name, v):
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"{name} must be a finite number, got {v!r}")
+        for name in ("ts", "angle_max", "slack_weight", "ixx", "iyy", "izz", "eps"):
+            v = getattr(self, name)
+            finite(name, v)
+            if v <= 0.0:
+                raise ValueError(f"{name} must be positive, got {v}")
+        finite("rotor_inertia", self.rotor_inertia)
+        if self.rotor_inertia < 0.0:
+            raise ValueError("rotor_inertia must be >= 0")
+        if not (isinstance(self.horizon, int) and self.horizon >= 1):
+            raise ValueError(f"horizon (Np) must be an integer >= 1, got {self.horizon!r}")
+        if not (isinstance(self.control_horizon, int) and 1 <= self.control_horizon):
+            raise ValueError(f"control_horizon (Nu) must be an integer >= 1, "
+                             f"got {self.control_horizon!r}")
+        if self.control_horizon > self.horizon:
+            raise ValueError(f"control_horizon Nu={self.control_horizon} must not exceed "
+                             f"horizon Np={self.horizon}")
+        for name, positive in (("q", False), ("p", False), ("q_rate", False), ("r", True),
+                               ("u_max", True)):
+            v = getattr(self, name)
+            if len(v) != 3:
+                raise ValueError(f"{name} needs 3 values, got {len(v)}")
+            for x in v:
+                finite(name, x)
+                if x < 0.0 or (positive and x == 0.0):
+                    raise ValueError(
+                        f"{name} must be {'positive' if positive else 'non-negative'} "
+                        f"(a weight matrix must be positive {'' if positive else 'semi-'}"
+                        f"definite), got {tuple(v)}")
+        if sum(self.q) + sum(self.p) == 0.0:
+            raise ValueError("q and p are all zero: the MPC would not track anything")
+        if self.discretization not in ("euler", "zoh"):
+            raise ValueError(f"discretization must be 'euler' or 'zoh', "
+                             f"got {self.discretization!r}")
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 10):
+            raise ValueError("max_iter must be an integer >= 10")
+
+
+@dataclass
+class MpcResult:
+    torque: tuple            # (U2, U3, U4) N m, to apply now
+    status: str              # "solved", "fallback_shifted", "fallback_pd"
+    iterations: int = 0
+    plan: np.ndarray = field(default=None, repr=False)  # (Nu, 3) planned inputs
+
+
+class LpvMpc:
+    """The attitude-loop block of Figure 2: (attitude, rates, setpoint, Omega_d) -> U2..U4."""
+
+    def __init__(self, config: MpcConfig | None = None):
+        self.failures = 0
+        self.configure(config or MpcConfig())
+
+    def configure(self, config: MpcConfig) -> None:
+        """(Re)build the QP for a new configuration; raises ValueError if it is invalid."""
+        config.validate()
+        self.cfg = config
+        self._build()
+
+    # -- QP layout ---------------------------------------------------------------------
+    def _build(self) -> None:
+        c = self.cfg
+        N, Nu = c.horizon, c.control_horizon
+        self.N, self.Nu = N, Nu
+        nx_tot = NX * (N + 1)
+        self.ix = lambda k: k * NX                      # offset of x_k
+        self.iu = lambda j: nx_tot + j * NU             # offset of u_j
+        n_s = 2 * N
+        self.i_s = nx_tot + NU * Nu
+        nz = self.i_s + n_s
+        self.nz = nz
+
+        # Cost: 1/2 z' H z + g' z.
+        w_stage = np.array([c.q[0], c.q_rate[0], c.q[1], c.q_rate[1], c.q[2], c.q_rate[2]])
+        w_term = np.array([c.p[0], c.q_rate[0], c.p[1], c.q_rate[1], c.p[2], c.q_rate[2]])
+        diag = np.zeros(nz)
+        for k in range(1, N + 1):
+            diag[self.ix(k):self.ix(k) + NX] = 2.0 * (w_term if k == N else w_stage)
+        for j in range(Nu):
+            diag[self.iu(j):self.iu(j) + NU] = 2.0 * np.asarray(c.r)
+        diag[self.i_s:] = 2.0 * c.slack_weight
+        # OSQP needs every variable in P's pattern to keep its structure fixed; a zero
+        # weight is fine as an explicit entry.
+        self.H = sparse.diags(diag, format="csc")
+        self.w_x = np.zeros(nz)                     # linear cost weights for x_r
+        for k in range(1, N + 1):
+            self.w_x[self.ix(k):self.ix(k) + NX] = -(w_term if k == N else w_stage) * 2.0
+        self.g = np.zeros(nz)
+        self.g[self.i_s:] = c.slack_weight          # linear slack penalty (exact penalty)
+
+        # Constraints, as COO triplets with a tag per entry so A_d/B_d values can be found.
+        rows, cols, vals = [], [], []
+        self._ad_slots = []   # per k: list of coo indices for A_d (row-major 6x6)
+        self._bd_slots = []   # per k: list of coo indices for B_d (row-major 6x3)
+
+        def add(r, col, v):
+            rows.append(r)
+            cols.append(col)
+            vals.append(v)
+            return len(vals) - 1
+
+        r = 0
+        for i in range(NX):                         # x_0 = x(k)
+            add(r + i, self.ix(0) + i, 1.0)
+        r += NX
+        for k in range(N):                          # x_{k+1} - A_d x_k - B_d u = 0
+            j = min(k, Nu - 1)
+            for i in range(NX):
+                add(r + i, self.ix(k + 1) + i, 1.0)
+            self._ad_slots.append([add(r + a, self.ix(k) + b, 0.0)
+                                   for a in range(NX) for b in range(NX)])
+            self._bd_slots.append([add(r + a, self.iu(j) + b, 0.0)
+                                   for a in range(NX) for b in range(NU)])
+            r += NX
+        self.n_eq = r
+        for j in range(Nu):                         # input bounds
+            for b in range(NU):
+                add(r, self.iu(j) + b, 1.0)
+                r += 1
+        for k in range(1, N + 1):                   # soft angle bounds (roll, pitch)
+            for a, state_i in enumerate((0, 2)):
+                s_col = self.i_s + 2 * (k - 1) + a
+                add(r, self.ix(k) + state_i, 1.0)
+                add(r, s_col, -1.0)                 # angle - s <= angle_max
+                r += 1
+                add(r, self.ix(k) + state_i, 1.0)
+                add(r, s_col, 1.0)                  # angle + s >= -angle_max
+                r += 1
+        for i in range(n_s):                        # s >= 0
+            add(r, self.i_s + i, 1.0)
+            r += 1
+        m = r
+        # Tag entries with their COO index to find their place in CSC order after conversion.
+        tags = np.arange(1, len(vals) + 1, dtype=float)
+        A_tag = sparse.csc_matrix((tags, (rows, cols)), shape=(m, nz))
+        A_tag.sort_indices()
+        order = A_tag.data.astype(int) - 1          # csc position -> coo index
+        self._coo_vals = np.array(vals)
+        pos_of = np.empty_like(order)
+        pos_of[order] = np.arange(order.size)       # coo index -> csc position
+        self._order = order
+        self._ad_pos = pos_of[np.array(self._ad_slots)]    # (N, 36)
+        self._bd_pos = pos_of[np.array(self._bd_slots)]    # (N, 18)
+        self.A = sparse.csc_matrix((self._coo_vals[order], A_tag.indices.copy(),
+                                    A_tag.indptr.copy()), shape=(m, nz))
+        self._ax = self.A.data.copy()
+
+        inf = np.inf
+        self.l = np.zeros(m)
+        self.u = np.zeros(m)
+        rr = self.n_eq
+        umax = np.tile(np.asarray(c.u_max), Nu)
+        self.l[rr:rr + NU * Nu] = -umax
+        self.u[rr:rr + NU * Nu] = umax
+        rr += NU * Nu
+        for _ in range(2 * N):
+            self.l[rr], self.u[rr] = -inf, c.angle_max
+            self.l[rr + 1], self.u[rr + 1] = -c.angle_max, inf
+            rr += 2
+        self.l[rr:] = 0.0
+        self.u[rr:] = inf
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the warm start and the last plan (a new episode starts from scratch)."""
+        self.solver = osqp.OSQP()
+        # A private copy: OSQP's Python wrapper keeps the matrix it is given and rebinds its
+        # .data to every Ax passed to update(), which would make the next reset() set up (and
+        # scale) the solver from the last scheduled model instead of this fixed template.
+        self.solver.setup(P=sparse.triu(self.H, format="csc"), q=self.g.copy(),
+                          A=self.A.copy(),
+                          l=self.l, u=self.u, eps_abs=self.cfg.eps, eps_rel=self.cfg.eps,
+                          max_iter=self.cfg.max_iter, polishing=False, verbose=False,
+                          warm_starting=True, check_termination=10)
+        self._plan = None
+        self._plan_age = 0
+
+    # -- per step ------------------------------------------------------------------------
+    def model(self, rho) -> tuple:
+        """(A_d, B_d) at scheduling point rho = (phi_dot, theta_dot, psi_dot, Omega_d)."""
+        c = self.cfg
+        A, B = lpv.continuous(c.ixx, c.iyy, c.izz, c.rotor_inertia, rho)
+        return lpv.discretize(A, B, c.ts, c.discretization)
+
+    def update(self, euler, euler_rates, setpoint, om_d: float = 0.0) -> MpcResult:
+        """One receding-horizon step.
+
+        euler: (phi, theta, psi) rad; euler_rates: rad/s; setpoint: (phi_d, theta_d, psi_d)
+        rad; om_d: Omega_d rad/s. Returns the torque to apply now and the solve's status.
+        """
+        phi, theta, psi = euler
+        # Yaw error wrapped to (-pi, pi]: predict psi in the setpoint's branch.
+        psi = setpoint[2] + wrap_angle(psi - setpoint[2])
+        x0 = np.array([phi, euler_rates[0], theta, euler_rates[1], psi, euler_rates[2]])
+        Ad, Bd = self.model((euler_rates[0], euler_rates[1], euler_rates[2], om_d))
+        ax = self._ax
+        ax[self._ad_pos] = -Ad.ravel()
+        ax[self._bd_pos] = -Bd.ravel()
+        xr = np.array([setpoint[0], 0.0, setpoint[1], 0.0, setpoint[2], 0.0])
+        q = self.g.copy()
+        nxt = NX * (self.N + 1)
+        q[:nxt] = self.w_x[:nxt] * np.tile(xr, self.N + 1)
+        self.l[:NX] = x0
+        self.u[:NX] = x0
+        self.solver.update(Ax=ax, q=q, l=self.l, u=self.u)
+        res = self.solver.solve(raise_error=False)
+        status = res.info.status
+        if status in ("solved", "solved inaccurate") and res.x is not None \
+                and np.all(np.isfinite(res.x)):
+            plan = res.x[self.iu(0):self.iu(0) + NU * self.Nu].reshape(self.Nu, NU)
+            # OSQP meets the bounds only to its tolerance (~eps); eq. (38) must hold exactly.
+            umax = np.asarray(self.cfg.u_max)
+            plan = np.clip(plan, -umax, umax)
+            self._plan, self._plan_age = plan, 0
+            return MpcResult(tuple(plan[0].tolist()), "solved", res.info.iter, plan)
+        return self._fallback(x0, xr, res.info.iter)
+
+    def _fallback(self, x0, xr, iters) -> MpcResult:
+        self.failures += 1
+        c = self.cfg
+        if self._plan is not None and self._plan_age + 1 < self.Nu:
+            self._plan_age += 1
+            u = self._plan[self._plan_age]
+            return MpcResult(tuple(u.tolist()), "fallback_shifted", iters, self._plan)
+        # Saturated PD on each axis: critically damped at 4 rad/s natural frequency.
+        inertia = (c.ixx, c.iyy, c.izz)
+        wn = 4.0
+        u = []
+        for a in range(3):
+            e = xr[2 * a] - x0[2 * a]
+            de = -x0[2 * a + 1]
+            t = inertia[a] * (wn * wn * e + 2.0 * wn * de)
+            u.append(max(-c.u_max[a], min(c.u_max[a], t)))
+        return MpcResult(tuple(u), "fallback_pd", iters, None)

@@ -1,0 +1,138 @@
+"""``controller`` node of quad_mpc: the attitude loop of Figure 2 (LPV-MPC on OSQP).
+
+Inputs, paired by identical stamps: ``state`` (nav_msgs/Odometry), ``attitude_setpoint``
+(geometry_msgs/QuaternionStamped) and ``rotor_speeds`` (sensor_msgs/JointState, for the
+scheduling variable Omega_d). Output with the same stamp: ``torque``
+(geometry_msgs/WrenchStamped, torque = (U2, U3, U4) N m).
+
+All of MpcConfig are parameters; a change rebuilds the QP (the new problem is checked
+first: Nu > Np, negative weights, ... are refused with the reason). ``~/reset``
+(std_srvs/Trigger) forgets the warm start, for reproducible episodes. A solver failure is
+answered with the fallback of quad_mpc.mpc, counted in /diagnostics, never a crash.
+"""
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from quad_mpc.mpc import LpvMpc, MpcConfig
+from quad_sim import messages as M
+from quad_sim.mixer import omega_d
+from quad_sim.node_tools import QOS_LOCKSTEP, Param, Refusals, StampSync, declare
+
+D = MpcConfig()
+PARAMS = [
+    Param("ts", D.ts, "s, prediction sample time of the MPC model", 1e-4, 10.0),
+    Param("horizon", D.horizon, "Np, prediction horizon (steps)", 1, 200),
+    Param("control_horizon", D.control_horizon, "Nu <= Np, control horizon (steps)", 1, 200),
+    Param("q", list(D.q), "stage weights on roll, pitch, yaw errors (>= 0)"),
+    Param("p", list(D.p), "terminal weights on roll, pitch, yaw errors (>= 0)"),
+    Param("r", list(D.r), "input weights on U2, U3, U4 (> 0)"),
+    Param("q_rate", list(D.q_rate), "weights on the Euler rates (>= 0; 0 in the paper)"),
+    Param("u_max", list(D.u_max), "N m, bounds on |U2|, |U3|, |U4| (> 0)"),
+    Param("angle_max", D.angle_max, "rad, soft bound on |roll| and |pitch|", 0.01, 1.55),
+    Param("slack_weight", D.slack_weight, "penalty on violating angle_max", 1e-3, 1e9),
+    Param("discretization", D.discretization, "euler (paper, eq. 35) or zoh (exact)"),
+    Param("ixx", D.ixx, "kg m^2, model inertia", 1e-6, 100.0),
+    Param("iyy", D.iyy, "kg m^2, model inertia", 1e-6, 100.0),
+    Param("izz", D.izz, "kg m^2, model inertia", 1e-6, 100.0),
+    Param("rotor_inertia", D.rotor_inertia, "kg m^2, Jr", 0.0, 1.0),
+    Param("eps", D.eps, "OSQP absolute and relative tolerance", 1e-10, 1.0),
+    Param("max_iter", D.max_iter, "OSQP iteration limit", 10, 1000000),
+]
+
+
+def build(v: dict) -> MpcConfig:
+    cfg = MpcConfig(
+        ts=v["ts"], horizon=v["horizon"], control_horizon=v["control_horizon"],
+        q=tuple(v["q"]), p=tuple(v["p"]), r=tuple(v["r"]), q_rate=tuple(v["q_rate"]),
+        u_max=tuple(v["u_max"]), angle_max=v["angle_max"], slack_weight=v["slack_weight"],
+        discretization=v["discretization"], ixx=v["ixx"], iyy=v["iyy"], izz=v["izz"],
+        rotor_inertia=v["rotor_inertia"], eps=v["eps"], max_iter=v["max_iter"])
+    cfg.validate()
+    return cfg
+
+
+class MpcNode(Node):
+    def __init__(self):
+        super().__init__("mpc")
+        self.refusals = Refusals(self)
+        self.mpc = None
+        declare(self, PARAMS, build, self._apply)
+        self.pub = self.create_publisher(WrenchStamped, "torque", QOS_LOCKSTEP)
+        self.create_subscription(Odometry, "state", self._on_state, QOS_LOCKSTEP)
+        self.create_subscription(QuaternionStamped, "attitude_setpoint", self._on_sp,
+                                 QOS_LOCKSTEP)
+        self.create_subscription(JointState, "rotor_speeds", self._on_rotors, QOS_LOCKSTEP)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.sync = StampSync(("state", "setpoint", "rotors"), self._on_inputs)
+        self._last = None
+        self._failures_reported = 0
+
+    def _apply(self, values: dict) -> None:
+        cfg = build(values)
+        if self.mpc is None:
+            self.mpc = LpvMpc(cfg)
+        else:
+            self.mpc.configure(cfg)
+
+    def _on_reset(self, request, response):
+        self.mpc.reset()
+        self.sync.reset()
+        self._last = None
+        response.success = True
+        response.message = "warm start cleared"
+        return response
+
+    def _offer(self, key, msg, value) -> None:
+        stamp = M.stamp_ns(msg.header.stamp)
+        if self.sync.add(key, stamp, value) == "stale" and self._last is not None \
+                and stamp == self.sync.last_fired:
+            self.pub.publish(self._last)
+
+    def _on_state(self, msg: Odometry) -> None:
+        st, why = M.state_from_msg(msg)
+        if why:
+            self.refusals.refuse(why)
+            return
+        self._offer("state", msg, st)
+
+    def _on_sp(self, msg: QuaternionStamped) -> None:
+        sp, why = M.attitude_from_msg(msg)
+        if why:
+            self.refusals.refuse(why)
+            return
+        self._offer("setpoint", msg, sp)
+
+    def _on_rotors(self, msg: JointState) -> None:
+        om, why = M.rotors_from_msg(msg)
+        if why:
+            self.refusals.refuse(why)
+            return
+        self._offer("rotors", msg, om)
+
+    def _on_inputs(self, stamp: int, m: dict) -> None:
+        st = m["state"]
+        res = self.mpc.update(st.euler(), st.euler_rates(), m["setpoint"],
+                              omega_d(m["rotors"]))
+        if res.status != "solved" and self.mpc.failures > self._failures_reported:
+            self._failures_reported = self.mpc.failures
+            self.refusals.refuse(f"OSQP did not solve: {res.status}")
+        out = M.wrench_to_msg(stamp * 1e-9, torque=res.torque)
+        out.header.stamp = M.ns_to_stamp(stamp)
+        self._last = out
+        self.pub.publish(out)
+
+
+def main(args=None):
+    from quad_sim.node_tools import run
+    raise SystemExit(run(MpcNode, args))
+
+
+if __name__ == "__main__":
+    main()

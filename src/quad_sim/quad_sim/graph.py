@@ -1,0 +1,164 @@
+"""Starting and stopping node processes the way ``ros2 run`` would (no ros2cli needed).
+
+Executables are resolved through the ament index (AMENT_PREFIX_PATH), as ros2cli does:
+``<prefix>/lib/<package>/<executable>``. Each graph gets its own ROS_DOMAIN_ID and
+localhost-only discovery, so runs on one machine never see each other.
+"""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+NODES = (("quad_sim", "plant"), ("quad_trajectory", "reference"),
+         ("quad_backstepping", "controller"), ("quad_mpc", "controller"))
+
+
+def prefixes() -> list:
+    return [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+
+
+def package_prefix(package: str) -> Path:
+    """The install prefix of ``package`` (raises LookupError with the search path)."""
+    for p in prefixes():
+        if (Path(p) / "share" / "ament_index" / "resource_index" / "packages"
+                / package).exists():
+            return Path(p)
+    raise LookupError(f"package {package!r} not found in AMENT_PREFIX_PATH "
+                      f"({os.environ.get('AMENT_PREFIX_PATH', '')!r}); "
+                      f"did you source install/setup.bash?")
+
+
+def find_executable(package: str, executable: str) -> Path:
+    path = package_prefix(package) / "lib" / package / executable
+    if not path.exists():
+        raise LookupError(f"no executable {executable!r} in package {package!r}")
+    return path
+
+
+def config_file(package: str, name: str) -> Path:
+    """``share/<package>/config/<name>.yaml``, or ``name`` itself if it is a file path."""
+    if name.endswith((".yaml", ".yml")) and Path(name).exists():
+        return Path(name)
+    path = package_prefix(package) / "share" / package / "config" / f"{name}.yaml"
+    if not path.exists():
+        raise LookupError(f"no config {name!r} for {package} ({path})")
+    return path
+
+
+def pick_domain_id() -> int:
+    """A ROS_DOMAIN_ID in 1..101 not used by another of our graphs on this machine (best
+    effort: a lock file per id under /tmp)."""
+    ids = list(range(1, 102))
+    random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
+    for i in ids:
+        lock = Path(f"/tmp/quad_domain_{i}.lock")
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text() or "0")
+                os.kill(pid, 0)
+                continue              # held by a live process
+            except (ValueError, ProcessLookupError, PermissionError, FileNotFoundError):
+                lock.unlink(missing_ok=True)
+                try:
+                    fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+                except FileExistsError:
+                    continue
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        return i
+    return ids[0]
+
+
+def release_domain_id(i: int) -> None:
+    lock = Path(f"/tmp/quad_domain_{i}.lock")
+    try:
+        if lock.read_text() == str(os.getpid()):
+            lock.unlink()
+    except FileNotFoundError:
+        pass
+
+
+def graph_env(domain_id: int, base: dict | None = None) -> dict:
+    env = dict(base if base is not None else os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    # One BLAS thread per node: the matrices are tiny, and idle OpenBLAS threads spinning
+    # on two cores shared by five processes cost more than all the arithmetic.
+    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(k, "1")
+    return env
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the launching process dies, however it dies, so no
+    node outlives its launcher (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+class Process:
+    """One node process with its log file."""
+
+    def __init__(self, package: str, executable: str, ros_args: list, env: dict,
+                 log_dir: Path | None = None, name: str | None = None):
+        self.name = name or f"{package}/{executable}"
+        cmd = [str(find_executable(package, executable)), "--ros-args", *ros_args]
+        self.cmd = cmd
+        if log_dir is not None:
+            log_dir.mkdir(parents=True, exist_ok=True)
+            self.log_path = log_dir / f"{self.name.replace('/', '_')}.log"
+            out = open(self.log_path, "w")
+        else:
+            self.log_path, out = None, subprocess.DEVNULL
+        self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True,
+                                     preexec_fn=_die_with_parent)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def interrupt(self) -> None:
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+
+    def wait(self, timeout: float) -> int | None:
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def kill(self) -> None:
+        if self.alive():
+            self.proc.kill()
+            self.proc.wait(5)
+
+    def log_tail(self, n: int = 20) -> str:
+        if self.log_path is None or not self.log_path.exists():
+            return ""
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
+
+
+def stop_all(procs, timeout: float = 10.0) -> dict:
+    """SIGINT every process, wait, SIGKILL the ones that hang. Returns name -> exit code
+    (None for one that had to be killed)."""
+    for p in procs:
+        p.interrupt()
+    codes = {}
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        code = p.wait(max(0.1, deadline - time.monotonic()))
+        if code is None:
+            p.kill()
+        codes[p.name] = code
+    return codes

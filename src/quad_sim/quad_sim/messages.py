@@ -1,0 +1,233 @@
+"""Conversions between the stack's plain types and standard ROS 2 messages.
+
+Topics (relative names, so a namespace such as /quad1 applies to all of them):
+
+  state             nav_msgs/Odometry: pose in ``world`` (ENU), orientation as a quaternion
+                    (geometry_msgs order x, y, z, w); twist in ``base_link`` (FLU) as ROS
+                    defines it for Odometry: linear = body-frame velocity, angular = (p, q, r).
+  rotor_speeds      sensor_msgs/JointState: velocity[i] = Omega_i (rad/s), rotors m1..m4.
+  episode_time      sensor_msgs/TimeReference: header.stamp = sim time t, time_ref = the
+                    time the current episode started; the trajectory runs on t - time_ref.
+  reference         trajectory_msgs/MultiDOFJointTrajectory, one point: transform
+                    translation = position (m), rotation = yaw quaternion; velocities[0]
+                    linear = velocity (m/s), angular.z = yaw rate; accelerations[0] linear.
+  attitude_setpoint geometry_msgs/QuaternionStamped: desired attitude (phi_d, theta_d, psi_d).
+  thrust            geometry_msgs/WrenchStamped in base_link: force.z = U1 (N).
+  torque            geometry_msgs/WrenchStamped in base_link: torque = (U2, U3, U4) (N m).
+
+Every ``*_from_msg`` returns None for a message that must be refused (non-finite or absurd
+values) together with the reason, so the node can count it and carry on.
+"""
+from __future__ import annotations
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import QuaternionStamped, Transform, Twist, WrenchStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState, TimeReference
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+
+from quad_sim.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
+from quad_sim.types import AttitudeCommand, Reference, VehicleState
+
+WORLD_FRAME = "world"
+BODY_FRAME = "base_link"
+ROTOR_NAMES = ("m1", "m2", "m3", "m4")
+
+# Sanity bounds: anything beyond is a broken message, not a state of this vehicle.
+MAX_POSITION = 1.0e5    # m
+MAX_SPEED = 1.0e3       # m/s
+MAX_RATE = 1.0e3        # rad/s
+MAX_ACCEL = 1.0e3       # m/s^2
+
+
+def to_stamp(t: float) -> Time:
+    """Seconds (sim time) to builtin_interfaces/Time, rounded to the nanosecond."""
+    ns = int(round(t * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamp_ns(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def from_stamp(stamp: Time) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _finite_bounded(values, bound) -> bool:
+    return all(math.isfinite(v) and abs(v) <= bound for v in values)
+
+
+# -- state -----------------------------------------------------------------------------
+def state_to_msg(s: VehicleState, msg: Odometry | None = None) -> Odometry:
+    msg = msg or Odometry()
+    msg.header.stamp = to_stamp(s.t)
+    msg.header.frame_id = WORLD_FRAME
+    msg.child_frame_id = BODY_FRAME
+    p = msg.pose.pose.position
+    p.x, p.y, p.z = s.position
+    o = msg.pose.pose.orientation
+    o.w, o.x, o.y, o.z = s.quat
+    # Odometry's twist is expressed in child_frame_id: v_body = R^T v_world.
+    R = quat_to_matrix(*s.quat)
+    vw = s.velocity
+    lin = msg.twist.twist.linear
+    lin.x = R[0][0] * vw[0] + R[1][0] * vw[1] + R[2][0] * vw[2]
+    lin.y = R[0][1] * vw[0] + R[1][1] * vw[1] + R[2][1] * vw[2]
+    lin.z = R[0][2] * vw[0] + R[1][2] * vw[1] + R[2][2] * vw[2]
+    ang = msg.twist.twist.angular
+    ang.x, ang.y, ang.z = s.omega
+    return msg
+
+
+def state_from_msg(msg: Odometry):
+    """(VehicleState, None) or (None, reason)."""
+    p = msg.pose.pose.position
+    o = msg.pose.pose.orientation
+    lin = msg.twist.twist.linear
+    ang = msg.twist.twist.angular
+    pos = (p.x, p.y, p.z)
+    quat = (o.w, o.x, o.y, o.z)
+    vb = (lin.x, lin.y, lin.z)
+    om = (ang.x, ang.y, ang.z)
+    if not _finite_bounded(pos, MAX_POSITION):
+        return None, "state: position not finite or absurd"
+    if not _finite_bounded(vb, MAX_SPEED):
+        return None, "state: velocity not finite or absurd"
+    if not _finite_bounded(om, MAX_RATE):
+        return None, "state: body rates not finite or absurd"
+    if not all(math.isfinite(v) for v in quat):
+        return None, "state: orientation not finite"
+    n = math.sqrt(sum(v * v for v in quat))
+    if abs(n - 1.0) > 1e-3:
+        return None, f"state: orientation quaternion not unit (norm {n:.4g})"
+    quat = tuple(v / n for v in quat)
+    R = quat_to_matrix(*quat)
+    vw = tuple(R[i][0] * vb[0] + R[i][1] * vb[1] + R[i][2] * vb[2] for i in range(3))
+    return VehicleState(from_stamp(msg.header.stamp), pos, vw, quat, om), None
+
+
+# -- rotors ----------------------------------------------------------------------------
+def rotors_to_msg(t: float, omega, msg: JointState | None = None) -> JointState:
+    msg = msg or JointState()
+    msg.header.stamp = to_stamp(t)
+    msg.header.frame_id = BODY_FRAME
+    if not msg.name:
+        msg.name = list(ROTOR_NAMES)
+    msg.velocity = [float(w) for w in omega]
+    return msg
+
+
+def rotors_from_msg(msg: JointState):
+    if len(msg.velocity) != 4:
+        return None, f"rotor_speeds: expected 4 velocities, got {len(msg.velocity)}"
+    if not _finite_bounded(msg.velocity, 1.0e5):
+        return None, "rotor_speeds: not finite or absurd"
+    return tuple(msg.velocity), None
+
+
+# -- reference -------------------------------------------------------------------------
+def reference_to_msg(r: Reference, msg: MultiDOFJointTrajectory | None = None
+                     ) -> MultiDOFJointTrajectory:
+    msg = msg or MultiDOFJointTrajectory()
+    msg.header.stamp = to_stamp(r.t)
+    msg.header.frame_id = WORLD_FRAME
+    if not msg.joint_names:
+        msg.joint_names = [BODY_FRAME]
+    pt = MultiDOFJointTrajectoryPoint()
+    tf = Transform()
+    tf.translation.x, tf.translation.y, tf.translation.z = r.position
+    q = euler_to_quat(0.0, 0.0, r.yaw)
+    tf.rotation.w, tf.rotation.x, tf.rotation.y, tf.rotation.z = q
+    vel = Twist()
+    vel.linear.x, vel.linear.y, vel.linear.z = r.velocity
+    vel.angular.z = r.yaw_rate
+    acc = Twist()
+    acc.linear.x, acc.linear.y, acc.linear.z = r.acceleration
+    pt.transforms = [tf]
+    pt.velocities = [vel]
+    pt.accelerations = [acc]
+    msg.points = [pt]
+    return msg
+
+
+def reference_from_msg(msg: MultiDOFJointTrajectory):
+    if len(msg.points) != 1:
+        return None, f"reference: expected 1 point, got {len(msg.points)}"
+    pt = msg.points[0]
+    if len(pt.transforms) != 1 or len(pt.velocities) != 1 or len(pt.accelerations) != 1:
+        return None, "reference: point needs one transform, velocity and acceleration"
+    tr = pt.transforms[0].translation
+    rq = pt.transforms[0].rotation
+    v = pt.velocities[0]
+    a = pt.accelerations[0]
+    pos = (tr.x, tr.y, tr.z)
+    vel = (v.linear.x, v.linear.y, v.linear.z)
+    acc = (a.linear.x, a.linear.y, a.linear.z)
+    if not _finite_bounded(pos, MAX_POSITION):
+        return None, "reference: position not finite or absurd"
+    if not _finite_bounded(vel, MAX_SPEED) or not _finite_bounded((v.angular.z,), MAX_RATE):
+        return None, "reference: velocity not finite or absurd"
+    if not _finite_bounded(acc, MAX_ACCEL):
+        return None, "reference: acceleration not finite or absurd"
+    quat = (rq.w, rq.x, rq.y, rq.z)
+    if not all(math.isfinite(x) for x in quat) or sum(x * x for x in quat) < 1e-12:
+        return None, "reference: yaw quaternion not finite or zero"
+    n = math.sqrt(sum(x * x for x in quat))
+    _, _, yaw = quat_to_euler(*(x / n for x in quat))
+    return Reference(from_stamp(msg.header.stamp), pos, vel, acc, yaw, v.angular.z), None
+
+
+# -- position-loop output --------------------------------------------------------------
+def attitude_to_msg(c: AttitudeCommand, msg: QuaternionStamped | None = None
+                    ) -> QuaternionStamped:
+    msg = msg or QuaternionStamped()
+    msg.header.stamp = to_stamp(c.t)
+    msg.header.frame_id = WORLD_FRAME
+    q = euler_to_quat(c.roll, c.pitch, c.yaw)
+    msg.quaternion.w, msg.quaternion.x, msg.quaternion.y, msg.quaternion.z = q
+    return msg
+
+
+def attitude_from_msg(msg: QuaternionStamped):
+    """((roll, pitch, yaw), None) or (None, reason)."""
+    q = msg.quaternion
+    quat = (q.w, q.x, q.y, q.z)
+    if not all(math.isfinite(v) for v in quat):
+        return None, "attitude_setpoint: not finite"
+    n = math.sqrt(sum(v * v for v in quat))
+    if abs(n - 1.0) > 1e-3:
+        return None, f"attitude_setpoint: quaternion not unit (norm {n:.4g})"
+    return quat_to_euler(*(v / n for v in quat)), None
+
+
+def wrench_to_msg(t: float, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
+                  msg: WrenchStamped | None = None) -> WrenchStamped:
+    msg = msg or WrenchStamped()
+    msg.header.stamp = to_stamp(t)
+    msg.header.frame_id = BODY_FRAME
+    f, tq = msg.wrench.force, msg.wrench.torque
+    f.x, f.y, f.z = force
+    tq.x, tq.y, tq.z = torque
+    return msg
+
+
+def thrust_from_msg(msg: WrenchStamped, max_thrust: float):
+    u1 = msg.wrench.force.z
+    if not math.isfinite(u1) or u1 < 0.0 or u1 > 10.0 * max_thrust:
+        return None, f"thrust: U1 {u1!r} N not finite, negative or absurd"
+    return u1, None
+
+
+def torque_from_msg(msg: WrenchStamped, bound: float = 1.0e3):
+    t = msg.wrench.torque
+    tau = (t.x, t.y, t.z)
+    if not _finite_bounded(tau, bound):
+        return None, "torque: not finite or absurd"
+    return tau, None

@@ -1,0 +1,202 @@
+"""Small pieces every node of the stack shares: QoS, parameters with validation,
+exact-stamp synchronisation, refusal counting and a clean ``main``.
+
+Only this module and the ``*_node.py`` files import rclpy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+import sys
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# Lockstep traffic: nothing may be lost, one message per topic is in flight at a time.
+QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                          reliability=ReliabilityPolicy.RELIABLE)
+# Latched status: a late joiner gets the last one.
+QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+# -- parameters ------------------------------------------------------------------------
+@dataclass
+class Param:
+    """One declared parameter: default (its type is the parameter's type), description with
+    its unit, optional range (inclusive) and read-only flag."""
+
+    name: str
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+
+
+def declare(node, params: list, validate, apply) -> dict:
+    """Declare ``params`` on ``node`` and install an all-or-nothing validation.
+
+    validate(values: dict) -> None raises ValueError with the reason when the combination is
+    not acceptable; apply(values: dict) is called with the full set after a change is
+    accepted. Returns the current values. A set of several parameters is checked as a whole:
+    either all are accepted or none is.
+    """
+    for p in params:
+        d = ParameterDescriptor(description=p.description, read_only=p.read_only)
+        if p.low is not None and isinstance(p.default, float):
+            d.floating_point_range = [FloatingPointRange(from_value=float(p.low),
+                                                         to_value=float(p.high), step=0.0)]
+        elif p.low is not None and isinstance(p.default, int) \
+                and not isinstance(p.default, bool):
+            d.integer_range = [IntegerRange(from_value=int(p.low), to_value=int(p.high),
+                                            step=1)]
+        node.declare_parameter(p.name, p.default, d)
+    names = [p.name for p in params]
+    values = {n: node.get_parameter(n).value for n in names}
+    validate(values)  # a bad params file fails at start-up with the reason
+
+    def on_set(changes):
+        candidate = dict(values)
+        for c in changes:
+            if c.name in candidate:
+                v = c.value
+                if isinstance(v, float) and not math.isfinite(v):
+                    return SetParametersResult(successful=False,
+                                               reason=f"{c.name}: {v} is not a finite number")
+                candidate[c.name] = v
+        try:
+            validate(candidate)
+        except (ValueError, TypeError) as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        return SetParametersResult(successful=True)
+
+    def after_set(changes):
+        for c in changes:
+            if c.name in values:
+                values[c.name] = c.value
+        apply(dict(values))
+
+    node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(after_set)
+    apply(dict(values))
+    return values
+
+
+# -- synchronisation -------------------------------------------------------------------
+class StampSync:
+    """Collects messages from several inputs and fires once all have one with the same stamp.
+
+    Like message_filters' ExactTime policy, without the dependency. Stamps are integer
+    nanoseconds. An input older than the last fired stamp is stale and returned as such.
+    """
+
+    def __init__(self, keys, callback, max_pending: int = 20):
+        self.keys = tuple(keys)
+        self.callback = callback
+        self.max_pending = max_pending
+        self.pending: dict = {}
+        self.last_fired = -1
+
+    def add(self, key, stamp: int, value) -> str:
+        """Returns "fired", "waiting" or "stale"."""
+        if stamp <= self.last_fired:
+            return "stale"
+        slot = self.pending.setdefault(stamp, {})
+        slot[key] = value
+        if len(slot) == len(self.keys):
+            del self.pending[stamp]
+            for s in [s for s in self.pending if s < stamp]:
+                del self.pending[s]
+            self.last_fired = stamp
+            self.callback(stamp, slot)
+            return "fired"
+        if len(self.pending) > self.max_pending:
+            del self.pending[min(self.pending)]
+        return "waiting"
+
+    def reset(self) -> None:
+        self.pending.clear()
+        self.last_fired = -1
+
+
+# -- refused input -------------------------------------------------------------------
+class Refusals:
+    """Counts refused inputs by reason, logs them throttled and publishes /diagnostics."""
+
+    def __init__(self, node, period: float = 2.0):
+        self.node = node
+        self.counts: dict = {}
+        self.period = period
+        self._last = 0.0
+        self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def refuse(self, reason: str) -> None:
+        self.counts[reason] = self.counts.get(reason, 0) + 1
+        now = time.monotonic()
+        if now - self._last >= self.period:
+            self._last = now
+            self.node.get_logger().warning(
+                f"refused input: {reason} (refused so far: {self.total})")
+            self.publish()
+
+    def publish(self, extra: dict | None = None) -> None:
+        st = DiagnosticStatus()
+        st.name = self.node.get_fully_qualified_name()
+        st.hardware_id = "quad"
+        st.level = DiagnosticStatus.WARN if self.counts else DiagnosticStatus.OK
+        st.message = f"{self.total} refused inputs" if self.counts else "ok"
+        vals = {f"refused: {k}": str(v) for k, v in self.counts.items()}
+        vals.update(extra or {})
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.node.get_clock().now().to_msg()
+        arr.status = [st]
+        self._pub.publish(arr)
+
+
+# -- main ------------------------------------------------------------------------------
+def make_executor(context=None):
+    """The executor every node spins in. rclpy's experimental EventsExecutor was tried and
+    left out: in this rclpy build its nodes neither fire timers reliably nor stop on
+    SIGINT."""
+    return SingleThreadedExecutor(context=context)
+
+
+def run(node_factory, args=None) -> int:
+    """Init rclpy, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit code 0.
+
+    A node that cannot start (bad parameters) logs the reason and returns 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        try:
+            node = node_factory()
+        except (ValueError, TypeError) as e:
+            print(f"[FATAL] cannot start: {e}", file=sys.stderr)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        try:
+            executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        code = getattr(node, "exit_code", 0)
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

@@ -1,0 +1,353 @@
+"""``plant`` node: simulates the vehicle and owns time (publishes /clock).
+
+Lockstep mode (default): the plant publishes the tick for time t_k (/clock, episode_time,
+state, rotor_speeds), waits until the thrust and torque stamped t_k have arrived, holds them
+for one control period while it integrates, and publishes the next tick. A flight is
+therefore the same whatever the machine's load. If the commands do not arrive the tick is
+sent again every ``resend_period`` s (covers discovery races at start); after
+``command_timeout`` s the episode ends with status ``command_timeout``: it never hangs.
+
+Real-time mode: a wall-clock timer steps the plant with the latest commands.
+
+Services: ``~/reset`` (std_srvs/Trigger) ends the episode and starts a new one from the
+initial-state parameters (vehicle and disturbance parameters take effect there too);
+/clock keeps increasing across episodes. Status: ``status`` (diagnostic_msgs/
+DiagnosticStatus, latched) names the outcome (quad_sim.plant.Outcome) of each episode.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState, TimeReference
+from std_srvs.srv import Trigger
+
+from quad_sim import messages as M
+from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, Param, Refusals, StampSync, declare
+from quad_sim.plant import Disturbances, Outcome, Plant
+from quad_sim.vehicle import PRESETS
+
+PARAMS = [
+    Param("mode", "lockstep", "lockstep (deterministic, waits for commands) or realtime",
+          read_only=True),
+    Param("control_period", 0.01, "s, one control step (inputs held over it)", 1e-4, 1.0,
+          read_only=True),
+    Param("duration", 200.0, "s of simulated time per episode; 0 = no end", 0.0, 1e6),
+    Param("command_timeout", 5.0, "s (wall) to wait for a step's commands", 0.05, 3600.0),
+    Param("resend_period", 0.25, "s (wall) between re-sends of an unanswered tick",
+          0.01, 60.0),
+    Param("startup_timeout", 60.0, "s (wall) to wait for the controllers to appear",
+          0.1, 3600.0),
+    Param("min_subscribers", 2, "subscribers of state to wait for before the first tick "
+          "(the two controllers; the launcher adds its recorder)", 0, 100),
+    Param("vehicle", "paper", "vehicle preset: paper (Table 1) or realistic (d = 6e-7)"),
+    Param("frame", "plus", "rotor layout: plus (paper, eq. 10) or x"),
+    Param("mass_scale", 1.0, "true mass / nominal mass (model mismatch)", 0.1, 10.0),
+    Param("inertia_scale", 1.0, "true inertia / nominal inertia (model mismatch)", 0.1, 10.0),
+    Param("omega_max", 500.0, "rad/s, rotor speed limit", 1.0, 1e4),
+    Param("motor_time_constant", 0.0, "s, first-order rotor lag; 0 = off", 0.0, 1.0),
+    Param("linear_drag", 0.0, "N s/m, translational drag; 0 = off", 0.0, 100.0),
+    Param("max_substep", 0.001, "s, RK4 sub-step (<= 1 ms)", 1e-5, 0.001),
+    Param("initial_position", [0.0, 0.0, -1.0], "m, world ENU, at each episode start"),
+    Param("initial_euler", [0.0, 0.0, 0.0], "rad, (roll, pitch, yaw) at each episode start"),
+    Param("wind_force", [0.0, 0.0, 0.0], "N, world, constant wind load"),
+    Param("gust_std", 0.0, "N, std-dev of the Gauss-Markov gust force per axis", 0.0, 100.0),
+    Param("gust_time_constant", 2.0, "s, gust correlation time", 0.01, 1000.0),
+    Param("position_noise", 0.0, "m, std-dev of measured position", 0.0, 10.0),
+    Param("velocity_noise", 0.0, "m/s, std-dev of measured velocity", 0.0, 10.0),
+    Param("attitude_noise", 0.0, "rad, std-dev of measured Euler angles", 0.0, 1.0),
+    Param("rate_noise", 0.0, "rad/s, std-dev of measured body rates", 0.0, 10.0),
+    Param("seed", 0, "seed of every random disturbance", 0, 2**31 - 1),
+]
+
+
+def _vec3(values, name):
+    v = list(values)
+    if len(v) != 3 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
+        raise ValueError(f"{name} needs 3 finite numbers, got {values!r}")
+    return tuple(float(x) for x in v)
+
+
+def build_plant(v: dict) -> Plant:
+    """Plant from parameter values; ValueError with the reason if they do not fit."""
+    if v["mode"] not in ("lockstep", "realtime"):
+        raise ValueError(f"mode must be 'lockstep' or 'realtime', got {v['mode']!r}")
+    if v["vehicle"] not in PRESETS:
+        raise ValueError(f"vehicle must be one of {sorted(PRESETS)}, got {v['vehicle']!r}")
+    base = PRESETS[v["vehicle"]]
+    params = base.with_(
+        mass=base.mass * v["mass_scale"], ixx=base.ixx * v["inertia_scale"],
+        iyy=base.iyy * v["inertia_scale"], izz=base.izz * v["inertia_scale"],
+        omega_max=v["omega_max"], frame=v["frame"],
+        motor_time_constant=v["motor_time_constant"], linear_drag=v["linear_drag"])
+    dist = Disturbances(
+        wind_force=_vec3(v["wind_force"], "wind_force"), gust_std=v["gust_std"],
+        gust_time_constant=v["gust_time_constant"], position_noise=v["position_noise"],
+        velocity_noise=v["velocity_noise"], attitude_noise=v["attitude_noise"],
+        rate_noise=v["rate_noise"], seed=int(v["seed"]))
+    _vec3(v["initial_position"], "initial_position")
+    _vec3(v["initial_euler"], "initial_euler")
+    return Plant(params, dist, max_substep=v["max_substep"])
+
+
+class PlantNode(Node):
+    def __init__(self):
+        super().__init__("plant")
+        self.plant = None
+        self.values = declare(self, PARAMS, build_plant, self._on_params)
+        self.period_ns = int(round(self.values["control_period"] * 1e9))
+        self.lockstep = self.values["mode"] == "lockstep"
+        self.refusals = Refusals(self)
+        self.exit_code = 0
+
+        self.pub_clock = self.create_publisher(Clock, "/clock", QOS_LOCKSTEP)
+        self.pub_episode = self.create_publisher(TimeReference, "episode_time", QOS_LOCKSTEP)
+        self.pub_state = self.create_publisher(Odometry, "state", QOS_LOCKSTEP)
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth", QOS_LOCKSTEP)
+        self.pub_rotors = self.create_publisher(JointState, "rotor_speeds", QOS_LOCKSTEP)
+        self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
+        self.create_subscription(WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP)
+        self.create_subscription(WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.sync = StampSync(("thrust", "torque"), self._on_commands)
+
+        self.t_ns = 0                  # current simulated time
+        self.episode = 0
+        self.episode_start_ns = 0
+        self.steps = 0
+        self.saturated_steps = 0
+        self.outcome = Outcome.RUNNING
+        self.running = False
+        self.last_cmd = None
+        self.latest = {"thrust": None, "torque": None}
+        self._clock_msg = Clock()
+        self._ep_msg = TimeReference()
+        self._state_msg = Odometry()
+        self._truth_msg = Odometry()
+        self._rotor_msg = JointState()
+        self.wall_started = time.monotonic()
+        if self.lockstep:
+            self._wait_since = time.monotonic()
+            self._last_send = 0.0
+            self.create_timer(0.02, self._watchdog)
+        else:
+            self._start_episode()
+            self.create_timer(self.values["control_period"], self._realtime_step)
+        self._publish_status("waiting for controllers" if self.lockstep else "running")
+
+    # -- parameters ----------------------------------------------------------------------
+    def _on_params(self, values: dict) -> None:
+        self.values = values   # vehicle and disturbances are rebuilt at the next episode
+
+    # -- episodes ------------------------------------------------------------------------
+    def _start_episode(self) -> None:
+        v = self.values
+        self.plant = build_plant(v)
+        self.plant.reset(position=v["initial_position"], euler=v["initial_euler"],
+                         t=self.t_ns * 1e-9)
+        self.episode += 1
+        self.episode_start_ns = self.t_ns
+        self.steps = 0
+        self.saturated_steps = 0
+        self.outcome = Outcome.RUNNING
+        self.running = True
+        self.sync.reset()
+        self.sync.last_fired = self.t_ns - 1
+        self.last_cmd = None
+        self._publish_status("running")
+        self._send_tick()
+        self._send_state()
+
+    def _end_episode(self, outcome: str, message: str = "") -> None:
+        self.running = False
+        self.outcome = outcome
+        self._publish_status(message or outcome)
+        if outcome != Outcome.FINISHED:
+            self.get_logger().warning(f"episode {self.episode} ended: {message or outcome}")
+        else:
+            self.get_logger().info(f"episode {self.episode} finished at "
+                                   f"t={self.t_ns * 1e-9:.2f} s after {self.steps} steps")
+
+    def _on_reset(self, request, response):
+        if self.running:
+            self._end_episode(Outcome.ABORTED, "reset")
+        self.t_ns += self.period_ns      # /clock stays monotonic across episodes
+        try:
+            self._start_episode()
+        except ValueError as e:
+            response.success = False
+            response.message = f"cannot reset: {e}"
+            return response
+        response.success = True
+        response.message = (f"episode {self.episode} started at t={self.t_ns * 1e-9:.3f} s")
+        return response
+
+    # -- publishing ----------------------------------------------------------------------
+    def _send_tick(self) -> None:
+        stamp = M.ns_to_stamp(self.t_ns)
+        self._clock_msg.clock = stamp
+        self.pub_clock.publish(self._clock_msg)
+        ep = self._ep_msg
+        ep.header.stamp = stamp
+        ep.time_ref = M.ns_to_stamp(self.episode_start_ns)
+        ep.source = f"episode {self.episode}"
+        self.pub_episode.publish(ep)
+
+    def _send_state(self) -> None:
+        meas = self.plant.measure()
+        stamp = M.ns_to_stamp(self.t_ns)
+        msg = M.state_to_msg(meas, self._state_msg)
+        msg.header.stamp = stamp
+        self.pub_state.publish(msg)
+        if self.plant.dist.position_noise or self.plant.dist.velocity_noise \
+                or self.plant.dist.attitude_noise or self.plant.dist.rate_noise:
+            truth = M.state_to_msg(self.plant.state(), self._truth_msg)
+            truth.header.stamp = stamp
+            self.pub_truth.publish(truth)
+        msg = M.rotors_to_msg(self.t_ns * 1e-9, self.plant.omega, self._rotor_msg)
+        msg.header.stamp = stamp
+        b = self.plant.params.thrust_factor
+        msg.effort = [b * w * w for w in self.plant.omega]
+        self.pub_rotors.publish(msg)
+        self._last_send = time.monotonic()
+
+    def _publish_status(self, message: str) -> None:
+        st = DiagnosticStatus()
+        st.name = self.get_fully_qualified_name()
+        st.hardware_id = "quad_sim"
+        ok = self.outcome in (Outcome.RUNNING, Outcome.FINISHED)
+        st.level = DiagnosticStatus.OK if ok else DiagnosticStatus.ERROR
+        st.message = message
+        vals = {"outcome": self.outcome, "episode": self.episode,
+                "sim_time": f"{self.t_ns * 1e-9:.6f}",
+                "episode_start": f"{self.episode_start_ns * 1e-9:.6f}",
+                "steps": self.steps, "saturated_steps": self.saturated_steps,
+                "refused_inputs": self.refusals.total if hasattr(self, "refusals") else 0}
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
+        self.pub_status.publish(st)
+
+    # -- commands ------------------------------------------------------------------------
+    def _check_thrust(self, msg):
+        u1, why = M.thrust_from_msg(msg, self.plant.params.max_thrust() if self.plant
+                                    else 1e3)
+        if why:
+            self.refusals.refuse(why)
+        return u1
+
+    def _check_torque(self, msg):
+        tau, why = M.torque_from_msg(msg)
+        if why:
+            self.refusals.refuse(why)
+        return tau
+
+    def _on_thrust(self, msg: WrenchStamped) -> None:
+        u1 = self._check_thrust(msg)
+        if self.lockstep:
+            self._offer("thrust", msg, u1)
+        elif u1 is not None:
+            self.latest["thrust"] = u1
+            self._last_cmd_wall = time.monotonic()
+
+    def _on_torque(self, msg: WrenchStamped) -> None:
+        tau = self._check_torque(msg)
+        if self.lockstep:
+            self._offer("torque", msg, tau)
+        elif tau is not None:
+            self.latest["torque"] = tau
+
+    def _offer(self, key, msg, value) -> None:
+        if not self.running:
+            return
+        stamp = M.stamp_ns(msg.header.stamp)
+        if stamp != self.t_ns:
+            if stamp > self.t_ns:
+                self.refusals.refuse(f"{key}: stamp from the future")
+            return   # older: a late duplicate of an answered step
+        self.sync.add(key, stamp, value)
+
+    def _on_commands(self, stamp: int, cmds: dict) -> None:
+        u1, tau = cmds["thrust"], cmds["torque"]
+        if u1 is None or tau is None:
+            # Refused (counted above): hold the previous command for this step.
+            if self.last_cmd is None:
+                p = self.plant.params
+                self.last_cmd = (p.mass * p.gravity, 0.0, 0.0, 0.0)
+            cmd = self.last_cmd
+        else:
+            cmd = (u1, *tau)
+        self._advance(cmd)
+        if self.running:
+            self._send_state()
+            self._wait_since = time.monotonic()
+
+    def _advance(self, cmd) -> None:
+        self.last_cmd = cmd
+        self.t_ns += self.period_ns
+        self.steps += 1
+        # Announce the new time before integrating: the trajectory computes its reference
+        # while the plant integrates (lockstep order is still exact: the stamps match).
+        self._send_tick()
+        out = self.plant.step(cmd, self.period_ns * 1e-9)
+        self.plant.t = self.t_ns * 1e-9    # integer-ns time, no float drift
+        if self.plant.saturated:
+            self.saturated_steps += 1
+        if out != Outcome.RUNNING:
+            self._end_episode(out)
+            return
+        dur = self.values["duration"]
+        if dur > 0.0 and self.t_ns - self.episode_start_ns >= int(round(dur * 1e9)):
+            self._send_state()
+            self._end_episode(Outcome.FINISHED)
+        elif self.steps % 100 == 0:
+            self._publish_status("running")
+
+    def _watchdog(self) -> None:
+        now = time.monotonic()
+        if self.episode == 0:
+            if self.count_publishers("thrust") and self.count_publishers("torque") \
+                    and self.count_subscribers("episode_time") \
+                    and self.count_subscribers("state") >= self.values["min_subscribers"]:
+                self._start_episode()
+                self._wait_since = now
+            elif now - self.wall_started > self.values["startup_timeout"]:
+                self.episode = 1
+                self._end_episode(Outcome.COMMAND_TIMEOUT,
+                                  "controllers did not appear within startup_timeout")
+            return
+        if not self.running:
+            return
+        waited = now - self._wait_since
+        if waited > self.values["command_timeout"]:
+            missing = [k for k in self.sync.keys
+                       if k not in self.sync.pending.get(self.t_ns, {})]
+            self._end_episode(Outcome.COMMAND_TIMEOUT,
+                              f"no {' and '.join(missing)} for t={self.t_ns * 1e-9:.3f} s "
+                              f"within {self.values['command_timeout']} s")
+        elif now - self._last_send > self.values["resend_period"]:
+            self._send_tick()
+            self._send_state()
+
+    # -- real-time mode ------------------------------------------------------------------
+    def _realtime_step(self) -> None:
+        if not self.running:
+            return
+        u1, tau = self.latest["thrust"], self.latest["torque"]
+        p = self.plant.params
+        cmd = (u1 if u1 is not None else p.mass * p.gravity, *(tau or (0.0, 0.0, 0.0)))
+        self._advance(cmd)
+        if self.running:
+            self._send_state()
+
+
+def main(args=None):
+    from quad_sim.node_tools import run
+    raise SystemExit(run(PlantNode, args))
+
+
+if __name__ == "__main__":
+    main()

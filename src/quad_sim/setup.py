@@ -1,0 +1,29 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'quad_sim'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Quad control team',
+    maintainer_email='dev@example.com',
+    description='Quadcopter plant (Newton-Euler rigid body, rotors, mixing) that owns simulated time, the flight launcher and the shared message conversions.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'plant = quad_sim.plant_node:main',
+            'fly = quad_sim.launcher:main',
+            'plot = quad_sim.plots:main',
+        ],
+    },
+)
