@@ -7,4 +7,6 @@
     k4: 5.0
     k5: 5.0
     k6: 5.0
-    max_tilt_deg: 35.0
+    # The vehicle may tilt 35 deg; commanding at most 33 leaves room for the attitude
+    # loop's overshoot in the aggressive start (measured 0.9 deg).
+    max_tilt_deg: 33.0

@@ -78,8 +78,8 @@ def main(argv=None) -> int:
     overrides = parse_overrides(a.set)
     if a.duration is not None:
         overrides.setdefault("quad_sim", {})["duration"] = repr(float(a.duration))
-    # The plant waits for the recorder too, so the run folder has the whole flight.
-    overrides.setdefault("quad_sim", {}).setdefault("min_subscribers", "3")
+    # The plant waits until the recorder is connected, so the run folder has the whole flight.
+    overrides.setdefault("quad_sim", {}).setdefault("autostart", "false")
     if a.mode:
         overrides.setdefault("quad_sim", {})["mode"] = a.mode
     cfg_label = Path(a.config).stem
@@ -118,13 +118,17 @@ def main(argv=None) -> int:
         mcap = McapRecorder(node, run_dir / "flight.mcap", a.namespace)
     ex = make_executor(ctx)
     ex.add_node(node)
-    spin = threading.Thread(target=ex.spin, daemon=True)
+    from quad_sim.node_tools import spin as spin_until_shutdown
+    spin = threading.Thread(target=spin_until_shutdown, args=(ex, ctx), daemon=True)
     spin.start()
 
     say(f"fly: config {a.config}, ROS_DOMAIN_ID={domain}, run folder {run_dir}")
     procs = [Process(pkg, exe, args, env, run_dir / "logs") for pkg, exe, args in specs]
     t_start = time.monotonic()
     t_first = None
+    from std_srvs.srv import Trigger
+    reset = node.create_client(Trigger, "plant/reset")
+    started = False
     status = "aborted"
     message = ""
     last_print = 0.0
@@ -134,6 +138,9 @@ def main(argv=None) -> int:
             time.sleep(0.05)
             now = time.monotonic()
             st = dict(rec.status)
+            if not started and rec.connected() and reset.service_is_ready():
+                reset.call_async(Trigger.Request())
+                started = True
             if t_first is None and rec.last_stamp >= 0:
                 t_first = now
             if st.get("outcome") in FINAL:
@@ -164,9 +171,8 @@ def main(argv=None) -> int:
     codes = stop_all(procs)
     if mcap is not None:
         mcap.close()
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
+    rclpy.shutdown(context=ctx)      # ends the spin thread's loop
+    spin.join(timeout=5.0)
     if a.domain_id is None:
         release_domain_id(domain)
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import os
 import sys
 import time
 
@@ -167,10 +168,27 @@ class Refusals:
 
 # -- main ------------------------------------------------------------------------------
 def make_executor(context=None):
-    """The executor every node spins in. rclpy's experimental EventsExecutor was tried and
-    left out: in this rclpy build its nodes neither fire timers reliably nor stop on
-    SIGINT."""
-    return SingleThreadedExecutor(context=context)
+    """The executor every node spins in: rclpy's C++ EventsExecutor (several times less
+    overhead per callback than the SingleThreadedExecutor, whose wait-set rebuild in Python
+    costs ~0.4 ms per wake-up; ``./quad bench`` prices both). QUAD_EXECUTOR=single selects
+    the classic one."""
+    if os.environ.get("QUAD_EXECUTOR", "events") == "single":
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor(context=context)
+
+
+def spin(executor, context=None) -> None:
+    """Spin until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown()).
+
+    A loop of spin_once rather than spin(): in this rclpy build EventsExecutor.spin()
+    neither fires timers nor returns on shutdown, while spin_once does both."""
+    ok = (lambda: rclpy.ok(context=context)) if context is not None else rclpy.ok
+    try:
+        while ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
+        pass
 
 
 def run(node_factory, args=None) -> int:
@@ -190,7 +208,7 @@ def run(node_factory, args=None) -> int:
         executor = make_executor()
         executor.add_node(node)
         try:
-            executor.spin()
+            spin(executor)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         code = getattr(node, "exit_code", 0)

@@ -43,6 +43,9 @@ PARAMS = [
           0.01, 60.0),
     Param("startup_timeout", 60.0, "s (wall) to wait for the controllers to appear",
           0.1, 3600.0),
+    Param("autostart", True, "start the first episode as soon as the controllers are there; "
+          "false: wait for ~/reset (the launcher and the tuner start it when their recorders "
+          "are connected)", read_only=True),
     Param("min_subscribers", 2, "subscribers of state to wait for before the first tick "
           "(the two controllers; the launcher adds its recorder)", 0, 100),
     Param("vehicle", "paper", "vehicle preset: paper (Table 1) or realistic (d = 6e-7)"),
@@ -133,7 +136,7 @@ class PlantNode(Node):
         self.wall_started = time.monotonic()
         if self.lockstep:
             self._wait_since = time.monotonic()
-            self._last_send = 0.0
+            self._last_send = time.monotonic()
             self.create_timer(0.02, self._watchdog)
         else:
             self._start_episode()
@@ -176,7 +179,8 @@ class PlantNode(Node):
     def _on_reset(self, request, response):
         if self.running:
             self._end_episode(Outcome.ABORTED, "reset")
-        self.t_ns += self.period_ns      # /clock stays monotonic across episodes
+        if self.episode > 0:
+            self.t_ns += self.period_ns  # /clock stays monotonic across episodes
         try:
             self._start_episode()
         except ValueError as e:
@@ -309,6 +313,8 @@ class PlantNode(Node):
     def _watchdog(self) -> None:
         now = time.monotonic()
         if self.episode == 0:
+            if not self.values["autostart"]:
+                return
             if self.count_publishers("thrust") and self.count_publishers("torque") \
                     and self.count_subscribers("episode_time") \
                     and self.count_subscribers("state") >= self.values["min_subscribers"]:

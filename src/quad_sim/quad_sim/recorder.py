@@ -31,8 +31,11 @@ class FlightRecorder:
         self.status = {}
         self.status_seq = 0
         self.clear()
-        sub = node.create_subscription
         p = prefix
+        self.subs = {}
+
+        def sub(msg_type, topic, cb, qos):
+            self.subs[topic] = node.create_subscription(msg_type, topic, cb, qos)
         sub(Odometry, p + "state", lambda m: self._state(m, "state"), QOS_RECORD)
         sub(Odometry, p + "ground_truth", lambda m: self._state(m, "truth"), QOS_RECORD)
         sub(MultiDOFJointTrajectory, p + "reference", self._ref, QOS_RECORD)
@@ -42,6 +45,12 @@ class FlightRecorder:
         sub(JointState, p + "rotor_speeds", self._rotors, QOS_RECORD)
         sub(TimeReference, p + "episode_time", self._episode, QOS_RECORD)
         sub(DiagnosticStatus, p + "status", self._status, QOS_LATCHED)
+
+    def connected(self) -> bool:
+        """True once every lockstep topic has a matched publisher (ground_truth is
+        optional): from then on nothing of a flight is lost."""
+        return all(s.get_publisher_count() > 0 for t, s in self.subs.items()
+                   if not t.endswith(("ground_truth", "status")))
 
     def clear(self) -> None:
         with self.lock:

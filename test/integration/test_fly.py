@@ -1,0 +1,44 @@
+"""The product's main job end to end: the launcher flies the graph and writes a run folder."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+
+def fly(tmp_path, name, *args, timeout=600):
+    exe = os.path.join(os.environ["AMENT_PREFIX_PATH"].split(os.pathsep)[0], "..",
+                       "quad_sim", "lib", "quad_sim", "fly")
+    cmd = [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path),
+           "--name", name, "--quiet", *args]
+    del exe
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    run = tmp_path / name
+    summary = json.loads((run / "summary.json").read_text())
+    return p, run, summary
+
+
+def test_helix_30s_over_the_graph_tracks_within_a_centimetre(tmp_path):
+    p, run, s = fly(tmp_path, "helix", "--duration", "30")
+    assert p.returncode == 0, p.stderr
+    assert s["exit_status"] == "finished"
+    assert set(s["node_exit_codes"].values()) == {0}
+    assert s["samples"] == 3001
+    for ax in "xyz":
+        assert s[f"max_abs_err_{ax}"] <= 0.01, (ax, s[f"max_abs_err_{ax}"])
+    assert s["max_tilt_deg"] <= 35.0 + 1e-6
+    with open(run / "flight.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert float(rows[0]["z"]) == -1.0 and float(rows[-1]["t"]) == 30.0
+    for fig in ("fig4_path3d", "fig5a_position", "fig5b_attitude", "fig6a_velocity",
+                "fig6b_inputs", "fig7a_position_error", "fig7b_attitude_error"):
+        assert (run / f"{fig}.png").stat().st_size > 10_000
+
+
+def test_two_flights_with_one_configuration_are_identical(tmp_path):
+    a = fly(tmp_path, "a", "--duration", "5", "--no-plots")
+    b = fly(tmp_path, "b", "--duration", "5", "--no-plots")
+    assert a[0].returncode == 0 and b[0].returncode == 0
+    assert (a[1] / "flight.csv").read_bytes() == (b[1] / "flight.csv").read_bytes()

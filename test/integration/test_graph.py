@@ -1,0 +1,146 @@
+"""The real nodes as processes over Fast DDS: messages, lockstep, services, parameters."""
+from __future__ import annotations
+
+import math
+import signal
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from harness import wait_for
+from quad_sim import messages as M
+from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP
+
+
+def collect(graph, msg_type, topic, qos=QOS_LOCKSTEP):
+    box = []
+    graph.node.create_subscription(msg_type, topic, box.append, qos)
+    return box
+
+
+def status_of(box):
+    return {kv.key: kv.value for kv in box[-1].values} if box else {}
+
+
+def call(graph, srv_type, name, request, timeout=10.0):
+    cli = graph.node.create_client(srv_type, name)
+    wait_for(lambda: cli.service_is_ready(), timeout, f"service {name}")
+    fut = cli.call_async(request)
+    wait_for(fut.done, timeout, f"answer of {name}")
+    return fut.result()
+
+
+def double_param(name, value):
+    return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                     double_value=value))
+
+
+def test_lockstep_messages_frames_and_clean_shutdown(graph):
+    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED)
+    states = collect(graph, Odometry, "state")
+    refs = collect(graph, MultiDOFJointTrajectory, "reference")
+    clock = collect(graph, Clock, "/clock")
+    graph.start_stack(plant={"duration": 2.0, "min_subscribers": 3})
+    wait_for(lambda: status_of(status).get("outcome") == "finished", 60, "episode end")
+    wait_for(lambda: len(states) >= 201, 10, "201 states (0..2 s at 100 Hz)")
+    codes = graph.stop()
+    assert all(c == 0 for c in codes.values()), codes
+
+    s = states[0]
+    assert s.header.frame_id == "world" and s.child_frame_id == "base_link"
+    stamps = [M.stamp_ns(m.header.stamp) for m in states]
+    # Non-decreasing: an unanswered tick may be sent again (same stamp, same content).
+    assert stamps == sorted(stamps)
+    stamps = sorted(set(stamps))
+    assert len(stamps) == 201
+    steps = {b - a for a, b in zip(stamps, stamps[1:])}
+    assert steps == {10_000_000}, steps      # exactly one control period per step
+    for m in states:
+        q = m.pose.pose.orientation
+        assert abs(math.sqrt(q.x ** 2 + q.y ** 2 + q.z ** 2 + q.w ** 2) - 1.0) < 1e-9
+    p0 = states[0].pose.pose.position
+    assert (p0.x, p0.y, p0.z) == (0.0, 0.0, -1.0)           # the study's start
+    # Every reference is stamped on a tick of the plant's clock.
+    clock_ns = {M.stamp_ns(c.clock) for c in clock}
+    ref_ns = {M.stamp_ns(r.header.stamp) for r in refs}
+    assert set(stamps) <= ref_ns <= clock_ns
+    r0 = refs[0].points[0].transforms[0].translation
+    assert (round(r0.x, 9), round(r0.y, 9), round(r0.z, 9)) == (2.0, 0.0, 2.0)
+    st = status_of(status)
+    assert int(st["steps"]) == 200 and int(st["refused_inputs"]) == 0
+
+
+def test_gains_via_parameter_services(graph):
+    graph.start("quad_backstepping", "controller")
+    bad = call(graph, SetParameters, "/backstepping/set_parameters",
+               SetParameters.Request(parameters=[double_param("k1", -1.0)]))
+    assert not bad.results[0].successful
+    assert "k1" in bad.results[0].reason
+    nan = call(graph, SetParameters, "/backstepping/set_parameters",
+               SetParameters.Request(parameters=[double_param("k2", float("nan"))]))
+    assert not nan.results[0].successful and "k2" in nan.results[0].reason
+    wrong_type = Parameter(name="k3", value=ParameterValue(
+        type=ParameterType.PARAMETER_STRING, string_value="fast"))
+    typed = call(graph, SetParameters, "/backstepping/set_parameters",
+                 SetParameters.Request(parameters=[wrong_type]))
+    assert not typed.results[0].successful and typed.results[0].reason
+    # All or nothing: one bad value in a set rejects the whole set.
+    atomic = call(graph, SetParametersAtomically, "/backstepping/set_parameters_atomically",
+                  SetParametersAtomically.Request(parameters=[double_param("k1", 20.0),
+                                                              double_param("k4", 0.0)]))
+    assert not atomic.result.successful
+    got = call(graph, GetParameters, "/backstepping/get_parameters",
+               GetParameters.Request(names=["k1", "k4"]))
+    assert [v.double_value for v in got.values] == [5.0, 5.0]   # tuned.yaml, unchanged
+    ok = call(graph, SetParameters, "/backstepping/set_parameters",
+              SetParameters.Request(parameters=[double_param("k1", 20.0)]))
+    assert ok.results[0].successful
+    got = call(graph, GetParameters, "/backstepping/get_parameters",
+               GetParameters.Request(names=["k1"]))
+    assert got.values[0].double_value == 20.0
+    codes = graph.stop()
+    assert all(c == 0 for c in codes.values()), codes
+
+
+def test_reset_starts_a_new_episode_on_a_monotonic_clock(graph):
+    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED)
+    states = collect(graph, Odometry, "state")
+    clock = collect(graph, Clock, "/clock")
+    graph.start_stack(plant={"duration": 0.5})
+    wait_for(lambda: status_of(status).get("outcome") == "finished", 60, "episode 1 end")
+    n1 = len(states)
+    res = call(graph, Trigger, "/mpc/reset", Trigger.Request())
+    assert res.success
+    res = call(graph, Trigger, "/plant/reset", Trigger.Request())
+    assert res.success and "episode 2" in res.message
+    wait_for(lambda: status_of(status).get("episode") == "2"
+             and status_of(status).get("outcome") == "finished", 60, "episode 2 end")
+    wait_for(lambda: len(states) >= 2 * n1, 10, "episode 2 states")
+    ticks = [M.stamp_ns(c.clock) for c in clock]
+    assert all(b > a for a, b in zip(ticks, ticks[1:])), "clock went back"
+    last1 = max(M.stamp_ns(m.header.stamp) for m in states[:n1])
+    second = next(m for m in states if M.stamp_ns(m.header.stamp) > last1)
+    p = second.pose.pose.position
+    assert (p.x, p.y, p.z) == (0.0, 0.0, -1.0)              # back at the initial state
+    assert M.stamp_ns(second.header.stamp) == last1 + 10_000_000
+    assert graph.stop() and all(c == 0 for c in graph.exit_codes.values())
+
+
+def test_a_dead_controller_ends_the_episode_with_a_clear_status(graph):
+    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED)
+    states = collect(graph, Odometry, "state")
+    nodes = graph.start_stack(plant={"duration": 100.0, "command_timeout": 1.0})
+    wait_for(lambda: len(states) > 100, 60, "flight under way")
+    nodes["mpc"].proc.send_signal(signal.SIGKILL)
+    st = wait_for(lambda: status_of(status).get("outcome") == "command_timeout"
+                  and status_of(status), 15, "command_timeout status")
+    assert "torque" in status[-1].message
+    assert float(st["sim_time"]) < 100.0
+    assert nodes["plant"].alive()                          # the plant itself is fine
+    codes = graph.stop()
+    assert codes[nodes["plant"].name] == 0
