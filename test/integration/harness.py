@@ -71,6 +71,31 @@ class Graph:
             "mpc": self.start("quad_mpc", "controller", mpc, config, ns),
         }
 
+    def call(self, srv_type, name: str, request, timeout: float = 20.0, attempts: int = 4):
+        """Call a service and return its response. A request is sent again if no answer
+        comes: a client can see a server before the server can answer it (DDS matches
+        the request and the response topics separately)."""
+        cli = self.node.create_client(srv_type, name)
+        wait_for(cli.service_is_ready, timeout, f"service {name}")
+        for _ in range(attempts):
+            fut = cli.call_async(request)
+            deadline = time.monotonic() + timeout / attempts
+            while not fut.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if fut.done():
+                return fut.result()
+            cli.remove_pending_request(fut)
+        raise AssertionError(f"no answer from {name} after {attempts} tries")
+
+    def begin(self, subscriptions, plant: str = "/plant") -> None:
+        """Start the first episode of a plant run with autostart false, once every given
+        probe subscription is connected, so the probe sees the flight from its first step."""
+        from std_srvs.srv import Trigger
+        wait_for(lambda: all(s.get_publisher_count() > 0 for s in subscriptions), 60,
+                 "probe subscriptions connected")
+        res = self.call(Trigger, f"{plant}/reset", Trigger.Request())
+        assert res.success, res.message
+
     def stop(self) -> dict:
         self.exit_codes = stop_all([p for p in self.procs if p.proc.returncode is None
                                     or p.alive()])

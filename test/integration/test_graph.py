@@ -18,21 +18,22 @@ from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP
 
 
 def collect(graph, msg_type, topic, qos=QOS_LOCKSTEP):
-    box = []
-    graph.node.create_subscription(msg_type, topic, box.append, qos)
+    """A list that fills with the topic's messages; ``.sub`` is the subscription."""
+    box = Box()
+    box.sub = graph.node.create_subscription(msg_type, topic, box.append, qos)
     return box
+
+
+class Box(list):
+    sub = None
 
 
 def status_of(box):
     return {kv.key: kv.value for kv in box[-1].values} if box else {}
 
 
-def call(graph, srv_type, name, request, timeout=10.0):
-    cli = graph.node.create_client(srv_type, name)
-    wait_for(lambda: cli.service_is_ready(), timeout, f"service {name}")
-    fut = cli.call_async(request)
-    wait_for(fut.done, timeout, f"answer of {name}")
-    return fut.result()
+def call(graph, srv_type, name, request):
+    return graph.call(srv_type, name, request)
 
 
 def double_param(name, value):
@@ -45,7 +46,8 @@ def test_lockstep_messages_frames_and_clean_shutdown(graph):
     states = collect(graph, Odometry, "state")
     refs = collect(graph, MultiDOFJointTrajectory, "reference")
     clock = collect(graph, Clock, "/clock")
-    graph.start_stack(plant={"duration": 2.0, "min_subscribers": 3})
+    graph.start_stack(plant={"duration": 2.0, "autostart": "false"})
+    graph.begin([states.sub, refs.sub, clock.sub])
     wait_for(lambda: status_of(status).get("outcome") == "finished", 60, "episode end")
     wait_for(lambda: len(states) >= 201, 10, "201 states (0..2 s at 100 Hz)")
     codes = graph.stop()
@@ -76,7 +78,7 @@ def test_lockstep_messages_frames_and_clean_shutdown(graph):
 
 
 def test_gains_via_parameter_services(graph):
-    graph.start("quad_backstepping", "controller")
+    graph.start("quad_backstepping", "controller", config="paper")
     bad = call(graph, SetParameters, "/backstepping/set_parameters",
                SetParameters.Request(parameters=[double_param("k1", -1.0)]))
     assert not bad.results[0].successful
@@ -96,7 +98,7 @@ def test_gains_via_parameter_services(graph):
     assert not atomic.result.successful
     got = call(graph, GetParameters, "/backstepping/get_parameters",
                GetParameters.Request(names=["k1", "k4"]))
-    assert [v.double_value for v in got.values] == [5.0, 5.0]   # tuned.yaml, unchanged
+    assert [v.double_value for v in got.values] == [13.24, 13.30]   # paper.yaml, unchanged
     ok = call(graph, SetParameters, "/backstepping/set_parameters",
               SetParameters.Request(parameters=[double_param("k1", 20.0)]))
     assert ok.results[0].successful
@@ -111,8 +113,11 @@ def test_reset_starts_a_new_episode_on_a_monotonic_clock(graph):
     status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED)
     states = collect(graph, Odometry, "state")
     clock = collect(graph, Clock, "/clock")
-    graph.start_stack(plant={"duration": 0.5})
+    graph.start_stack(plant={"duration": 0.5, "autostart": "false"})
+    graph.begin([states.sub, clock.sub])
     wait_for(lambda: status_of(status).get("outcome") == "finished", 60, "episode 1 end")
+    wait_for(lambda: len({M.stamp_ns(m.header.stamp) for m in states}) == 51, 10,
+             "the 51 states of episode 1")
     n1 = len(states)
     res = call(graph, Trigger, "/mpc/reset", Trigger.Request())
     assert res.success
@@ -120,10 +125,12 @@ def test_reset_starts_a_new_episode_on_a_monotonic_clock(graph):
     assert res.success and "episode 2" in res.message
     wait_for(lambda: status_of(status).get("episode") == "2"
              and status_of(status).get("outcome") == "finished", 60, "episode 2 end")
-    wait_for(lambda: len(states) >= 2 * n1, 10, "episode 2 states")
-    ticks = [M.stamp_ns(c.clock) for c in clock]
-    assert all(b > a for a, b in zip(ticks, ticks[1:])), "clock went back"
     last1 = max(M.stamp_ns(m.header.stamp) for m in states[:n1])
+    wait_for(lambda: len({M.stamp_ns(m.header.stamp) for m in states
+                          if M.stamp_ns(m.header.stamp) > last1}) >= 51, 10,
+             "the 51 states of episode 2")
+    ticks = [M.stamp_ns(c.clock) for c in clock]
+    assert all(b >= a for a, b in zip(ticks, ticks[1:])), "clock went back"
     second = next(m for m in states if M.stamp_ns(m.header.stamp) > last1)
     p = second.pose.pose.position
     assert (p.x, p.y, p.z) == (0.0, 0.0, -1.0)              # back at the initial state

@@ -1,12 +1,12 @@
-# Gains for the 100 Hz stack (replaced by the GA's result, see README "Tuning").
+# Gains found by the GA (./quad tune --episodes 120 --workers 2 --seed 1: per-axis
+# steady-state GA, ITAE fitness on 20 s of the helix over the DDS graph; fitness 1.93
+# against 181.7 for the paper's gains on the same 100 Hz stack).
 /**:
   ros__parameters:
-    k1: 5.0
-    k2: 5.0
-    k3: 5.0
-    k4: 5.0
-    k5: 5.0
-    k6: 5.0
-    # The vehicle may tilt 35 deg; commanding at most 33 leaves room for the attitude
-    # loop's overshoot in the aggressive start (measured 0.9 deg).
-    max_tilt_deg: 33.0
+    k1: 15.628
+    k2: 3.652
+    k3: 7.643
+    k4: 4.166
+    k5: 9.129
+    k6: 3.999
+    max_tilt_deg: 35.0

@@ -18,7 +18,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_backstepping.backstepping import (PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
 from quad_sim import messages as M
-from quad_sim.node_tools import QOS_LOCKSTEP, Param, Refusals, StampSync, declare
+from quad_sim.node_tools import QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
 
 GAIN_DOC = {1: "z position", 2: "z velocity", 3: "x position", 4: "x velocity",
             5: "y position", 6: "y velocity"}
@@ -49,8 +49,8 @@ class BacksteppingNode(Node):
         self.ctrl = None
         declare(self, PARAMS, build, self._apply)
         self.pub_att = self.create_publisher(QuaternionStamped, "attitude_setpoint",
-                                             QOS_LOCKSTEP)
-        self.pub_thrust = self.create_publisher(WrenchStamped, "thrust", QOS_LOCKSTEP)
+                                             QOS_PUB)
+        self.pub_thrust = self.create_publisher(WrenchStamped, "thrust", QOS_PUB)
         self.create_subscription(Odometry, "state", self._on_state, QOS_LOCKSTEP)
         self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_ref,
                                  QOS_LOCKSTEP)

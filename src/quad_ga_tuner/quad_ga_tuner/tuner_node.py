@@ -1,5 +1,237 @@
-"""Placeholder, replaced by the GA tuner."""
+"""``tuner``: tune the backstepping gains k1..k6 with the steady-state GA over DDS episodes.
+
+    ros2 run quad_ga_tuner tuner --ros-args -p episodes:=120 -p workers:=2
+    ./quad tune --episodes 120 --workers 2          (the same parameters as options)
+
+Each worker is one graph of the four nodes in its own ROS domain (``workers`` of them run
+in parallel; ``attach`` names domains of graphs already running, e.g. on other machines).
+``mode``: ``per_axis`` (the study: three GAs over (k1, k2), (k3, k4), (k5, k6), each scored
+by its own axis' fitness, all three served by one episode) or ``joint`` (one GA over all
+six, scored by the total). Fitness: quad_ga_tuner.fitness. The paper's gains are scored
+first as the baseline. Output folder: gains.yaml (load with ``--params-file`` or
+``./quad fly --gains``), history.csv, convergence.png, summary.json.
+"""
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ThreadPoolExecutor
+import csv
+import datetime as dt
+import json
+import math
+from pathlib import Path
+import sys
+import time
+
+import numpy as np
+
+from quad_backstepping.backstepping import PAPER_GAINS
+from quad_ga_tuner.ga import GaConfig, SteadyStateGA
+
+AXES = (("z", (0, 1)), ("x", (2, 3)), ("y", (4, 5)))
+OPTIONS = {  # name: (default, help)
+    "episodes": (120, "episode budget (the paper baseline not counted)"),
+    "workers": (2, "parallel graphs spawned here"),
+    "attach": ("", "comma-separated ROS_DOMAIN_IDs of graphs already running"),
+    "population": (12, "GA population per sub-GA"),
+    "seed": (1, "seed of the GA (same seed -> same gains)"),
+    "mode": ("per_axis", "per_axis (the study) or joint"),
+    "episode_duration": (20.0, "s of helix per episode"),
+    "episode_timeout": (120.0, "s (wall) before an episode counts as hung"),
+    "gain_low": (0.5, "lower bound of every gain"),
+    "gain_high": (30.0, "upper bound of every gain"),
+    "config": ("tuned", "config the worker graphs load"),
+    "output_dir": ("runs", "where the tune-* folder goes"),
+}
 
 
-def main(args=None):
-    raise SystemExit("quad_ga_tuner: not built yet")
+def parse(argv) -> dict:
+    """Options from ``--name value`` and/or ``--ros-args -p name:=value`` (the same names)."""
+    argv = list(argv)
+    ros = []
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        argv, ros = argv[:i], argv[i + 1:]
+    ap = argparse.ArgumentParser(prog="tuner", description=__doc__.splitlines()[0])
+    for name, (default, helptext) in OPTIONS.items():
+        ap.add_argument("--" + name.replace("_", "-"), dest=name, type=type(default),
+                        default=default, help=f"{helptext} [{default}]")
+    vals = vars(ap.parse_args(argv))
+    it = iter(ros)
+    for tok in it:
+        if tok in ("-p", "--param"):
+            k, _, v = next(it, "").partition(":=")
+            if k not in OPTIONS:
+                raise SystemExit(f"tuner: unknown parameter {k!r}; known: {sorted(OPTIONS)}")
+            vals[k] = type(OPTIONS[k][0])(v)
+    return vals
+
+
+def validate(o: dict) -> None:
+    if o["mode"] not in ("per_axis", "joint"):
+        raise SystemExit(f"tuner: mode must be per_axis or joint, got {o['mode']!r}")
+    if not (0.0 < o["gain_low"] < o["gain_high"]):
+        raise SystemExit("tuner: need 0 < gain_low < gain_high (gains must stay positive)")
+    if o["episodes"] < 1 or (o["workers"] < 1 and not o["attach"]):
+        raise SystemExit("tuner: need episodes >= 1 and at least one worker")
+
+
+class Tuner:
+    """The GA bookkeeping, separate from the workers so a test can drive it in-process."""
+
+    def __init__(self, o: dict):
+        self.o = o
+        cfg = GaConfig(population=o["population"], seed=o["seed"])
+        lo, hi = o["gain_low"], o["gain_high"]
+        if o["mode"] == "joint":
+            self.gas = {"all": SteadyStateGA([lo] * 6, [hi] * 6, cfg)}
+        else:
+            # One generator per sub-GA, derived from the seed (independent streams).
+            self.gas = {ax: SteadyStateGA([lo] * 2, [hi] * 2,
+                                          GaConfig(population=o["population"],
+                                                   seed=o["seed"] * 1000 + k))
+                        for k, (ax, _) in enumerate(AXES)}
+        self.pending_initial = self._initial()
+
+    def _initial(self) -> list:
+        if "all" in self.gas:
+            return [g for g in self.gas["all"].initial()]
+        parts = {ax: self.gas[ax].initial() for ax, _ in AXES}
+        return [self._join({ax: parts[ax][i] for ax, _ in AXES})
+                for i in range(self.o["population"])]
+
+    @staticmethod
+    def _join(parts: dict) -> np.ndarray:
+        g = np.zeros(6)
+        for ax, idx in AXES:
+            g[list(idx)] = parts[ax]
+        return g
+
+    def next_batch(self, n: int) -> list:
+        if self.pending_initial:
+            batch, self.pending_initial = self.pending_initial[:n], self.pending_initial[n:]
+            return batch
+        if "all" in self.gas:
+            return self.gas["all"].offspring(n)
+        parts = {ax: self.gas[ax].offspring(n) for ax, _ in AXES}
+        return [self._join({ax: parts[ax][i] for ax, _ in AXES}) for i in range(n)]
+
+    def tell(self, genes: np.ndarray, result: dict) -> None:
+        if "all" in self.gas:
+            self.gas["all"].insert(genes, result["total"], result)
+            return
+        for ax, idx in AXES:
+            self.gas[ax].insert(genes[list(idx)], result[ax], result)
+
+    def best(self) -> tuple:
+        """(gains, per-axis fitness) of the best combination found."""
+        if "all" in self.gas:
+            b = self.gas["all"].best()
+            return b.genes, b.fitness
+        parts = {ax: self.gas[ax].best() for ax, _ in AXES}
+        return (self._join({ax: parts[ax].genes for ax, _ in AXES}),
+                sum(p.fitness for p in parts.values()))
+
+    def median(self) -> float:
+        return float(sum(ga.median_fitness() for ga in self.gas.values()))
+
+
+def write_gains(path: Path, gains) -> None:
+    lines = ["# Backstepping gains found by quad_ga_tuner; load with",
+             "#   --ros-args --params-file THIS_FILE   or   ./quad fly --gains THIS_FILE",
+             "/**:", "  ros__parameters:"]
+    lines += [f"    k{i + 1}: {float(g)!r}" for i, g in enumerate(gains)]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def plot_history(path: Path, rows: list, paper: float) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ep = [r["episode"] for r in rows]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.semilogy(ep, [r["total"] for r in rows], ".", color="0.6", label="episode")
+    ax.semilogy(ep, [r["best_total"] for r in rows], "b-", label="best so far")
+    ax.semilogy(ep, [r["median_total"] for r in rows], "g--", label="population median")
+    ax.axhline(paper, color="r", ls=":", label="paper gains (Table 1)")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("fitness (ITAE + penalties)")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    o = parse(sys.argv[1:] if argv is None else argv)
+    validate(o)
+    from quad_ga_tuner.episodes import Worker
+    out = Path(o["output_dir"]) / (dt.datetime.now().strftime("tune-%Y%m%d-%H%M%S"))
+    out.mkdir(parents=True, exist_ok=True)
+    say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
+    workers = []
+    try:
+        for i in range(o["workers"]):
+            workers.append(Worker(i, o["config"], o["episode_duration"], o["episode_timeout"],
+                                  out / "logs"))
+        for j, d in enumerate(x for x in o["attach"].split(",") if x.strip()):
+            workers.append(Worker(len(workers), domain=int(d), spawn=False,
+                                  episode_duration=o["episode_duration"]))
+        say(f"tuner: {len(workers)} worker graph(s), domains "
+            f"{[w.domain for w in workers]}, output {out}")
+        pool = ThreadPoolExecutor(len(workers))
+        t0 = time.monotonic()
+        paper = workers[0].evaluate(PAPER_GAINS)
+        say(f"tuner: paper gains {PAPER_GAINS}: fitness {paper['total']:.4g} "
+            f"({paper['status']})")
+        tuner = Tuner(o)
+        rows = []
+        n = 0
+        t_ga = time.monotonic()
+        while n < o["episodes"]:
+            batch = tuner.next_batch(min(len(workers), o["episodes"] - n))
+            results = list(pool.map(lambda wg: wg[0].evaluate(wg[1]), zip(workers, batch)))
+            for g, r in zip(batch, results):
+                n += 1
+                tuner.tell(g, r)
+                best_g, best_f = tuner.best()
+                rows.append({"episode": n, **{f"k{i + 1}": float(v) for i, v in enumerate(g)},
+                             "total": r["total"], "x": r["x"], "y": r["y"], "z": r["z"],
+                             "status": r["status"], "reason": r.get("reason", ""),
+                             "worker": r["worker"], "wall_s": r["wall_s"],
+                             "best_total": best_f, "median_total": tuner.median()})
+            rate = n / max(1e-9, (time.monotonic() - t_ga) / 60.0)
+            say(f"  episode {n:4d}/{o['episodes']}  best {best_f:9.4g}  "
+                f"median {tuner.median():9.4g}  {rate:5.1f} episodes/min")
+        wall = time.monotonic() - t0
+        best_g, best_f = tuner.best()
+        write_gains(out / "gains.yaml", best_g)
+        with open(out / "history.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        plot_history(out / "convergence.png", rows, paper["total"])
+        summary = {"episodes": n, "wall_time_s": wall,
+                   "episodes_per_minute": n / ((time.monotonic() - t_ga) / 60.0),
+                   "best_gains": [float(v) for v in best_g], "best_fitness": best_f,
+                   "paper_gains": list(PAPER_GAINS), "paper_fitness": paper["total"],
+                   "paper_status": paper["status"],
+                   "failed_episodes": sum(r["status"] != "finished" for r in rows),
+                   "worker_restarts": sum(w.restarts for w in workers),
+                   "options": o}
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        say(f"tuner: best gains {[round(float(v), 3) for v in best_g]}  fitness {best_f:.4g} "
+            f"(paper {paper['total']:.4g}); {n} episodes in {wall:.0f} s")
+        print(out / "gains.yaml")
+        return 0
+    except KeyboardInterrupt:
+        say("tuner: interrupted")
+        return 130
+    finally:
+        for w in workers:
+            w.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

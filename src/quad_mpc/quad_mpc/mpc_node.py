@@ -23,7 +23,7 @@ from std_srvs.srv import Trigger
 from quad_mpc.mpc import LpvMpc, MpcConfig
 from quad_sim import messages as M
 from quad_sim.mixer import omega_d
-from quad_sim.node_tools import QOS_LOCKSTEP, Param, Refusals, StampSync, declare
+from quad_sim.node_tools import QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
 
 D = MpcConfig()
 PARAMS = [
@@ -64,7 +64,7 @@ class MpcNode(Node):
         self.refusals = Refusals(self)
         self.mpc = None
         declare(self, PARAMS, build, self._apply)
-        self.pub = self.create_publisher(WrenchStamped, "torque", QOS_LOCKSTEP)
+        self.pub = self.create_publisher(WrenchStamped, "torque", QOS_PUB)
         self.create_subscription(Odometry, "state", self._on_state, QOS_LOCKSTEP)
         self.create_subscription(QuaternionStamped, "attitude_setpoint", self._on_sp,
                                  QOS_LOCKSTEP)

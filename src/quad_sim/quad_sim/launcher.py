@@ -140,7 +140,9 @@ def main(argv=None) -> int:
             st = dict(rec.status)
             if not started and rec.connected() and reset.service_is_ready():
                 reset.call_async(Trigger.Request())
-                started = True
+                started = now
+            elif started and t_first is None and now - started > 5.0:
+                started = False      # the request or its answer got lost: ask again
             if t_first is None and rec.last_stamp >= 0:
                 t_first = now
             if st.get("outcome") in FINAL:
@@ -166,7 +168,7 @@ def main(argv=None) -> int:
     # Let the recorder drain its queues up to the final state before stopping the nodes.
     final_ns = int(round(float(rec.status.get("sim_time", "0")) * 1e9))
     deadline = time.monotonic() + 5.0
-    while rec.last_stamp < final_ns and time.monotonic() < deadline:
+    while not rec.complete(final_ns) and time.monotonic() < deadline:
         time.sleep(0.02)
     codes = stop_all(procs)
     if mcap is not None:

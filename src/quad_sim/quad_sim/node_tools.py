@@ -21,6 +21,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # Lockstep traffic: nothing may be lost, one message per topic is in flight at a time.
 QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                           reliability=ReliabilityPolicy.RELIABLE)
+# Publishers of lockstep topics keep their last 50 samples for late joiners
+# (transient-local): a recorder whose match completes a few steps late still gets them,
+# so a run folder or a GA episode never misses its first steps. The controllers subscribe
+# volatile (QOS_LOCKSTEP) and get no history.
+QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Latched status: a late joiner gets the last one.
 QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,

@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState, TimeReference
 from std_srvs.srv import Trigger
 
 from quad_sim import messages as M
-from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, Param, Refusals, StampSync, declare
+from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
 from quad_sim.plant import Disturbances, Outcome, Plant
 from quad_sim.vehicle import PRESETS
 
@@ -108,11 +108,11 @@ class PlantNode(Node):
         self.refusals = Refusals(self)
         self.exit_code = 0
 
-        self.pub_clock = self.create_publisher(Clock, "/clock", QOS_LOCKSTEP)
-        self.pub_episode = self.create_publisher(TimeReference, "episode_time", QOS_LOCKSTEP)
-        self.pub_state = self.create_publisher(Odometry, "state", QOS_LOCKSTEP)
-        self.pub_truth = self.create_publisher(Odometry, "ground_truth", QOS_LOCKSTEP)
-        self.pub_rotors = self.create_publisher(JointState, "rotor_speeds", QOS_LOCKSTEP)
+        self.pub_clock = self.create_publisher(Clock, "/clock", QOS_PUB)
+        self.pub_episode = self.create_publisher(TimeReference, "episode_time", QOS_PUB)
+        self.pub_state = self.create_publisher(Odometry, "state", QOS_PUB)
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth", QOS_PUB)
+        self.pub_rotors = self.create_publisher(JointState, "rotor_speeds", QOS_PUB)
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
         self.create_subscription(WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP)
         self.create_subscription(WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP)
@@ -328,12 +328,15 @@ class PlantNode(Node):
         if not self.running:
             return
         waited = now - self._wait_since
-        if waited > self.values["command_timeout"]:
+        # The first step of an episode may also wait for discovery to finish.
+        limit = self.values["command_timeout"] if self.steps else max(
+            self.values["command_timeout"], self.values["startup_timeout"])
+        if waited > limit:
             missing = [k for k in self.sync.keys
                        if k not in self.sync.pending.get(self.t_ns, {})]
             self._end_episode(Outcome.COMMAND_TIMEOUT,
                               f"no {' and '.join(missing)} for t={self.t_ns * 1e-9:.3f} s "
-                              f"within {self.values['command_timeout']} s")
+                              f"within {limit} s")
         elif now - self._last_send > self.values["resend_period"]:
             self._send_tick()
             self._send_state()

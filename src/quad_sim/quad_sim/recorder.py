@@ -18,10 +18,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_sim import messages as M
 from quad_sim.metrics import COLUMNS
 from quad_sim.node_tools import QOS_LATCHED, QoSProfile
+from rclpy.qos import DurabilityPolicy
 from quad_sim.rotation import quat_to_euler
 
 # Deep reliable queues: the recorder is off the lockstep path and may lag behind it.
-QOS_RECORD = QoSProfile(depth=2000)
+QOS_RECORD = QoSProfile(depth=2000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class FlightRecorder:
@@ -51,6 +52,13 @@ class FlightRecorder:
         optional): from then on nothing of a flight is lost."""
         return all(s.get_publisher_count() > 0 for t, s in self.subs.items()
                    if not t.endswith(("ground_truth", "status")))
+
+    def complete(self, ns: int) -> bool:
+        """True once every lockstep topic's message stamped ``ns`` has arrived (the last
+        step of a flight: the state may come before its reference or commands)."""
+        with self.lock:
+            return all(ns in self.data[k] for k in ("state", "ref", "sp", "thrust", "torque",
+                                                     "rotors"))
 
     def clear(self) -> None:
         with self.lock:

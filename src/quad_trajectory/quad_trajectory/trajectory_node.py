@@ -17,7 +17,7 @@ from sensor_msgs.msg import TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_sim import messages as M
-from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, Param, Refusals, declare
+from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, declare
 from quad_trajectory.trajectories import KINDS, make_trajectory
 
 PARAMS = [
@@ -63,7 +63,7 @@ class TrajectoryNode(Node):
         self.refusals = Refusals(self)
         self.traj = None
         declare(self, PARAMS, build, self._apply)
-        self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", QOS_LOCKSTEP)
+        self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", QOS_PUB)
         self.pub_path = self.create_publisher(Path, "reference_path", QOS_LATCHED)
         self.create_subscription(TimeReference, "episode_time", self._on_tick, QOS_LOCKSTEP)
         self._msg = MultiDOFJointTrajectory()
@@ -91,7 +91,9 @@ class TrajectoryNode(Node):
     def _on_tick(self, msg: TimeReference) -> None:
         t = M.from_stamp(msg.header.stamp)
         t0 = M.from_stamp(msg.time_ref)
-        tau = t - t0
+        # Episode time from integer nanoseconds: the same for every episode, wherever the
+        # episode sits on the monotonic clock (float seconds would differ in the last bits).
+        tau = (M.stamp_ns(msg.header.stamp) - M.stamp_ns(msg.time_ref)) * 1e-9
         if not (math.isfinite(tau) and tau >= -1e-9):
             self.refusals.refuse("episode_time: tick before its episode start")
             return

@@ -1,0 +1,183 @@
+"""Episodes over DDS: a worker owns one graph (plant, reference, backstepping, MPC) in a
+ROS domain of its own and scores gain vectors on it through the nodes' services.
+
+One episode: set k1..k6 on the backstepping node with ``set_parameters_atomically`` (what
+``ros2 param set`` uses, all six or none), clear the MPC's warm start (``/mpc/reset``),
+restart the plant (``/plant/reset``: initial state, new episode on a monotonic clock), wait
+for the plant's status to name the episode's outcome, and score what the worker's recorder
+saw. Any failure -- refused gains, a node that died, an episode that did not end within
+``episode_timeout`` -- is a failed candidate with its reason; the worker then restarts its
+graph and goes on.
+
+A worker can also attach to a graph somebody else started (another machine, since DDS
+carries it): ``Worker(domain=N, spawn=False)``.
+"""
+from __future__ import annotations
+
+import re
+import threading
+import time
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParametersAtomically
+from rclpy.signals import SignalHandlerOptions
+from std_srvs.srv import Trigger
+
+from quad_ga_tuner.fitness import FitnessSpec, score
+from quad_sim.graph import (Process, config_file, graph_env, pick_domain_id,
+                            release_domain_id, stop_all)
+from quad_sim.node_tools import make_executor, spin
+from quad_sim.recorder import FlightRecorder
+
+FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted")
+
+
+class EpisodeError(Exception):
+    """A candidate could not be scored; the message is the reason."""
+
+
+class Worker:
+    def __init__(self, index: int, config: str = "tuned", episode_duration: float = 20.0,
+                 episode_timeout: float = 120.0, log_dir: Path | None = None,
+                 domain: int | None = None, spawn: bool = True, namespace: str = "",
+                 spec: FitnessSpec | None = None, plant_params: dict | None = None):
+        self.index = index
+        self.config = config
+        self.duration = episode_duration
+        self.timeout = episode_timeout
+        self.log_dir = log_dir
+        self.spawn = spawn
+        self.ns = namespace.rstrip("/") + "/" if namespace else ""
+        self.spec = spec or FitnessSpec()
+        self.plant_params = plant_params or {}
+        self.own_domain = domain is None
+        self.domain = pick_domain_id() if domain is None else domain
+        self.procs: list = []
+        self.restarts = 0
+        self.episodes = 0
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=self.domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(f"tuner_worker_{index}", context=self.ctx)
+        self.rec = FlightRecorder(self.node, self.ns)
+        self.cli_params = self.node.create_client(
+            SetParametersAtomically, f"/{self.ns}backstepping/set_parameters_atomically")
+        self.cli_mpc = self.node.create_client(Trigger, f"/{self.ns}mpc/reset")
+        self.cli_plant = self.node.create_client(Trigger, f"/{self.ns}plant/reset")
+        self.executor = make_executor(self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=spin, args=(self.executor, self.ctx),
+                                       daemon=True)
+        self.thread.start()
+        if spawn:
+            self._start_graph()
+
+    # -- graph -----------------------------------------------------------------------------
+    def _start_graph(self) -> None:
+        env = graph_env(self.domain)
+        plant = {"autostart": "false", "duration": repr(float(self.duration)),
+                 "command_timeout": "10.0", **self.plant_params}
+        logs = self.log_dir / f"worker{self.index}" if self.log_dir else None
+        self.procs = []
+        for pkg, exe, extra in (("quad_sim", "plant", plant), ("quad_trajectory", "reference", {}),
+                                ("quad_backstepping", "controller", {}),
+                                ("quad_mpc", "controller", {})):
+            args = ["--params-file", str(config_file(pkg, self.config))]
+            for k, v in extra.items():
+                args += ["-p", f"{k}:={v}"]
+            self.procs.append(Process(pkg, exe, args, env, logs, name=f"{pkg}_{exe}"))
+
+    def restart_graph(self) -> None:
+        if not self.spawn:
+            return
+        stop_all(self.procs, timeout=5.0)
+        self.restarts += 1
+        self._start_graph()
+
+    def dead(self) -> list:
+        return [p.name for p in self.procs if not p.alive()]
+
+    def _wait(self, predicate, timeout: float, what: str):
+        deadline = time.monotonic() + timeout
+        while True:
+            v = predicate()
+            if v:
+                return v
+            dead = self.dead()
+            if dead:
+                raise EpisodeError(f"node died: {', '.join(dead)}")
+            if time.monotonic() > deadline:
+                raise EpisodeError(f"timeout: {what} within {timeout:.0f} s")
+            time.sleep(0.005)
+
+    def _call(self, client, request, what: str, attempts: int = 3):
+        """Call a service; send the request again if no answer comes (a client can see a
+        server before the server can answer it: DDS matches the two directions apart)."""
+        self._wait(client.service_is_ready, 30.0, f"service {what}")
+        for i in range(attempts):
+            fut = client.call_async(request)
+            try:
+                self._wait(fut.done, 5.0, f"answer of {what}")
+                return fut.result()
+            except EpisodeError:
+                client.remove_pending_request(fut)
+                if i == attempts - 1 or self.dead():
+                    raise
+
+    # -- one episode ---------------------------------------------------------------------
+    def evaluate(self, gains) -> dict:
+        """Score ``gains`` (k1..k6) on one episode; never raises."""
+        t0 = time.monotonic()
+        try:
+            res = self._episode(gains)
+        except EpisodeError as e:
+            reason = str(e)
+            pen = self.spec.fail_penalty * 2.0
+            res = {"x": pen, "y": pen, "z": pen, "total": 3 * pen, "status": "failed",
+                   "reason": reason}
+            if reason.startswith(("node died", "timeout")):
+                self.restart_graph()
+        res["wall_s"] = time.monotonic() - t0
+        res["worker"] = self.index
+        self.episodes += 1
+        return res
+
+    def _episode(self, gains) -> dict:
+        self._wait(self.rec.connected, 60.0, "graph connected")
+        params = [Parameter(name=f"k{i + 1}", value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=float(g)))
+            for i, g in enumerate(gains)]
+        r = self._call(self.cli_params, SetParametersAtomically.Request(parameters=params),
+                       "set_parameters_atomically")
+        if not r.result.successful:
+            raise EpisodeError(f"gains refused: {r.result.reason}")
+        if not self._call(self.cli_mpc, Trigger.Request(), "mpc reset").success:
+            raise EpisodeError("mpc reset failed")
+        self.rec.clear()
+        r = self._call(self.cli_plant, Trigger.Request(), "plant reset")
+        m = re.match(r"episode (\d+) started at t=([0-9.]+)", r.message)
+        if not (r.success and m):
+            raise EpisodeError(f"plant reset failed: {r.message}")
+        episode = m.group(1)
+        st = self._wait(lambda: (self.rec.status.get("episode") == episode
+                                 and self.rec.status.get("outcome") in FINAL
+                                 and dict(self.rec.status)),
+                        self.timeout, "episode end")
+        final_ns = int(round(float(st["sim_time"]) * 1e9))
+        start_ns = int(round(float(st["episode_start"]) * 1e9))
+        self._wait(lambda: self.rec.complete(final_ns), 10.0, "last step recorded")
+        table = self.rec.table(start_ns)
+        out = score(table, st["outcome"], self.duration, int(st.get("saturated_steps", 0)),
+                    self.spec)
+        out["reason"] = st.get("message", "")
+        return out
+
+    def close(self) -> None:
+        stop_all(self.procs, timeout=5.0)
+        rclpy.shutdown(context=self.ctx)
+        self.thread.join(timeout=5.0)
+        self.node.destroy_node()
+        if self.own_domain:
+            release_domain_id(self.domain)
