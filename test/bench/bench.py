@@ -1,0 +1,281 @@
+"""``./quad bench``: how fast the stack is, printed as figures (no timed assertions).
+
+Writes runs/bench-<time>/bench.json and bench.md:
+  1. MPC step (LPV update + OSQP solve) for Np in {6, 10, 20}: median and p99, next to the
+     same QP solved cold and to the unconstrained closed-form solution (the floor);
+  2. control cycle at 100 Hz: the lockstep DDS graph against the same objects composed in one
+     process (the ratio is the middleware's price);
+  3. 1, 2, 4, 8 vehicles in one graph (namespaces /quadN): wall time per simulated second;
+  4. GA throughput: episodes per minute with 1 and 2 workers;
+  5. the profile-driven executor choice, before/after in the same run: rclpy's
+     SingleThreadedExecutor against the EventsExecutor the nodes use.
+Options: --quick (shorter runs), --paper (also the paper-preset study), --only N,N.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent.parent
+sys.path.insert(0, str(HERE.parent / "integration"))
+
+from quad_backstepping.backstepping import BacksteppingController  # noqa: E402
+from quad_ga_tuner.inprocess import fly as fly_inprocess  # noqa: E402
+from quad_mpc.mpc import LpvMpc, MpcConfig  # noqa: E402
+from quad_sim.plant import Plant  # noqa: E402
+from quad_sim.vehicle import PAPER  # noqa: E402
+from quad_trajectory.trajectories import Helix  # noqa: E402
+
+TUNED_GAINS = (15.628, 3.652, 7.643, 4.166, 9.129, 3.999)
+
+
+def tuned_mpc(horizon=10) -> MpcConfig:
+    return MpcConfig(ts=0.01, horizon=horizon, control_horizon=5, q=(1e5,) * 3, p=(1e5,) * 3,
+                     r=(1.0,) * 3, q_rate=(300.0,) * 3, discretization="zoh")
+
+
+def record_mpc_inputs(duration=20.0):
+    """(euler, rates, setpoint, omega_d) of every step of an in-process flight."""
+    calls = []
+    m = LpvMpc(tuned_mpc())
+    orig = m.update
+
+    def spy(*a):
+        calls.append(a)
+        return orig(*a)
+    m.update = spy
+    fly_inprocess(Plant(PAPER), Helix(), BacksteppingController(1.8, 9.81, TUNED_GAINS), m,
+                  duration, 0.01)
+    return calls
+
+
+def closed_form(m: LpvMpc, euler, rates, sp, om_d):
+    """Unconstrained optimum of the same cost (condensed least squares with numpy)."""
+    c = m.cfg
+    N, Nu = m.N, m.Nu
+    Ad, Bd = m.model((rates[0], rates[1], rates[2], om_d))
+    x0 = np.array([euler[0], rates[0], euler[1], rates[1], euler[2], rates[2]])
+    xr = np.array([sp[0], 0.0, sp[1], 0.0, sp[2], 0.0])
+    ws = np.array([c.q[0], c.q_rate[0], c.q[1], c.q_rate[1], c.q[2], c.q_rate[2]])
+    wt = np.array([c.p[0], c.q_rate[0], c.p[1], c.q_rate[1], c.p[2], c.q_rate[2]])
+    Phi = np.zeros((6 * N, 6))
+    Gam = np.zeros((6 * N, 3 * Nu))
+    A_pow = np.eye(6)
+    for k in range(N):
+        A_pow = Ad @ A_pow
+        Phi[6 * k:6 * k + 6] = A_pow
+    for k in range(N):                         # x_{k+1} = sum_j A^(k-j) B u_{min(j,Nu-1)}
+        Ak = np.eye(6)
+        for j in range(k, -1, -1):
+            col = min(j, Nu - 1)
+            Gam[6 * k:6 * k + 6, 3 * col:3 * col + 3] += Ak @ Bd
+            Ak = Ak @ Ad
+    W = np.concatenate([ws] * (N - 1) + [wt])
+    H = Gam.T @ (W[:, None] * Gam) + np.diag(np.tile(c.r, Nu))
+    g = Gam.T @ (W * (Phi @ x0 - np.tile(xr, N)))
+    return -np.linalg.solve(H, g)[:3]
+
+
+def bench_mpc(calls) -> dict:
+    out = {}
+    for N in (6, 10, 20):
+        res = {}
+        for mode in ("warm", "cold", "closed_form"):
+            m = LpvMpc(tuned_mpc(N))
+            times = []
+            for a in calls:
+                t0 = time.perf_counter()
+                if mode == "closed_form":
+                    closed_form(m, *a)
+                else:
+                    if mode == "cold":
+                        m.solver.warm_start(x=np.zeros(m.nz), y=np.zeros(m.A.shape[0]))
+                    m.update(*a)
+                times.append(time.perf_counter() - t0)
+            t = np.array(times) * 1e6
+            res[mode] = {"median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99))}
+        res["warm_over_cold"] = res["warm"]["median_us"] / res["cold"]["median_us"]
+        res["warm_over_floor"] = res["warm"]["median_us"] / res["closed_form"]["median_us"]
+        out[f"Np={N}"] = res
+    return out
+
+
+def fly_graph(duration, tmp: Path, name: str, env=None) -> dict:
+    cmd = [sys.executable, "-m", "quad_sim.launcher", "--duration", str(duration),
+           "--runs-dir", str(tmp), "--name", name, "--no-plots", "--quiet"]
+    subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1800)
+    return json.loads((tmp / name / "summary.json").read_text())
+
+
+def bench_cycle(duration, tmp) -> dict:
+    t0 = time.perf_counter()
+    log = fly_inprocess(Plant(PAPER), Helix(), BacksteppingController(1.8, 9.81, TUNED_GAINS),
+                        LpvMpc(tuned_mpc()), duration, 0.01)
+    wall_in = time.perf_counter() - t0
+    s = fly_graph(duration, tmp, "cycle")
+    rtf_in = duration / wall_in
+    return {"duration_s": duration, "graph_rtf": s["real_time_factor"],
+            "graph_ms_per_step": 10.0 / s["real_time_factor"],
+            "inprocess_rtf": rtf_in, "inprocess_ms_per_step": 10.0 / rtf_in,
+            "middleware_factor": rtf_in / s["real_time_factor"],
+            "graph_outcome": s["exit_status"], "inprocess_outcome": log.outcome}
+
+
+def bench_executor(duration, tmp) -> dict:
+    env = dict(os.environ, QUAD_EXECUTOR="single")
+    before = fly_graph(duration, tmp, "single", env)
+    after = fly_graph(duration, tmp, "events")
+    return {"single_threaded_rtf": before["real_time_factor"],
+            "events_rtf": after["real_time_factor"],
+            "speedup": after["real_time_factor"] / before["real_time_factor"]}
+
+
+def bench_scale(duration, counts, tmp) -> dict:
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from harness import Graph, wait_for
+    from quad_sim.node_tools import QOS_LATCHED
+    from std_srvs.srv import Trigger
+    out = {}
+    for n in counts:
+        g = Graph(tmp / f"scale{n}")
+        try:
+            status = {}
+            for i in range(1, n + 1):
+                ns = f"/quad{i}"
+                g.node.create_subscription(
+                    DiagnosticStatus, f"{ns}/status",
+                    lambda m, ns=ns: status.__setitem__(ns, {kv.key: kv.value
+                                                             for kv in m.values}), QOS_LATCHED)
+                g.start_stack(plant={"duration": duration, "autostart": "false"},
+                              namespace=ns)
+            # One simulated clock per vehicle: /clock is namespaced away so the plants do
+            # not fight over it.
+            clients = []
+            for i in range(1, n + 1):
+                cli = g.node.create_client(Trigger, f"/quad{i}/plant/reset")
+                wait_for(cli.service_is_ready, 120, f"quad{i} plant")
+                clients.append(cli)
+            wait_for(lambda: all(p.alive() for p in g.procs), 5, "nodes up")
+            time.sleep(2.0 + 0.5 * n)   # bench only: let discovery settle before timing
+            t0 = time.perf_counter()
+            for cli in clients:
+                cli.call_async(Trigger.Request())
+            wait_for(lambda: len(status) == n and all(
+                s.get("outcome") == "finished" and s.get("episode") == "1"
+                for s in status.values()), 600, "all vehicles finished", poll=0.05)
+            wall = time.perf_counter() - t0
+            out[str(n)] = {"wall_s": wall, "wall_per_sim_s": wall / duration,
+                           "wall_per_sim_s_per_vehicle": wall / duration / n}
+        finally:
+            g.close()
+    return out
+
+
+def bench_ga(tmp, episodes=6) -> dict:
+    out = {}
+    for w in (1, 2):
+        cmd = [sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes", str(episodes),
+               "--workers", str(w), "--episode-duration", "10", "--output-dir",
+               str(tmp / f"ga{w}")]
+        subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
+        s = json.loads(next((tmp / f"ga{w}").glob("tune-*/summary.json")).read_text())
+        out[f"{w}_workers"] = {"episodes_per_minute": s["episodes_per_minute"],
+                               "episode_s_simulated": 10.0}
+    return out
+
+
+def markdown(r: dict) -> str:
+    L = ["# ./quad bench", ""]
+    if "mpc" in r:
+        L += ["## MPC step (LPV update + OSQP), tuned weights, 100 Hz flight inputs", "",
+              "| Np | warm median / p99 (us) | cold median / p99 (us) | closed-form floor (us) "
+              "| warm/cold | warm/floor |", "|---|---|---|---|---|---|"]
+        for k, v in r["mpc"].items():
+            L.append(f"| {k[3:]} | {v['warm']['median_us']:.0f} / {v['warm']['p99_us']:.0f} | "
+                     f"{v['cold']['median_us']:.0f} / {v['cold']['p99_us']:.0f} | "
+                     f"{v['closed_form']['median_us']:.0f} | {v['warm_over_cold']:.2f} | "
+                     f"{v['warm_over_floor']:.2f} |")
+        L.append("")
+    if "cycle" in r:
+        c = r["cycle"]
+        L += ["## Control cycle at 100 Hz", "", "| | real-time factor | ms per step |",
+              "|---|---|---|",
+              f"| lockstep DDS graph (5 processes) | {c['graph_rtf']:.1f} | "
+              f"{c['graph_ms_per_step']:.2f} |",
+              f"| same objects in one process | {c['inprocess_rtf']:.1f} | "
+              f"{c['inprocess_ms_per_step']:.2f} |",
+              f"| middleware factor | {c['middleware_factor']:.1f}x | |", ""]
+    if "executor" in r:
+        e = r["executor"]
+        L += ["## Profile-driven pass: executor", "",
+              "| executor | real-time factor |", "|---|---|",
+              f"| rclpy SingleThreadedExecutor (before) | {e['single_threaded_rtf']:.2f} |",
+              f"| rclpy EventsExecutor (after) | {e['events_rtf']:.2f} |",
+              f"| speed-up | {e['speedup']:.2f}x |", ""]
+    if "scale" in r:
+        L += ["## Vehicles in one graph", "", "| vehicles | wall s per sim s | per vehicle |",
+              "|---|---|---|"]
+        for k, v in r["scale"].items():
+            L.append(f"| {k} | {v['wall_per_sim_s']:.3f} | {v['wall_per_sim_s_per_vehicle']:.3f} |")
+        L.append("")
+    if "ga" in r:
+        L += ["## GA throughput (10 s episodes over DDS)", "", "| workers | episodes/min |",
+              "|---|---|"]
+        for k, v in r["ga"].items():
+            L.append(f"| {k.split('_')[0]} | {v['episodes_per_minute']:.1f} |")
+        L.append("")
+    if "paper" in r:
+        L += ["## Paper preset (in-process, 200 s)", "", r["paper"], ""]
+    return "\n".join(L)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--paper", action="store_true")
+    ap.add_argument("--only", default="1,2,3,4,5")
+    ap.add_argument("--runs-dir", default="runs")
+    a = ap.parse_args(argv)
+    only = set(a.only.split(","))
+    out = Path(a.runs_dir) / dt.datetime.now().strftime("bench-%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+    dur = 10.0 if a.quick else 20.0
+    r: dict = {"machine": {"cpus": os.cpu_count()}}
+    say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
+    if "1" in only:
+        say("bench: MPC step")
+        r["mpc"] = bench_mpc(record_mpc_inputs(dur))
+    if "2" in only:
+        say("bench: control cycle")
+        r["cycle"] = bench_cycle(dur, out)
+    if "5" in only:
+        say("bench: executor")
+        r["executor"] = bench_executor(dur, out)
+    if "3" in only:
+        say("bench: vehicles in one graph")
+        r["scale"] = bench_scale(5.0 if a.quick else 10.0, (1, 2, 4, 8), out)
+    if "4" in only:
+        say("bench: GA throughput")
+        r["ga"] = bench_ga(out, 4 if a.quick else 6)
+    if a.paper:
+        import paper_preset
+        r["paper"] = paper_preset.main()
+    (out / "bench.json").write_text(json.dumps(r, indent=2) + "\n")
+    md = markdown(r)
+    (out / "bench.md").write_text(md + "\n")
+    print(md)
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
