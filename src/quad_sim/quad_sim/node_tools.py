@@ -185,25 +185,33 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
-def spin(executor, context=None) -> None:
-    """Spin until the context shuts down (Ctrl-C, SIGTERM, rclpy.shutdown()).
+def spin(executor, context=None, stop=None) -> None:
+    """Spin until ``stop()`` is true or the context shuts down.
 
     A loop of spin_once rather than spin(): in this rclpy build EventsExecutor.spin()
     neither fires timers nor returns on shutdown, while spin_once does both."""
     ok = (lambda: rclpy.ok(context=context)) if context is not None else rclpy.ok
+    stop = stop or (lambda: False)
     try:
-        while ok():
+        while ok() and not stop():
             executor.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:
         pass
 
 
 def run(node_factory, args=None) -> int:
-    """Init rclpy, build the node, spin until Ctrl-C / SIGTERM / shutdown; exit code 0.
+    """Init rclpy, build the node, spin until SIGINT / SIGTERM; exit code 0.
 
-    A node that cannot start (bad parameters) logs the reason and returns 2.
+    The signals only set a flag; the spin loop sees it within 0.1 s and the node is torn
+    down outside the executor (shutting the context down under a running EventsExecutor
+    crashes it). A node that cannot start (bad parameters) logs the reason and returns 2.
     """
-    rclpy.init(args=args)
+    import signal
+    from rclpy.signals import SignalHandlerOptions
+    stopping = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopping.append(True))
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
@@ -214,10 +222,7 @@ def run(node_factory, args=None) -> int:
             return 2
         executor = make_executor()
         executor.add_node(node)
-        try:
-            spin(executor)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
+        spin(executor, stop=lambda: bool(stopping))
         code = getattr(node, "exit_code", 0)
     finally:
         if node is not None:

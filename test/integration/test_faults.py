@@ -1,0 +1,111 @@
+"""Bad input over the graph: refused, counted, never passed on, and the node keeps running."""
+from __future__ import annotations
+
+import math
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from harness import wait_for
+from quad_sim import messages as M
+from quad_sim.node_tools import QOS_LOCKSTEP, QOS_PUB
+from quad_sim.types import Reference, VehicleState
+
+
+def refused_counts(diags, node_name):
+    out = {}
+    for arr in diags:
+        for st in arr.status:
+            if st.name == node_name:
+                out = {kv.key: int(kv.value) for kv in st.values if kv.key.startswith("refused")}
+    return out
+
+
+def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
+    bs = graph.start("quad_backstepping", "controller")
+    mpc = graph.start("quad_mpc", "controller")
+    n = graph.node
+    pub_state = n.create_publisher(Odometry, "state", QOS_PUB)
+    pub_ref = n.create_publisher(MultiDOFJointTrajectory, "reference", QOS_PUB)
+    pub_rot = n.create_publisher(JointState, "rotor_speeds", QOS_PUB)
+    pub_sp = n.create_publisher(QuaternionStamped, "attitude_setpoint", QOS_PUB)
+    thrust, torque, diags = [], [], []
+    n.create_subscription(WrenchStamped, "thrust", thrust.append, QOS_LOCKSTEP)
+    n.create_subscription(WrenchStamped, "torque", torque.append, QOS_LOCKSTEP)
+    n.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+    wait_for(lambda: pub_state.get_subscription_count() >= 2
+             and pub_ref.get_subscription_count() >= 1, 30, "controllers subscribed")
+
+    def good(t):
+        st = VehicleState(t, (0.0, 0.0, 1.0))
+        pub_state.publish(M.state_to_msg(st))
+        pub_ref.publish(M.reference_to_msg(Reference(t, (0.0, 0.0, 1.2))))
+        pub_rot.publish(M.rotors_to_msg(t, (342.0,) * 4))
+
+    good(0.0)
+    wait_for(lambda: thrust and torque, 20, "an answer to a good step")
+    nan_state = M.state_to_msg(VehicleState(0.01, (math.nan, 0.0, 1.0)))
+    huge_ref = M.reference_to_msg(Reference(0.01, (0.0, 0.0, 1e9)))
+    bad_quat = QuaternionStamped()
+    bad_quat.header.stamp = M.to_stamp(0.01)
+    bad_quat.quaternion.w = 3.0                     # not a unit quaternion
+    for _ in range(3):
+        pub_state.publish(nan_state)
+        pub_ref.publish(huge_ref)
+        pub_sp.publish(bad_quat)
+    wait_for(lambda: refused_counts(diags, "/backstepping")
+             and refused_counts(diags, "/mpc"), 20, "refusals reported on /diagnostics")
+    good(0.02)                                       # and the next good step is answered
+    wait_for(lambda: any(M.stamp_ns(m.header.stamp) == 20_000_000 for m in torque), 20,
+             "an answer after the bad input")
+    assert all(math.isfinite(m.wrench.force.z) for m in thrust)
+    assert all(math.isfinite(v) for m in torque for v in
+               (m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z))
+    assert not any(M.stamp_ns(m.header.stamp) == 10_000_000 for m in thrust + torque)
+    assert bs.alive() and mpc.alive()
+    codes = graph.stop()
+    assert set(codes.values()) == {0}
+
+
+def test_plant_refuses_non_finite_commands_and_holds_the_last_good_one(graph):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from quad_sim.node_tools import QOS_LATCHED
+    status = []
+    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
+    states = []
+    graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
+    plant = graph.start("quad_sim", "plant", {"duration": 0.05, "min_subscribers": 1,
+                                              "initial_position":
+                                              "[0.0, 0.0, 5.0]"})
+    graph.start("quad_trajectory", "reference")
+    pub_t = graph.node.create_publisher(WrenchStamped, "thrust", QOS_PUB)
+    pub_q = graph.node.create_publisher(WrenchStamped, "torque", QOS_PUB)
+    answered = set()
+
+    def answer():
+        for m in list(states):
+            ns = M.stamp_ns(m.header.stamp)
+            if ns in answered:
+                continue
+            answered.add(ns)
+            u1 = math.nan if ns == 20_000_000 else 1.8 * 9.81
+            t = M.wrench_to_msg(ns * 1e-9, force=(0.0, 0.0, u1))
+            q = M.wrench_to_msg(ns * 1e-9, torque=(math.inf, 0.0, 0.0) if ns == 30_000_000
+                                else (0.0, 0.0, 0.0))
+            t.header.stamp = q.header.stamp = M.ns_to_stamp(ns)
+            pub_t.publish(t)
+            pub_q.publish(q)
+        st = {kv.key: kv.value for kv in status[-1].values} if status else {}
+        return st.get("outcome") == "finished" and st
+
+    st = wait_for(answer, 60, "the 5-step episode to finish on hand-made commands")
+    assert int(st["refused_inputs"]) == 2
+    for m in states:
+        p = m.pose.pose.position
+        assert all(math.isfinite(v) for v in (p.x, p.y, p.z))
+    assert abs(states[-1].pose.pose.position.z - 5.0) < 1e-3   # hover held throughout
+    assert plant.alive()
+    assert set(graph.stop().values()) == {0}
