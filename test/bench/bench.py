@@ -157,8 +157,8 @@ def bench_scale(duration, counts, tmp) -> dict:
                                                              for kv in m.values}), QOS_LATCHED)
                 g.start_stack(plant={"duration": duration, "autostart": "false"},
                               namespace=ns)
-            # One simulated clock per vehicle: /clock is namespaced away so the plants do
-            # not fight over it.
+            # Every plant also publishes /clock: none of the stack's nodes reads it (they
+            # pair messages by stamp), but a use_sim_time node here would see N clocks.
             clients = []
             for i in range(1, n + 1):
                 cli = g.node.create_client(Trigger, f"/quad{i}/plant/reset")

@@ -36,8 +36,11 @@ class FlightLog:
                                                           "u")}
 
     def max_error_after(self, t0: float) -> np.ndarray:
+        """Max |reference - position| per axis over t >= t0 (inf if the flight ended sooner)."""
         a = self.arrays()
         m = a["t"] >= t0
+        if not m.any():
+            return np.full(3, np.inf)
         return np.max(np.abs(a["pos"][m] - a["ref"][m]), axis=0)
 
 
@@ -68,8 +71,6 @@ def fly(plant: Plant, trajectory, position_ctrl: BacksteppingController, attitud
         if out != Outcome.RUNNING:
             log.outcome = out
             break
-    else:
-        pass
     if log.outcome == Outcome.RUNNING:
         log.outcome = Outcome.FINISHED
     log.mpc_failures = attitude_ctrl.failures

@@ -68,7 +68,6 @@ def main(argv=None) -> int:
     ap.add_argument("--runs-dir", default=os.environ.get("QUAD_RUNS_DIR", "runs"))
     ap.add_argument("--name", help="run folder name (default: time stamp + config)")
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free one)")
-    ap.add_argument("--mcap", action="store_true", help="also record every topic to MCAP")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--timeout", type=float, default=3600.0,
                     help="s (wall) after which the flight is abandoned")
@@ -112,10 +111,6 @@ def main(argv=None) -> int:
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("flight_recorder", context=ctx, namespace=a.namespace or None)
     rec = FlightRecorder(node)
-    mcap = None
-    if a.mcap:
-        from quad_sim.mcap_io import McapRecorder
-        mcap = McapRecorder(node, run_dir / "flight.mcap", a.namespace)
     ex = make_executor(ctx)
     ex.add_node(node)
     from quad_sim.node_tools import spin as spin_until_shutdown
@@ -171,8 +166,6 @@ def main(argv=None) -> int:
     while not rec.complete(final_ns) and time.monotonic() < deadline:
         time.sleep(0.02)
     codes = stop_all(procs)
-    if mcap is not None:
-        mcap.close()
     rclpy.shutdown(context=ctx)      # ends the spin thread's loop
     spin.join(timeout=5.0)
     if a.domain_id is None:

@@ -1,7 +1,7 @@
 """Paper-style figures (Figures 4-7 of the study) from a flight table.
 
-``plot RUN`` (``./quad plot RUN``) draws them from a run folder (its flight.csv) or from an
-MCAP recording; PNGs go next to the input.
+``plot RUN`` (``./quad plot RUN``) draws them from a run folder (its flight.csv); the PNGs
+go into the folder.
 """
 from __future__ import annotations
 
@@ -74,7 +74,7 @@ def plot_flight(data: np.ndarray, out_dir: Path, title: str = "") -> list:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="plot", description=__doc__.splitlines()[0])
-    ap.add_argument("run", help="run folder (with flight.csv) or an .mcap file")
+    ap.add_argument("run", help="run folder (with flight.csv)")
     a = ap.parse_args(argv)
     src = Path(a.run)
     if src.is_dir():
@@ -84,11 +84,8 @@ def main(argv=None) -> int:
             print(f"plot: {csv} does not exist", file=sys.stderr)
             return 2
         data, out = read_csv(csv), src
-    elif src.suffix == ".mcap" and src.exists():
-        from quad_sim.mcap_io import table_from_mcap
-        data, out = table_from_mcap(src), src.parent
     else:
-        print(f"plot: {src} is neither a run folder nor an .mcap file", file=sys.stderr)
+        print(f"plot: {src} is not a run folder", file=sys.stderr)
         return 2
     for f in plot_flight(data, out, src.name):
         print(f)
