@@ -6,7 +6,6 @@ paper_helix from (0, 0, -1). Prints a markdown table; run with ``./quad bench --
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
@@ -37,7 +38,8 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
     n.create_subscription(WrenchStamped, "torque", torque.append, QOS_LOCKSTEP)
     n.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
     wait_for(lambda: pub_state.get_subscription_count() >= 2
-             and pub_ref.get_subscription_count() >= 1, 30, "controllers subscribed")
+             and pub_ref.get_subscription_count() >= 1
+             and pub_rot.get_subscription_count() >= 1, 30, "controllers subscribed")
 
     def good(t):
         st = VehicleState(t, (0.0, 0.0, 1.0))
@@ -45,8 +47,17 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
         pub_ref.publish(M.reference_to_msg(Reference(t, (0.0, 0.0, 1.2))))
         pub_rot.publish(M.rotors_to_msg(t, (342.0,) * 4))
 
-    good(0.0)
-    wait_for(lambda: thrust and torque, 20, "an answer to a good step")
+    def answered(t_ns, last=[0.0]):
+        # Like the plant: send the step again until it is answered (the controllers'
+        # own connection to each other may still be forming).
+        if any(M.stamp_ns(m.header.stamp) == t_ns for m in torque):
+            return True
+        if time.monotonic() - last[0] > 0.5:
+            last[0] = time.monotonic()
+            good(t_ns * 1e-9)
+        return False
+
+    wait_for(lambda: answered(0), 30, "an answer to a good step")
     nan_state = M.state_to_msg(VehicleState(0.01, (math.nan, 0.0, 1.0)))
     huge_ref = M.reference_to_msg(Reference(0.01, (0.0, 0.0, 1e9)))
     bad_quat = QuaternionStamped()
@@ -58,9 +69,7 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
         pub_sp.publish(bad_quat)
     wait_for(lambda: refused_counts(diags, "/backstepping")
              and refused_counts(diags, "/mpc"), 20, "refusals reported on /diagnostics")
-    good(0.02)                                       # and the next good step is answered
-    wait_for(lambda: any(M.stamp_ns(m.header.stamp) == 20_000_000 for m in torque), 20,
-             "an answer after the bad input")
+    wait_for(lambda: answered(20_000_000), 30, "an answer after the bad input")
     assert all(math.isfinite(m.wrench.force.z) for m in thrust)
     assert all(math.isfinite(v) for m in torque for v in
                (m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z))

@@ -42,3 +42,17 @@ def test_two_flights_with_one_configuration_are_identical(tmp_path):
     b = fly(tmp_path, "b", "--duration", "5", "--no-plots")
     assert a[0].returncode == 0 and b[0].returncode == 0
     assert (a[1] / "flight.csv").read_bytes() == (b[1] / "flight.csv").read_bytes()
+    # A gains file (what ./quad tune writes) changes the flight.
+    gains = tmp_path / "gains.yaml"
+    gains.write_text("/**:\n  ros__parameters:\n    k3: 2.0\n    k4: 2.0\n")
+    c = fly(tmp_path, "c", "--duration", "5", "--no-plots", "--gains", str(gains))
+    assert c[0].returncode == 0
+    assert c[2]["max_abs_err_x"] > 10 * a[2]["max_abs_err_x"]       # softer x loop
+
+
+def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
+    p, run, s = fly(tmp_path, "rt", "--mode", "realtime", "--duration", "2", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    assert s["exit_status"] == "finished"
+    assert s["wall_time_s"] >= 1.9          # never faster than the wall clock
+    assert s["max_abs_err_z_all"] < 3.5     # and it flies: climbing from -1 m towards 2 m

@@ -4,6 +4,7 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
+import time
 
 from quad_backstepping.backstepping import PAPER_GAINS
 from quad_ga_tuner.episodes import Worker
@@ -22,14 +23,23 @@ def test_worker_scores_episodes_and_survives_failures(tmp_path):
         assert refused["status"] == "failed" and "refused" in refused["reason"]
         assert "k1" in refused["reason"]
 
+        # Kill the backstepping node in the middle of an episode.
+        import threading
+        box = {}
+        th = threading.Thread(target=lambda: box.update(r=w.evaluate(PAPER_GAINS)))
+        th.start()
         bs = next(p for p in w.procs if p.name.startswith("quad_backstepping"))
+        deadline = time.monotonic() + 30
+        while len(w.rec.data["state"]) < 20 and time.monotonic() < deadline:
+            time.sleep(0.002)
         bs.proc.send_signal(signal.SIGKILL)
-        bs.proc.wait(10)
-        died = w.evaluate(PAPER_GAINS)
+        th.join(120)
+        died = box["r"]
         assert died["status"] == "failed" and "died" in died["reason"], died
         assert w.restarts == 1
         back = w.evaluate(PAPER_GAINS)          # the worker restarted its graph
-        assert back["status"] == "finished" and back["total"] == good["total"]
+        assert back["status"] == "finished", back
+        assert back["total"] == good["total"]
     finally:
         w.close()
 

@@ -18,7 +18,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_backstepping.backstepping import (PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
 from quad_sim import messages as M
-from quad_sim.node_tools import QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
+from quad_sim.node_tools import QOS_PUB, LockstepInputs, Param, Refusals, declare
 
 GAIN_DOC = {1: "z position", 2: "z velocity", 3: "x position", 4: "x velocity",
             5: "y position", 6: "y velocity"}
@@ -51,37 +51,14 @@ class BacksteppingNode(Node):
         self.pub_att = self.create_publisher(QuaternionStamped, "attitude_setpoint",
                                              QOS_PUB)
         self.pub_thrust = self.create_publisher(WrenchStamped, "thrust", QOS_PUB)
-        self.create_subscription(Odometry, "state", self._on_state, QOS_LOCKSTEP)
-        self.create_subscription(MultiDOFJointTrajectory, "reference", self._on_ref,
-                                 QOS_LOCKSTEP)
-        self.sync = StampSync(("state", "reference"), self._on_pair)
-        self._last = None
+        self.inputs = LockstepInputs(self, self.refusals, [
+            ("state", Odometry, "state", M.state_from_msg),
+            ("reference", MultiDOFJointTrajectory, "reference", M.reference_from_msg),
+        ], self._on_pair)
         self.saturations = 0
 
     def _apply(self, values: dict) -> None:
         self.ctrl = build(values)
-
-    def _offer(self, key, msg, value) -> None:
-        stamp = M.stamp_ns(msg.header.stamp)
-        if self.sync.add(key, stamp, value) == "stale" and self._last is not None \
-                and stamp == self.sync.last_fired:
-            # The plant re-sent a tick we answered: the answer may have been lost.
-            for pub, out in zip((self.pub_att, self.pub_thrust), self._last):
-                pub.publish(out)
-
-    def _on_state(self, msg: Odometry) -> None:
-        st, why = M.state_from_msg(msg)
-        if why:
-            self.refusals.refuse(why)
-            return
-        self._offer("state", msg, st)
-
-    def _on_ref(self, msg: MultiDOFJointTrajectory) -> None:
-        ref, why = M.reference_from_msg(msg)
-        if why:
-            self.refusals.refuse(why)
-            return
-        self._offer("reference", msg, ref)
 
     def _on_pair(self, stamp: int, m: dict) -> None:
         cmd = self.ctrl.update(m["state"], m["reference"])
@@ -92,9 +69,7 @@ class BacksteppingNode(Node):
         att = M.attitude_to_msg(cmd)
         thr = M.wrench_to_msg(t, force=(0.0, 0.0, cmd.thrust))
         att.header.stamp = thr.header.stamp = M.ns_to_stamp(stamp)
-        self._last = (att, thr)
-        self.pub_att.publish(att)
-        self.pub_thrust.publish(thr)
+        self.inputs.publish((self.pub_att, att), (self.pub_thrust, thr))
 
 
 def main(args=None):

@@ -7,15 +7,13 @@ operations as one lockstep cycle of the graph. Used by unit tests, by the benchm
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 
 import numpy as np
 
-from quad_backstepping.backstepping import BacksteppingController, BacksteppingLimits
-from quad_mpc.mpc import LpvMpc, MpcConfig
+from quad_backstepping.backstepping import BacksteppingController
+from quad_mpc.mpc import LpvMpc
 from quad_sim.mixer import omega_d
 from quad_sim.plant import Outcome, Plant
-from quad_sim.rotation import wrap_angle
 
 
 @dataclass

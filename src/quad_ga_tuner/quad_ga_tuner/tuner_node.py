@@ -18,7 +18,6 @@ from concurrent.futures import ThreadPoolExecutor
 import csv
 import datetime as dt
 import json
-import math
 from pathlib import Path
 import sys
 import time

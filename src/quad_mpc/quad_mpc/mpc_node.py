@@ -12,7 +12,6 @@ answered with the fallback of quad_mpc.mpc, counted in /diagnostics, never a cra
 """
 from __future__ import annotations
 
-import math
 
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -23,7 +22,7 @@ from std_srvs.srv import Trigger
 from quad_mpc.mpc import LpvMpc, MpcConfig
 from quad_sim import messages as M
 from quad_sim.mixer import omega_d
-from quad_sim.node_tools import QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
+from quad_sim.node_tools import QOS_PUB, LockstepInputs, Param, Refusals, declare
 
 D = MpcConfig()
 PARAMS = [
@@ -65,13 +64,12 @@ class MpcNode(Node):
         self.mpc = None
         declare(self, PARAMS, build, self._apply)
         self.pub = self.create_publisher(WrenchStamped, "torque", QOS_PUB)
-        self.create_subscription(Odometry, "state", self._on_state, QOS_LOCKSTEP)
-        self.create_subscription(QuaternionStamped, "attitude_setpoint", self._on_sp,
-                                 QOS_LOCKSTEP)
-        self.create_subscription(JointState, "rotor_speeds", self._on_rotors, QOS_LOCKSTEP)
         self.create_service(Trigger, "~/reset", self._on_reset)
-        self.sync = StampSync(("state", "setpoint", "rotors"), self._on_inputs)
-        self._last = None
+        self.inputs = LockstepInputs(self, self.refusals, [
+            ("state", Odometry, "state", M.state_from_msg),
+            ("setpoint", QuaternionStamped, "attitude_setpoint", M.attitude_from_msg),
+            ("rotors", JointState, "rotor_speeds", M.rotors_from_msg),
+        ], self._on_inputs)
         self._failures_reported = 0
 
     def _apply(self, values: dict) -> None:
@@ -83,38 +81,10 @@ class MpcNode(Node):
 
     def _on_reset(self, request, response):
         self.mpc.reset()
-        self.sync.reset()
-        self._last = None
+        self.inputs.reset()
         response.success = True
         response.message = "warm start cleared"
         return response
-
-    def _offer(self, key, msg, value) -> None:
-        stamp = M.stamp_ns(msg.header.stamp)
-        if self.sync.add(key, stamp, value) == "stale" and self._last is not None \
-                and stamp == self.sync.last_fired:
-            self.pub.publish(self._last)
-
-    def _on_state(self, msg: Odometry) -> None:
-        st, why = M.state_from_msg(msg)
-        if why:
-            self.refusals.refuse(why)
-            return
-        self._offer("state", msg, st)
-
-    def _on_sp(self, msg: QuaternionStamped) -> None:
-        sp, why = M.attitude_from_msg(msg)
-        if why:
-            self.refusals.refuse(why)
-            return
-        self._offer("setpoint", msg, sp)
-
-    def _on_rotors(self, msg: JointState) -> None:
-        om, why = M.rotors_from_msg(msg)
-        if why:
-            self.refusals.refuse(why)
-            return
-        self._offer("rotors", msg, om)
 
     def _on_inputs(self, stamp: int, m: dict) -> None:
         st = m["state"]
@@ -125,8 +95,7 @@ class MpcNode(Node):
             self.refusals.refuse(f"OSQP did not solve: {res.status}")
         out = M.wrench_to_msg(stamp * 1e-9, torque=res.torque)
         out.header.stamp = M.ns_to_stamp(stamp)
-        self._last = out
-        self.pub.publish(out)
+        self.inputs.publish((self.pub, out))
 
 
 def main(args=None):

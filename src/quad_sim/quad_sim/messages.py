@@ -25,7 +25,7 @@ import math
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import QuaternionStamped, Transform, Twist, WrenchStamped
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import JointState, TimeReference
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from quad_sim.rotation import euler_to_quat, quat_to_euler, quat_to_matrix

@@ -134,6 +134,47 @@ class StampSync:
         self.last_fired = -1
 
 
+class LockstepInputs:
+    """A controller's inputs: subscriptions whose messages are converted, paired by stamp
+    and handed to ``on_inputs(stamp_ns, values)``.
+
+    ``inputs`` lists (key, message type, topic, convert) where convert(msg) returns
+    (value, None) or (None, reason); a refused message is counted in ``refusals``. When the
+    plant re-sends a tick this node already answered, the last answer is published again
+    (it may have been lost while the graph was still connecting).
+    """
+
+    def __init__(self, node, refusals, inputs, on_inputs):
+        self.refusals = refusals
+        self.sync = StampSync([i[0] for i in inputs], on_inputs)
+        self.last = ()
+        for key, msg_type, topic, convert in inputs:
+            node.create_subscription(msg_type, topic,
+                                     lambda msg, k=key, c=convert: self._on(k, c, msg),
+                                     QOS_LOCKSTEP)
+
+    def _on(self, key, convert, msg) -> None:
+        value, why = convert(msg)
+        if why:
+            self.refusals.refuse(why)
+            return
+        st = msg.header.stamp
+        stamp = st.sec * 1_000_000_000 + st.nanosec
+        if self.sync.add(key, stamp, value) == "stale" and stamp == self.sync.last_fired:
+            for pub, out in self.last:
+                pub.publish(out)
+
+    def publish(self, *pairs) -> None:
+        """Publish the answer to the current stamp: (publisher, message) pairs."""
+        self.last = pairs
+        for pub, out in pairs:
+            pub.publish(out)
+
+    def reset(self) -> None:
+        self.sync.reset()
+        self.last = ()
+
+
 # -- refused input -------------------------------------------------------------------
 class Refusals:
     """Counts refused inputs by reason, logs them throttled and publishes /diagnostics."""

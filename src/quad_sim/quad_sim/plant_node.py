@@ -139,7 +139,8 @@ class PlantNode(Node):
             self._last_send = time.monotonic()
             self.create_timer(0.02, self._watchdog)
         else:
-            self._start_episode()
+            if self.values["autostart"]:
+                self._start_episode()
             self.create_timer(self.values["control_period"], self._realtime_step)
         self._publish_status("waiting for controllers" if self.lockstep else "running")
 
