@@ -38,7 +38,7 @@ def test_worker_scores_episodes_and_survives_failures(tmp_path):
         assert died["status"] == "failed" and "died" in died["reason"], died
         assert w.restarts == 1
         back = w.evaluate(PAPER_GAINS)          # the worker restarted its graph
-        assert back["status"] == "finished", back
+        assert back["status"] == "finished", back["reason"]
         assert back["total"] == good["total"]
     finally:
         w.close()

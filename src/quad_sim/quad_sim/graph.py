@@ -10,6 +10,7 @@ import os
 import random
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -121,9 +122,12 @@ class Process:
             out = open(self.log_path, "w")
         else:
             self.log_path, out = None, subprocess.DEVNULL
+        # PDEATHSIG fires when the *thread* that forked exits: only tie the child to the
+        # main thread (a worker thread that restarts a graph would kill it on return).
+        main = threading.current_thread() is threading.main_thread()
         self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True,
-                                     preexec_fn=_die_with_parent)
+                                     preexec_fn=_die_with_parent if main else None)
 
     def alive(self) -> bool:
         return self.proc.poll() is None
