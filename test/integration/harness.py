@@ -9,7 +9,7 @@ from pathlib import Path
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
-from quad_sim.graph import (Process, config_file, graph_env, pick_domain_id,
+from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
                             release_domain_id, stop_all)
 from quad_sim.node_tools import make_executor, spin
 
@@ -48,12 +48,7 @@ class Graph:
     def start(self, package: str, executable: str, params: dict | None = None,
               config: str | None = "tuned", extra_args: list | None = None,
               name: str | None = None) -> Process:
-        args = []
-        if config:
-            args += ["--params-file", str(config_file(package, config))]
-        for k, v in (params or {}).items():
-            args += ["-p", f"{k}:={v}"]
-        args += extra_args or []
+        args = node_args(package, config, params) + (extra_args or [])
         p = Process(package, executable, args, self.env, self.log_dir,
                     name=name or f"{package}_{executable}_{len(self.procs)}")
         self.procs.append(p)
@@ -63,13 +58,11 @@ class Graph:
                     mpc: dict | None = None, backstepping: dict | None = None,
                     reference: dict | None = None, namespace: str = "") -> dict:
         ns = ["-r", f"__ns:={namespace}"] if namespace else []
-        return {
-            "plant": self.start("quad_sim", "plant", plant, config, ns),
-            "reference": self.start("quad_trajectory", "reference", reference, config, ns),
-            "backstepping": self.start("quad_backstepping", "controller", backstepping,
-                                       config, ns),
-            "mpc": self.start("quad_mpc", "controller", mpc, config, ns),
-        }
+        params = {"quad_sim": plant, "quad_trajectory": reference,
+                  "quad_backstepping": backstepping, "quad_mpc": mpc}
+        return {role: self.start(pkg, exe, params[pkg], config, ns)
+                for role, (pkg, exe) in zip(("plant", "reference", "backstepping", "mpc"),
+                                            NODES)}
 
     def call(self, srv_type, name: str, request, timeout: float = 20.0, attempts: int = 4):
         """Call a service and return its response. A request is sent again if no answer

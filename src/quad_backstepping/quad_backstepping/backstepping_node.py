@@ -55,20 +55,15 @@ class BacksteppingNode(Node):
             ("state", Odometry, "state", M.state_from_msg),
             ("reference", MultiDOFJointTrajectory, "reference", M.reference_from_msg),
         ], self._on_pair)
-        self.saturations = 0
 
     def _apply(self, values: dict) -> None:
         self.ctrl = build(values)
 
     def _on_pair(self, stamp: int, m: dict) -> None:
         cmd = self.ctrl.update(m["state"], m["reference"])
-        if cmd.saturated:
-            self.saturations += 1
-        t = stamp * 1e-9
-        cmd.t = t
-        att = M.attitude_to_msg(cmd)
-        thr = M.wrench_to_msg(t, force=(0.0, 0.0, cmd.thrust))
-        att.header.stamp = thr.header.stamp = M.ns_to_stamp(stamp)
+        st = M.ns_to_stamp(stamp)
+        att = M.attitude_to_msg(cmd, stamp=st)
+        thr = M.wrench_to_msg(0.0, force=(0.0, 0.0, cmd.thrust), stamp=st)
         self.inputs.publish((self.pub_att, att), (self.pub_thrust, thr))
 
 

@@ -26,7 +26,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from quad_ga_tuner.fitness import FitnessSpec, score
-from quad_sim.graph import (Process, config_file, graph_env, pick_domain_id,
+from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
                             release_domain_id, stop_all)
 from quad_sim.node_tools import make_executor, spin
 from quad_sim.recorder import FlightRecorder
@@ -81,12 +81,8 @@ class Worker:
                  "command_timeout": "10.0", **self.plant_params}
         logs = self.log_dir / f"worker{self.index}" if self.log_dir else None
         self.procs = []
-        for pkg, exe, extra in (("quad_sim", "plant", plant), ("quad_trajectory", "reference", {}),
-                                ("quad_backstepping", "controller", {}),
-                                ("quad_mpc", "controller", {})):
-            args = ["--params-file", str(config_file(pkg, self.config))]
-            for k, v in extra.items():
-                args += ["-p", f"{k}:={v}"]
+        for pkg, exe in NODES:
+            args = node_args(pkg, self.config, plant if pkg == "quad_sim" else None)
             self.procs.append(Process(pkg, exe, args, env, logs, name=f"{pkg}_{exe}"))
 
     def restart_graph(self) -> None:

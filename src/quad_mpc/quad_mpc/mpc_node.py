@@ -93,8 +93,7 @@ class MpcNode(Node):
         if res.status != "solved" and self.mpc.failures > self._failures_reported:
             self._failures_reported = self.mpc.failures
             self.refusals.refuse(f"OSQP did not solve: {res.status}")
-        out = M.wrench_to_msg(stamp * 1e-9, torque=res.torque)
-        out.header.stamp = M.ns_to_stamp(stamp)
+        out = M.wrench_to_msg(0.0, torque=res.torque, stamp=M.ns_to_stamp(stamp))
         self.inputs.publish((self.pub, out))
 
 

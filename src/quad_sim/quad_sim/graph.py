@@ -14,6 +14,7 @@ import threading
 import time
 from pathlib import Path
 
+# The graph of Figure 2: (package, executable), in the order they are started.
 NODES = (("quad_sim", "plant"), ("quad_trajectory", "reference"),
          ("quad_backstepping", "controller"), ("quad_mpc", "controller"))
 
@@ -48,6 +49,20 @@ def config_file(package: str, name: str) -> Path:
     if not path.exists():
         raise LookupError(f"no config {name!r} for {package} ({path})")
     return path
+
+
+def node_args(package: str, config: str | None, params: dict | None = None,
+              namespace: str = "", params_files=()) -> list:
+    """``--ros-args`` for one node: its package's config, extra params files, ``-p`` values
+    and a namespace, the way ``ros2 run PKG EXE --ros-args ...`` takes them."""
+    args = ["--params-file", str(config_file(package, config))] if config else []
+    for f in params_files:
+        args += ["--params-file", str(Path(f).resolve())]
+    for k, v in (params or {}).items():
+        args += ["-p", f"{k}:={v}"]
+    if namespace:
+        args += ["-r", f"__ns:={namespace}"]
+    return args
 
 
 def pick_domain_id() -> int:

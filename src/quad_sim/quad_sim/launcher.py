@@ -21,7 +21,7 @@ import sys
 import threading
 import time
 
-from quad_sim.graph import (Process, config_file, graph_env, pick_domain_id,
+from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
                             release_domain_id, stop_all)
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted")
@@ -29,18 +29,9 @@ FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "abo
 
 def node_specs(config: str, gains: str | None, overrides: dict, namespace: str) -> list:
     """(package, executable, ros_args) for each node of the graph."""
-    specs = []
-    for pkg, exe in (("quad_sim", "plant"), ("quad_trajectory", "reference"),
-                     ("quad_backstepping", "controller"), ("quad_mpc", "controller")):
-        args = ["--params-file", str(config_file(pkg, config))]
-        if pkg == "quad_backstepping" and gains:
-            args += ["--params-file", str(Path(gains).resolve())]
-        for k, v in overrides.get(pkg, {}).items():
-            args += ["-p", f"{k}:={v}"]
-        if namespace:
-            args += ["-r", f"__ns:={namespace}"]
-        specs.append((pkg, exe, args))
-    return specs
+    return [(pkg, exe, node_args(pkg, config, overrides.get(pkg), namespace,
+                                 [gains] if gains and pkg == "quad_backstepping" else ()))
+            for pkg, exe in NODES]
 
 
 def parse_overrides(items) -> dict:

@@ -65,9 +65,12 @@ def _finite_bounded(values, bound) -> bool:
 
 
 # -- state -----------------------------------------------------------------------------
-def state_to_msg(s: VehicleState, msg: Odometry | None = None) -> Odometry:
+def state_to_msg(s: VehicleState, msg: Odometry | None = None, stamp: Time | None = None
+                 ) -> Odometry:
+    """``stamp`` (exact, e.g. from :func:`ns_to_stamp`) overrides ``s.t`` rounded to ns; so
+    for every ``*_to_msg`` below."""
     msg = msg or Odometry()
-    msg.header.stamp = to_stamp(s.t)
+    msg.header.stamp = stamp or to_stamp(s.t)
     msg.header.frame_id = WORLD_FRAME
     msg.child_frame_id = BODY_FRAME
     p = msg.pose.pose.position
@@ -114,9 +117,10 @@ def state_from_msg(msg: Odometry):
 
 
 # -- rotors ----------------------------------------------------------------------------
-def rotors_to_msg(t: float, omega, msg: JointState | None = None) -> JointState:
+def rotors_to_msg(t: float, omega, msg: JointState | None = None,
+                  stamp: Time | None = None) -> JointState:
     msg = msg or JointState()
-    msg.header.stamp = to_stamp(t)
+    msg.header.stamp = stamp or to_stamp(t)
     msg.header.frame_id = BODY_FRAME
     if not msg.name:
         msg.name = list(ROTOR_NAMES)
@@ -133,10 +137,10 @@ def rotors_from_msg(msg: JointState):
 
 
 # -- reference -------------------------------------------------------------------------
-def reference_to_msg(r: Reference, msg: MultiDOFJointTrajectory | None = None
-                     ) -> MultiDOFJointTrajectory:
+def reference_to_msg(r: Reference, msg: MultiDOFJointTrajectory | None = None,
+                     stamp: Time | None = None) -> MultiDOFJointTrajectory:
     msg = msg or MultiDOFJointTrajectory()
-    msg.header.stamp = to_stamp(r.t)
+    msg.header.stamp = stamp or to_stamp(r.t)
     msg.header.frame_id = WORLD_FRAME
     if not msg.joint_names:
         msg.joint_names = [BODY_FRAME]
@@ -185,10 +189,10 @@ def reference_from_msg(msg: MultiDOFJointTrajectory):
 
 
 # -- position-loop output --------------------------------------------------------------
-def attitude_to_msg(c: AttitudeCommand, msg: QuaternionStamped | None = None
-                    ) -> QuaternionStamped:
+def attitude_to_msg(c: AttitudeCommand, msg: QuaternionStamped | None = None,
+                    stamp: Time | None = None) -> QuaternionStamped:
     msg = msg or QuaternionStamped()
-    msg.header.stamp = to_stamp(c.t)
+    msg.header.stamp = stamp or to_stamp(c.t)
     msg.header.frame_id = WORLD_FRAME
     q = euler_to_quat(c.roll, c.pitch, c.yaw)
     msg.quaternion.w, msg.quaternion.x, msg.quaternion.y, msg.quaternion.z = q
@@ -208,9 +212,9 @@ def attitude_from_msg(msg: QuaternionStamped):
 
 
 def wrench_to_msg(t: float, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
-                  msg: WrenchStamped | None = None) -> WrenchStamped:
+                  msg: WrenchStamped | None = None, stamp: Time | None = None) -> WrenchStamped:
     msg = msg or WrenchStamped()
-    msg.header.stamp = to_stamp(t)
+    msg.header.stamp = stamp or to_stamp(t)
     msg.header.frame_id = BODY_FRAME
     f, tq = msg.wrench.force, msg.wrench.torque
     f.x, f.y, f.z = force

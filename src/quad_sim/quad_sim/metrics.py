@@ -47,15 +47,3 @@ def summarize(data: np.ndarray, transient: float = 5.0) -> dict:
     out["max_tilt_deg"] = float(np.degrees(np.max(tl)))
     out["sim_time_s"] = float(t[-1] - t[0])
     return out
-
-
-def itae(data: np.ndarray, transient: float = 0.0) -> float:
-    """Integral of time x |position error| (sum over axes), m s^2, from ``transient`` on."""
-    col = lambda c: data[:, IDX[c]]  # noqa: E731
-    t = col("t")
-    if t.size < 2:
-        return math.inf
-    e = sum(np.abs(col(f"{a}_ref") - col(a)) for a in "xyz")
-    m = t >= transient
-    dt = np.diff(t, prepend=t[0])
-    return float(np.sum((t * e * dt)[m]))

@@ -206,16 +206,13 @@ class PlantNode(Node):
     def _send_state(self) -> None:
         meas = self.plant.measure()
         stamp = M.ns_to_stamp(self.t_ns)
-        msg = M.state_to_msg(meas, self._state_msg)
-        msg.header.stamp = stamp
+        msg = M.state_to_msg(meas, self._state_msg, stamp)
         self.pub_state.publish(msg)
         if self.plant.dist.position_noise or self.plant.dist.velocity_noise \
                 or self.plant.dist.attitude_noise or self.plant.dist.rate_noise:
-            truth = M.state_to_msg(self.plant.state(), self._truth_msg)
-            truth.header.stamp = stamp
+            truth = M.state_to_msg(self.plant.state(), self._truth_msg, stamp)
             self.pub_truth.publish(truth)
-        msg = M.rotors_to_msg(self.t_ns * 1e-9, self.plant.omega, self._rotor_msg)
-        msg.header.stamp = stamp
+        msg = M.rotors_to_msg(0.0, self.plant.omega, self._rotor_msg, stamp)
         b = self.plant.params.thrust_factor
         msg.effort = [b * w * w for w in self.plant.omega]
         self.pub_rotors.publish(msg)
@@ -232,7 +229,7 @@ class PlantNode(Node):
                 "sim_time": f"{self.t_ns * 1e-9:.6f}",
                 "episode_start": f"{self.episode_start_ns * 1e-9:.6f}",
                 "steps": self.steps, "saturated_steps": self.saturated_steps,
-                "refused_inputs": self.refusals.total if hasattr(self, "refusals") else 0}
+                "refused_inputs": self.refusals.total}
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         self.pub_status.publish(st)
 
@@ -256,7 +253,6 @@ class PlantNode(Node):
             self._offer("thrust", msg, u1)
         elif u1 is not None:
             self.latest["thrust"] = u1
-            self._last_cmd_wall = time.monotonic()
 
     def _on_torque(self, msg: WrenchStamped) -> None:
         tau = self._check_torque(msg)

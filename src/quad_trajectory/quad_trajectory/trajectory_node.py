@@ -99,8 +99,7 @@ class TrajectoryNode(Node):
             return
         ref = self.traj.sample(max(0.0, tau))
         ref.t = t
-        out = M.reference_to_msg(ref, self._msg)
-        out.header.stamp = msg.header.stamp      # exactly the tick's stamp
+        out = M.reference_to_msg(ref, self._msg, stamp=msg.header.stamp)  # the tick's own
         self.pub.publish(out)
         if not self._path_published:
             self._publish_path(t0, msg.header.stamp)
