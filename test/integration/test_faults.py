@@ -118,3 +118,41 @@ def test_plant_refuses_non_finite_commands_and_holds_the_last_good_one(graph):
     assert abs(states[-1].pose.pose.position.z - 5.0) < 1e-3   # hover held throughout
     assert plant.alive()
     assert set(graph.stop().values()) == {0}
+
+
+def test_realtime_failsafe_takes_over_and_a_restarted_controller_recovers(graph):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from quad_sim.node_tools import QOS_LATCHED
+    import signal
+    status, states = [], []
+    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
+    graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
+    # Real time, hovering at 2 m: the reference is a point, so "recovered" is measurable.
+    nodes = graph.start_stack(
+        plant={"mode": "realtime", "duration": 600.0, "initial_position": "[0.0, 0.0, 2.0]"},
+        reference={"trajectory": "hover", "position": "[0.0, 0.0, 2.0]"})
+    messages = lambda: [m.message for m in status]  # noqa: E731
+
+    def z_err():
+        p = states[-1].pose.pose.position
+        return math.sqrt(p.x ** 2 + p.y ** 2 + (p.z - 2.0) ** 2)
+
+    wait_for(lambda: "resumed after failsafe" in messages() and len(states) > 100, 60,
+             "controllers flying the plant")
+    wait_for(lambda: z_err() < 0.01, 30, "hover at 2 m")
+    nodes["mpc"].proc.send_signal(signal.SIGKILL)              # kill -9 mid-flight
+    wait_for(lambda: any(m.startswith("failsafe: no torque") for m in messages()), 10,
+             "failsafe taking over")
+    n0 = len(states)
+    wait_for(lambda: len(states) > n0 + 150, 30, "1.5 s of failsafe flight")
+    for m in states[n0:]:
+        q = m.pose.pose.orientation
+        tilt = 2 * math.asin(min(1.0, math.hypot(q.x, q.y)))
+        assert tilt < math.radians(10) and m.pose.pose.position.z > 1.0
+    graph.start("quad_mpc", "controller", name="mpc_restarted")  # and start it again
+    k = len(status)
+    wait_for(lambda: "resumed after failsafe" in messages()[k:], 60, "normal control again")
+    wait_for(lambda: z_err() < 0.01, 30, "back at the hover point")
+    assert nodes["plant"].alive()
+    codes = graph.stop()
+    assert codes[nodes["plant"].name] == 0

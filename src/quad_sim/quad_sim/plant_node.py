@@ -7,7 +7,10 @@ therefore the same whatever the machine's load. If the commands do not arrive th
 sent again every ``resend_period`` s (covers discovery races at start); after
 ``command_timeout`` s the episode ends with status ``command_timeout``: it never hangs.
 
-Real-time mode: a wall-clock timer steps the plant with the latest commands.
+Real-time mode: a wall-clock timer steps the plant with the latest commands. When thrust
+or torque has not come for ``failsafe_timeout`` s (a controller died or hangs), the onboard
+failsafe (quad_sim.failsafe) levels the vehicle, holds altitude 1 s, then descends at
+0.5 m/s; normal control resumes as soon as both commands flow again. The status says so.
 
 Services: ``~/reset`` (std_srvs/Trigger) ends the episode and starts a new one from the
 initial-state parameters (vehicle and disturbance parameters take effect there too);
@@ -28,6 +31,7 @@ from sensor_msgs.msg import JointState, TimeReference
 from std_srvs.srv import Trigger
 
 from quad_sim import messages as M
+from quad_sim.failsafe import Failsafe
 from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
 from quad_sim.plant import Disturbances, Outcome, Plant
 from quad_sim.vehicle import PRESETS
@@ -46,6 +50,9 @@ PARAMS = [
     Param("autostart", True, "start the first episode as soon as the controllers are there; "
           "false: wait for ~/reset (the launcher and the tuner start it when their recorders "
           "are connected)", read_only=True),
+    Param("failsafe_timeout", 0.5, "s (wall), real-time mode: controller silence after which "
+          "the onboard failsafe levels the vehicle, holds 1 s, then descends at 0.5 m/s",
+          0.01, 60.0),
     Param("min_subscribers", 2, "subscribers of state to wait for before the first tick "
           "(the two controllers; the launcher adds its recorder)", 0, 100),
     Param("vehicle", "paper", "vehicle preset: paper (Table 1) or realistic (d = 6e-7)"),
@@ -128,6 +135,10 @@ class PlantNode(Node):
         self.running = False
         self.last_cmd = None
         self.latest = {"thrust": None, "torque": None}
+        self.fresh = {"thrust": -math.inf, "torque": -math.inf}   # wall time of receipt
+        self.failsafe = None
+        self.failsafe_since = None
+        self.failsafe_steps = 0
         self._clock_msg = Clock()
         self._ep_msg = TimeReference()
         self._state_msg = Odometry()
@@ -152,6 +163,9 @@ class PlantNode(Node):
     def _start_episode(self) -> None:
         v = self.values
         self.plant = build_plant(v)
+        p = self.plant.params
+        self.failsafe = Failsafe(p.mass, p.gravity, (p.ixx, p.iyy, p.izz),
+                                 0.9 * p.max_thrust())
         self.plant.reset(position=v["initial_position"], euler=v["initial_euler"],
                          t=self.t_ns * 1e-9)
         self.episode += 1
@@ -229,7 +243,9 @@ class PlantNode(Node):
                 "sim_time": f"{self.t_ns * 1e-9:.6f}",
                 "episode_start": f"{self.episode_start_ns * 1e-9:.6f}",
                 "steps": self.steps, "saturated_steps": self.saturated_steps,
-                "refused_inputs": self.refusals.total}
+                "refused_inputs": self.refusals.total,
+                "failsafe": int(self.failsafe_since is not None),
+                "failsafe_steps": self.failsafe_steps}
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         self.pub_status.publish(st)
 
@@ -253,6 +269,7 @@ class PlantNode(Node):
             self._offer("thrust", msg, u1)
         elif u1 is not None:
             self.latest["thrust"] = u1
+            self.fresh["thrust"] = time.monotonic()
 
     def _on_torque(self, msg: WrenchStamped) -> None:
         tau = self._check_torque(msg)
@@ -260,6 +277,7 @@ class PlantNode(Node):
             self._offer("torque", msg, tau)
         elif tau is not None:
             self.latest["torque"] = tau
+            self.fresh["torque"] = time.monotonic()
 
     def _offer(self, key, msg, value) -> None:
         if not self.running:
@@ -342,9 +360,24 @@ class PlantNode(Node):
     def _realtime_step(self) -> None:
         if not self.running:
             return
-        u1, tau = self.latest["thrust"], self.latest["torque"]
-        p = self.plant.params
-        cmd = (u1 if u1 is not None else p.mass * p.gravity, *(tau or (0.0, 0.0, 0.0)))
+        now = time.monotonic()
+        silent = [k for k, t in self.fresh.items()
+                  if now - t > self.values["failsafe_timeout"]]
+        if silent:
+            if self.failsafe_since is None:
+                self.failsafe_since = now
+                msg = f"failsafe: no {' and '.join(silent)} for " \
+                      f"{self.values['failsafe_timeout']} s; levelling, then descending"
+                self.get_logger().warning(msg)
+                self._publish_status(msg)
+            cmd = self.failsafe.command(self.plant.state(), now - self.failsafe_since)
+            self.failsafe_steps += 1
+        else:
+            if self.failsafe_since is not None:
+                self.failsafe_since = None
+                self.get_logger().info("controllers are back: normal control resumed")
+                self._publish_status("resumed after failsafe")
+            cmd = (self.latest["thrust"], *self.latest["torque"])
         self._advance(cmd)
         if self.running:
             self._send_state()
