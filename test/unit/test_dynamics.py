@@ -144,3 +144,30 @@ def test_quaternion_stays_unit():
     for _ in range(500):
         s = dyn.rk4_step(s, 0.01, 10.0, (0.2, -0.1, 0.05), 500.0, ASYM)
         assert math.fsum(c * c for c in s[6:10]) == pytest.approx(1.0, abs=1e-14)
+
+
+def textbook_rk4_step(s, h, u1, tau, om_d, p, f_ext):
+    """Classical RK4 written plainly on top of derivative(): what rk4_steps fuses."""
+    k1 = dyn.derivative(s, u1, tau, om_d, p, f_ext)
+    k2 = dyn.derivative([a + 0.5 * h * b for a, b in zip(s, k1)], u1, tau, om_d, p, f_ext)
+    k3 = dyn.derivative([a + 0.5 * h * b for a, b in zip(s, k2)], u1, tau, om_d, p, f_ext)
+    k4 = dyn.derivative([a + h * b for a, b in zip(s, k3)], u1, tau, om_d, p, f_ext)
+    out = [a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(s, k1, k2, k3, k4)]
+    n = math.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
+    return out[:6] + [v / n for v in out[6:10]] + out[10:]
+
+
+@pytest.mark.parametrize("params", [PAPER, ASYM.with_(linear_drag=0.3)])
+def test_fused_rk4_is_bit_identical_to_textbook_rk4(params):
+    """The fused hot loop rounds exactly like RK4 on derivative(), step after step."""
+    rng = np.random.default_rng(25)
+    for _ in range(20):
+        s = [float(v) for v in random_state(rng, rate=5.0)]
+        args = (float(rng.uniform(0, 35)), tuple(float(v) for v in rng.uniform(-1, 1, 3)),
+                float(rng.uniform(-300, 300)), params,
+                tuple(float(v) for v in rng.uniform(-3, 3, 3)))
+        ref = s
+        for _ in range(7):
+            ref = textbook_rk4_step(ref, 0.001, *args)
+        assert dyn.rk4_steps(s, 0.001, 7, *args) == ref
+        assert dyn.rk4_step(s, 0.001, *args) == textbook_rk4_step(s, 0.001, *args)

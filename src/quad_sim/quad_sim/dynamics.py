@@ -45,22 +45,116 @@ def derivative(s, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
 
 def rk4_step(s, h, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     """One classical Runge-Kutta step of length h (s) with the inputs held; renormalises q."""
-    k1 = derivative(s, u1, tau, om_d, p, f_ext)
-    s2 = [si + 0.5 * h * ki for si, ki in zip(s, k1)]
-    k2 = derivative(s2, u1, tau, om_d, p, f_ext)
-    s3 = [si + 0.5 * h * ki for si, ki in zip(s, k2)]
-    k3 = derivative(s3, u1, tau, om_d, p, f_ext)
-    s4 = [si + h * ki for si, ki in zip(s, k3)]
-    k4 = derivative(s4, u1, tau, om_d, p, f_ext)
+    return rk4_steps(s, h, 1, u1, tau, om_d, p, f_ext)
+
+
+def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
+    """``n`` steps of :func:`rk4_step` with the inputs held: the same floats, bit for bit.
+
+    The plant holds its inputs over a control period and integrates it in 1 ms sub-steps,
+    so this is the hot loop of the simulation. It is :func:`derivative` inlined four times
+    with every constant hoisted out of the loop and each expression kept in the order
+    :func:`derivative` evaluates it (so the rounding is the same; tested); the positions'
+    intermediate stages are dropped (nothing reads them). One call does a whole control
+    period: ~4x faster than calling the readable pair per sub-step.
+    """
+    m = p.mass
+    a = u1 / m
+    c = p.linear_drag / m
+    g = p.gravity
+    fx, fy, fz = f_ext[0] / m, f_ext[1] / m, f_ext[2] / m
+    ixx, iyy, izz, jr = p.ixx, p.iyy, p.izz, p.rotor_inertia
+    kp, kq, kr = iyy - izz, izz - ixx, ixx - iyy
+    t0, t1, t2 = tau
+    hh = 0.5 * h
     h6 = h / 6.0
-    out = [si + h6 * (a + 2.0 * b + 2.0 * c + d)
-           for si, a, b, c, d in zip(s, k1, k2, k3, k4)]
-    n = math.sqrt(out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2)
-    out[6] /= n
-    out[7] /= n
-    out[8] /= n
-    out[9] /= n
-    return out
+    x, y, z, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr = s
+    for _ in range(n):
+        # k1 at s
+        r13 = 2.0 * (qx * qz + qw * qy)
+        r23 = 2.0 * (qy * qz - qw * qx)
+        r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        a1x = r13 * a - c * vx + fx
+        a1y = r23 * a - c * vy + fy
+        a1z = r33 * a - g - c * vz + fz
+        d1w = 0.5 * (-qx * wp - qy * wq - qz * wr)
+        d1x = 0.5 * (qw * wp + qy * wr - qz * wq)
+        d1y = 0.5 * (qw * wq + qz * wp - qx * wr)
+        d1z = 0.5 * (qw * wr + qx * wq - qy * wp)
+        e1p = (wq * wr * kp - jr * wq * om_d + t0) / ixx
+        e1q = (wp * wr * kq + jr * wp * om_d + t1) / iyy
+        e1r = (wp * wq * kr + t2) / izz
+        # k2 at s + h/2 k1
+        v2x, v2y, v2z = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
+        bw, bx, by, bz = qw + hh * d1w, qx + hh * d1x, qy + hh * d1y, qz + hh * d1z
+        bp, bq, br = wp + hh * e1p, wq + hh * e1q, wr + hh * e1r
+        r13 = 2.0 * (bx * bz + bw * by)
+        r23 = 2.0 * (by * bz - bw * bx)
+        r33 = 1.0 - 2.0 * (bx * bx + by * by)
+        a2x = r13 * a - c * v2x + fx
+        a2y = r23 * a - c * v2y + fy
+        a2z = r33 * a - g - c * v2z + fz
+        d2w = 0.5 * (-bx * bp - by * bq - bz * br)
+        d2x = 0.5 * (bw * bp + by * br - bz * bq)
+        d2y = 0.5 * (bw * bq + bz * bp - bx * br)
+        d2z = 0.5 * (bw * br + bx * bq - by * bp)
+        e2p = (bq * br * kp - jr * bq * om_d + t0) / ixx
+        e2q = (bp * br * kq + jr * bp * om_d + t1) / iyy
+        e2r = (bp * bq * kr + t2) / izz
+        # k3 at s + h/2 k2
+        v3x, v3y, v3z = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
+        bw, bx, by, bz = qw + hh * d2w, qx + hh * d2x, qy + hh * d2y, qz + hh * d2z
+        bp, bq, br = wp + hh * e2p, wq + hh * e2q, wr + hh * e2r
+        r13 = 2.0 * (bx * bz + bw * by)
+        r23 = 2.0 * (by * bz - bw * bx)
+        r33 = 1.0 - 2.0 * (bx * bx + by * by)
+        a3x = r13 * a - c * v3x + fx
+        a3y = r23 * a - c * v3y + fy
+        a3z = r33 * a - g - c * v3z + fz
+        d3w = 0.5 * (-bx * bp - by * bq - bz * br)
+        d3x = 0.5 * (bw * bp + by * br - bz * bq)
+        d3y = 0.5 * (bw * bq + bz * bp - bx * br)
+        d3z = 0.5 * (bw * br + bx * bq - by * bp)
+        e3p = (bq * br * kp - jr * bq * om_d + t0) / ixx
+        e3q = (bp * br * kq + jr * bp * om_d + t1) / iyy
+        e3r = (bp * bq * kr + t2) / izz
+        # k4 at s + h k3
+        v4x, v4y, v4z = vx + h * a3x, vy + h * a3y, vz + h * a3z
+        bw, bx, by, bz = qw + h * d3w, qx + h * d3x, qy + h * d3y, qz + h * d3z
+        bp, bq, br = wp + h * e3p, wq + h * e3q, wr + h * e3r
+        r13 = 2.0 * (bx * bz + bw * by)
+        r23 = 2.0 * (by * bz - bw * bx)
+        r33 = 1.0 - 2.0 * (bx * bx + by * by)
+        a4x = r13 * a - c * v4x + fx
+        a4y = r23 * a - c * v4y + fy
+        a4z = r33 * a - g - c * v4z + fz
+        d4w = 0.5 * (-bx * bp - by * bq - bz * br)
+        d4x = 0.5 * (bw * bp + by * br - bz * bq)
+        d4y = 0.5 * (bw * bq + bz * bp - bx * br)
+        d4z = 0.5 * (bw * br + bx * bq - by * bp)
+        e4p = (bq * br * kp - jr * bq * om_d + t0) / ixx
+        e4q = (bp * br * kq + jr * bp * om_d + t1) / iyy
+        e4r = (bp * bq * kr + t2) / izz
+        # combine
+        x = x + h6 * (vx + 2.0 * v2x + 2.0 * v3x + v4x)
+        y = y + h6 * (vy + 2.0 * v2y + 2.0 * v3y + v4y)
+        z = z + h6 * (vz + 2.0 * v2z + 2.0 * v3z + v4z)
+        vx = vx + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x)
+        vy = vy + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y)
+        vz = vz + h6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z)
+        qw = qw + h6 * (d1w + 2.0 * d2w + 2.0 * d3w + d4w)
+        qx = qx + h6 * (d1x + 2.0 * d2x + 2.0 * d3x + d4x)
+        qy = qy + h6 * (d1y + 2.0 * d2y + 2.0 * d3y + d4y)
+        qz = qz + h6 * (d1z + 2.0 * d2z + 2.0 * d3z + d4z)
+        wp = wp + h6 * (e1p + 2.0 * e2p + 2.0 * e3p + e4p)
+        wq = wq + h6 * (e1q + 2.0 * e2q + 2.0 * e3q + e4q)
+        wr = wr + h6 * (e1r + 2.0 * e2r + 2.0 * e3r + e4r)
+        nq = math.sqrt(qw ** 2 + qx ** 2 + qy ** 2 + qz ** 2)
+        qw /= nq
+        qx /= nq
+        qy /= nq
+        qz /= nq
+    return [x, y, z, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr]
 
 
 def energy(s, p):

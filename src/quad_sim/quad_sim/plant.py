@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import math
 import random
 
-from quad_sim.dynamics import rk4_step
+from quad_sim.dynamics import rk4_steps
 from quad_sim.mixer import Mixer, omega_d
 from quad_sim.rotation import euler_to_quat
 from quad_sim.types import VehicleState
@@ -139,14 +139,20 @@ class Plant:
         omega = self.omega
         mixer = self.mixer
         try:
-            for _ in range(n):
-                if lag < 1.0:
+            if lag < 1.0:
+                # Motor lag: the rotor speeds, hence the wrench, change every sub-step.
+                for _ in range(n):
                     omega = tuple(o + (c - o) * lag for o, c in zip(omega, cmd_omega))
-                else:
-                    omega = cmd_omega
+                    w = (omega[0] ** 2, omega[1] ** 2, omega[2] ** 2, omega[3] ** 2)
+                    u = mixer.wrench(w)
+                    s = rk4_steps(s, h, 1, u[0], u[1:], omega_d(omega), p, f_ext)
+            else:
+                # No lag: the rotors hold their speeds for the whole period, so the wrench is
+                # the same at every sub-step; one fused call integrates all of them.
+                omega = cmd_omega
                 w = (omega[0] ** 2, omega[1] ** 2, omega[2] ** 2, omega[3] ** 2)
                 u = mixer.wrench(w)
-                s = rk4_step(s, h, u[0], u[1:], omega_d(omega), p, f_ext)
+                s = rk4_steps(s, h, n, u[0], u[1:], omega_d(omega), p, f_ext)
         except (OverflowError, ZeroDivisionError):
             self.outcome = Outcome.DIVERGED
             return self.outcome
