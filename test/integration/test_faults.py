@@ -70,10 +70,19 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
     wait_for(lambda: refused_counts(diags, "/backstepping")
              and refused_counts(diags, "/mpc"), 20, "refusals reported on /diagnostics")
     wait_for(lambda: answered(20_000_000), 30, "an answer after the bad input")
+    # Stale and out-of-order stamps: a well-formed step older than the one just answered.
+    for _ in range(2):
+        good(0.015)
+    stale = "stale or out-of-order stamp"
+    wait_for(lambda: any(stale in k for k in refused_counts(diags, "/backstepping"))
+             and any(stale in k for k in refused_counts(diags, "/mpc")), 20,
+             "stale stamps refused and reported by both controllers")
+    wait_for(lambda: answered(30_000_000), 30, "an answer after the stale input")
     assert all(math.isfinite(m.wrench.force.z) for m in thrust)
     assert all(math.isfinite(v) for m in torque for v in
                (m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z))
-    assert not any(M.stamp_ns(m.header.stamp) == 10_000_000 for m in thrust + torque)
+    assert not any(M.stamp_ns(m.header.stamp) in (10_000_000, 15_000_000)
+                   for m in thrust + torque)
     assert bs.alive() and mpc.alive()
     codes = graph.stop()
     assert set(codes.values()) == {0}
@@ -107,11 +116,15 @@ def test_plant_refuses_non_finite_commands_and_holds_the_last_good_one(graph):
             t.header.stamp = q.header.stamp = M.ns_to_stamp(ns)
             pub_t.publish(t)
             pub_q.publish(q)
+            if ns == 20_000_000:        # stale: older than the step, and not a step at all
+                late = M.wrench_to_msg(0.0, force=(0.0, 0.0, 1.0))
+                late.header.stamp = M.ns_to_stamp(5_000_000)
+                pub_t.publish(late)
         st = {kv.key: kv.value for kv in status[-1].values} if status else {}
         return st.get("outcome") == "finished" and st
 
     st = wait_for(answer, 60, "the 5-step episode to finish on hand-made commands")
-    assert int(st["refused_inputs"]) == 2
+    assert int(st["refused_inputs"]) == 3       # NaN thrust, Inf torque, stale thrust
     for m in states:
         p = m.pose.pose.position
         assert all(math.isfinite(v) for v in (p.x, p.y, p.z))

@@ -6,6 +6,7 @@ localhost-only discovery, so runs on one machine never see each other.
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import random
 import signal
@@ -65,39 +66,55 @@ def node_args(package: str, config: str | None, params: dict | None = None,
     return args
 
 
+_DOMAIN_LOCKS: dict = {}
+
+
 def pick_domain_id() -> int:
-    """A ROS_DOMAIN_ID in 1..101 not used by another of our graphs on this machine (best
-    effort: a lock file per id under /tmp)."""
+    """A ROS_DOMAIN_ID in 1..101 not used by another of our graphs on this machine.
+
+    Each id has a lock file under /tmp; holding an flock on it claims the id. The kernel
+    drops the lock when its holder exits, however it exits, so a crashed launcher never
+    leaves an id taken, and two launchers can never both win one id."""
     ids = list(range(1, 102))
     random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
     for i in ids:
-        lock = Path(f"/tmp/quad_domain_{i}.lock")
+        if i in _DOMAIN_LOCKS:
+            continue
+        fd = os.open(f"/tmp/quad_domain_{i}.lock", os.O_CREAT | os.O_RDWR, 0o666)
         try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text() or "0")
-                os.kill(pid, 0)
-                continue              # held by a live process
-            except (ValueError, ProcessLookupError, PermissionError, FileNotFoundError):
-                lock.unlink(missing_ok=True)
-                try:
-                    fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-                except FileExistsError:
-                    continue
-        os.write(fd, str(os.getpid()).encode())
-        os.close(fd)
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        if _held_by_other_pid(fd):
+            os.close(fd)
+            continue
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())     # who holds it, for people
+        _DOMAIN_LOCKS[i] = fd
         return i
-    return ids[0]
+    raise RuntimeError("no free ROS_DOMAIN_ID in 1..101 (all held by other quad graphs)")
+
+
+def _held_by_other_pid(fd: int) -> bool:
+    """A lock file naming a live process other than this one (a pid-file claim by an older
+    launcher that does not flock) is taken too."""
+    try:
+        pid = int(os.pread(fd, 32, 0) or b"0")
+        if pid in (0, os.getpid()):
+            return False
+        os.kill(pid, 0)
+        return True
+    except PermissionError:
+        return True
+    except (ValueError, ProcessLookupError):
+        return False
 
 
 def release_domain_id(i: int) -> None:
-    lock = Path(f"/tmp/quad_domain_{i}.lock")
-    try:
-        if lock.read_text() == str(os.getpid()):
-            lock.unlink()
-    except FileNotFoundError:
-        pass
+    fd = _DOMAIN_LOCKS.pop(i, None)
+    if fd is not None:
+        os.close(fd)
 
 
 def graph_env(domain_id: int, base: dict | None = None) -> dict:

@@ -160,9 +160,12 @@ class LockstepInputs:
             return
         st = msg.header.stamp
         stamp = st.sec * 1_000_000_000 + st.nanosec
-        if self.sync.add(key, stamp, value) == "stale" and stamp == self.sync.last_fired:
-            for pub, out in self.last:
-                pub.publish(out)
+        if self.sync.add(key, stamp, value) == "stale":
+            if stamp == self.sync.last_fired:
+                for pub, out in self.last:      # a re-sent tick: answer it again
+                    pub.publish(out)
+            else:
+                self.refusals.refuse(f"{key}: stale or out-of-order stamp")
 
     def publish(self, *pairs) -> None:
         """Publish the answer to the current stamp: (publisher, message) pairs."""
@@ -177,14 +180,19 @@ class LockstepInputs:
 
 # -- refused input -------------------------------------------------------------------
 class Refusals:
-    """Counts refused inputs by reason, logs them throttled and publishes /diagnostics."""
+    """Counts refused inputs by reason, logs them throttled and publishes /diagnostics.
+
+    The first refusal is reported at once; later ones at most once per ``period`` (wall
+    time), and a timer reports the counts that came in since, so none goes unreported."""
 
     def __init__(self, node, period: float = 2.0):
         self.node = node
         self.counts: dict = {}
         self.period = period
-        self._last = 0.0
+        self._last = -math.inf
+        self._unreported = 0
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._timer = node.create_timer(period, self._flush)
 
     @property
     def total(self) -> int:
@@ -192,12 +200,20 @@ class Refusals:
 
     def refuse(self, reason: str) -> None:
         self.counts[reason] = self.counts.get(reason, 0) + 1
-        now = time.monotonic()
-        if now - self._last >= self.period:
-            self._last = now
-            self.node.get_logger().warning(
-                f"refused input: {reason} (refused so far: {self.total})")
-            self.publish()
+        self._unreported += 1
+        if time.monotonic() - self._last >= self.period:
+            self._flush(reason)
+
+    def _flush(self, reason: str | None = None) -> None:
+        if not self._unreported:
+            return
+        self._last = time.monotonic()
+        what = f"{reason}; " if reason else ""
+        self.node.get_logger().warning(
+            f"refused input: {what}{self._unreported} since the last report, "
+            f"{self.total} in all: {self.counts}")
+        self._unreported = 0
+        self.publish()
 
     def publish(self, extra: dict | None = None) -> None:
         st = DiagnosticStatus()

@@ -286,7 +286,10 @@ class PlantNode(Node):
         if stamp != self.t_ns:
             if stamp > self.t_ns:
                 self.refusals.refuse(f"{key}: stamp from the future")
-            return   # older: a late duplicate of an answered step
+            elif (stamp < self.episode_start_ns
+                  or (stamp - self.episode_start_ns) % self.period_ns):
+                self.refusals.refuse(f"{key}: stale stamp (not a step of this episode)")
+            return   # else a late duplicate of an answered step: dropped, not an error
         self.sync.add(key, stamp, value)
 
     def _on_commands(self, stamp: int, cmds: dict) -> None:
