@@ -157,8 +157,7 @@ def bench_scale(duration, counts, tmp) -> dict:
                                                              for kv in m.values}), QOS_LATCHED)
                 g.start_stack(plant={"duration": duration, "autostart": "false"},
                               namespace=ns)
-            # Every plant also publishes /clock: none of the stack's nodes reads it (they
-            # pair messages by stamp), but a use_sim_time node here would see N clocks.
+            # Each plant publishes its own /quadN/clock (graph.node_args remaps it).
             clients = []
             for i in range(1, n + 1):
                 cli = g.node.create_client(Trigger, f"/quad{i}/plant/reset")

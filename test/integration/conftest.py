@@ -7,6 +7,7 @@ import pytest
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).parent.parent))     # stack_config
 
 if not os.environ.get("AMENT_PREFIX_PATH"):
     pytest.exit("integration tests need the built workspace: run them with ./quad test",

@@ -47,8 +47,8 @@ class Graph:
 
     def start(self, package: str, executable: str, params: dict | None = None,
               config: str | None = "tuned", extra_args: list | None = None,
-              name: str | None = None) -> Process:
-        args = node_args(package, config, params) + (extra_args or [])
+              name: str | None = None, namespace: str = "") -> Process:
+        args = node_args(package, config, params, namespace) + (extra_args or [])
         p = Process(package, executable, args, self.env, self.log_dir,
                     name=name or f"{package}_{executable}_{len(self.procs)}")
         self.procs.append(p)
@@ -57,10 +57,9 @@ class Graph:
     def start_stack(self, config: str = "tuned", plant: dict | None = None,
                     mpc: dict | None = None, backstepping: dict | None = None,
                     reference: dict | None = None, namespace: str = "") -> dict:
-        ns = ["-r", f"__ns:={namespace}"] if namespace else []
         params = {"quad_sim": plant, "quad_trajectory": reference,
                   "quad_backstepping": backstepping, "quad_mpc": mpc}
-        return {role: self.start(pkg, exe, params[pkg], config, ns)
+        return {role: self.start(pkg, exe, params[pkg], config, namespace=namespace)
                 for role, (pkg, exe) in zip(("plant", "reference", "backstepping", "mpc"),
                                             NODES)}
 

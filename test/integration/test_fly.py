@@ -3,21 +3,36 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import subprocess
 import sys
 
 
-def fly(tmp_path, name, *args, timeout=600):
-    exe = os.path.join(os.environ["AMENT_PREFIX_PATH"].split(os.pathsep)[0], "..",
-                       "quad_sim", "lib", "quad_sim", "fly")
-    cmd = [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path),
-           "--name", name, "--quiet", *args]
-    del exe
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+def _cmd(tmp_path, name, *args):
+    return [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path),
+            "--name", name, "--quiet", *args]
+
+
+def _result(p, tmp_path, name):
     run = tmp_path / name
-    summary = json.loads((run / "summary.json").read_text())
-    return p, run, summary
+    return p, run, json.loads((run / "summary.json").read_text())
+
+
+def fly(tmp_path, name, *args, timeout=600):
+    p = subprocess.run(_cmd(tmp_path, name, *args), capture_output=True, text=True,
+                       timeout=timeout)
+    return _result(p, tmp_path, name)
+
+
+def fly_at_once(tmp_path, names, *args, timeout=600):
+    """Several launches started together, as two users (or CI and a user) would."""
+    procs = {n: subprocess.Popen(_cmd(tmp_path, n, *args), stdout=subprocess.PIPE,
+                                 stderr=subprocess.PIPE, text=True) for n in names}
+    out = {}
+    for n, p in procs.items():
+        stdout, stderr = p.communicate(timeout=timeout)
+        done = subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr)
+        out[n] = _result(done, tmp_path, n)
+    return out
 
 
 def test_helix_30s_over_the_graph_tracks_within_a_centimetre(tmp_path):
@@ -37,10 +52,15 @@ def test_helix_30s_over_the_graph_tracks_within_a_centimetre(tmp_path):
         assert (run / f"{fig}.png").stat().st_size > 10_000
 
 
-def test_two_flights_with_one_configuration_are_identical(tmp_path):
-    a = fly(tmp_path, "a", "--duration", "5", "--no-plots")
-    b = fly(tmp_path, "b", "--duration", "5", "--no-plots")
-    assert a[0].returncode == 0 and b[0].returncode == 0
+def test_two_launches_at_once_do_not_interfere_and_fly_identically(tmp_path):
+    # Each launch claims its own ROS domain and discovers on localhost only; crosstalk
+    # would pair one graph's ticks with the other's commands and the flights would differ.
+    runs = fly_at_once(tmp_path, ("a", "b"), "--duration", "5", "--no-plots")
+    a, b = runs["a"], runs["b"]
+    assert a[0].returncode == 0 and b[0].returncode == 0, (a[0].stderr, b[0].stderr)
+    assert a[2]["ros_domain_id"] != b[2]["ros_domain_id"]
+    assert a[2]["exit_status"] == b[2]["exit_status"] == "finished"
+    assert a[2]["plant_refused_inputs"] == b[2]["plant_refused_inputs"] == 0
     assert (a[1] / "flight.csv").read_bytes() == (b[1] / "flight.csv").read_bytes()
     # A gains file (what ./quad tune writes) changes the flight.
     gains = tmp_path / "gains.yaml"

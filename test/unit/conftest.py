@@ -22,6 +22,7 @@ for _pkg in ("quad_sim", "quad_trajectory", "quad_backstepping", "quad_mpc", "qu
     _p = os.path.join(_ROOT, "src", _pkg)
     if _p not in sys.path:
         sys.path.insert(0, _p)
+sys.path.insert(0, os.path.join(_ROOT, "test"))       # stack_config
 
 
 def rx(a: float) -> np.ndarray:

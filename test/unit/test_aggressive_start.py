@@ -13,12 +13,13 @@ import pytest
 
 from quad_backstepping.backstepping import BacksteppingController
 from quad_ga_tuner.inprocess import fly
-from quad_mpc.mpc import LpvMpc, MpcConfig
+from quad_mpc.mpc import LpvMpc
 from quad_sim.plant import Plant
 from quad_sim.vehicle import PAPER
 from quad_trajectory.trajectories import Helix, Hover
+from stack_config import tuned_gains, tuned_mpc
 
-GAINS = (15.628, 3.652, 7.643, 4.166, 9.129, 3.999)   # src/quad_backstepping/config/tuned.yaml
+GAINS = tuned_gains()
 MAX_TILT_DEG = 35.0
 
 
@@ -44,10 +45,8 @@ class SpeedWatchingPlant(Plant):
 ], ids=["10m-x", "10m-xy-below", "10m-above", "helix-12m-off"])
 def test_a_start_10_m_away_saturates_but_does_not_tumble(start, trajectory):
     plant = SpeedWatchingPlant(PAPER)
-    mpc = MpcConfig(ts=0.01, horizon=10, control_horizon=5, q=(1e5,) * 3, p=(1e5,) * 3,
-                    r=(1.0,) * 3, q_rate=(300.0,) * 3, discretization="zoh")
     log = fly(plant, trajectory, BacksteppingController(PAPER.mass, PAPER.gravity, GAINS),
-              LpvMpc(mpc), 15.0, 0.01, initial_position=start)
+              LpvMpc(tuned_mpc()), 15.0, 0.01, initial_position=start)
     a = log.arrays()
     assert log.outcome == "finished"
     assert log.mpc_failures == 0

@@ -10,22 +10,18 @@ import pytest
 
 from quad_backstepping.backstepping import BacksteppingController
 from quad_ga_tuner.inprocess import fly
-from quad_mpc.mpc import LpvMpc, MpcConfig
+from quad_mpc.mpc import LpvMpc
 from quad_sim.plant import Disturbances, Plant
 from quad_sim.vehicle import PAPER
 from quad_trajectory.trajectories import Helix
+from stack_config import tuned_gains, tuned_mpc
 
-GAINS = (15.628, 3.652, 7.643, 4.166, 9.129, 3.999)   # src/quad_backstepping/config/tuned.yaml
+GAINS = tuned_gains()
 WIND = dict(wind_force=(1.0, 0.5, 0.0), gust_std=0.5, gust_time_constant=2.0)
 NOISE = dict(position_noise=0.001, velocity_noise=0.005, attitude_noise=0.001,
              rate_noise=0.005)
 HEAVY = PAPER.with_(mass=1.8 * 1.2, ixx=0.022 * 1.2, iyy=0.022 * 1.2, izz=0.0439 * 1.2)
 LIGHT = PAPER.with_(mass=1.8 * 0.8, ixx=0.022 * 0.8, iyy=0.022 * 0.8, izz=0.0439 * 0.8)
-
-
-def tuned_mpc():
-    return MpcConfig(ts=0.01, horizon=10, control_horizon=5, q=(1e5,) * 3, p=(1e5,) * 3,
-                     r=(1.0,) * 3, q_rate=(300.0,) * 3, discretization="zoh")
 
 
 def flight(vehicle, dist, duration=25.0):

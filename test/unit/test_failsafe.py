@@ -1,5 +1,4 @@
 """The plant's onboard failsafe levels a tilted, spinning vehicle and lets it down slowly."""
-import math
 
 from quad_sim.failsafe import Failsafe
 from quad_sim.plant import Outcome, Plant

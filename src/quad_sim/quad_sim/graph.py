@@ -62,7 +62,9 @@ def node_args(package: str, config: str | None, params: dict | None = None,
     for k, v in (params or {}).items():
         args += ["-p", f"{k}:={v}"]
     if namespace:
-        args += ["-r", f"__ns:={namespace}"]
+        # /clock is global in ROS; vehicles sharing a graph each get their own clock
+        # (<ns>/clock, for the node itself and any use_sim_time node in that namespace).
+        args += ["-r", f"__ns:={namespace}", "-r", "/clock:=clock"]
     return args
 
 
