@@ -44,6 +44,14 @@ def test_helix_30s_over_the_graph_tracks_within_a_centimetre(tmp_path):
     for ax in "xyz":
         assert s[f"max_abs_err_{ax}"] <= 0.01, (ax, s[f"max_abs_err_{ax}"])
     assert s["max_tilt_deg"] <= 35.0 + 1e-6
+    # Memory: every node's RSS is flat from 10 s to 30 s of flight (measured over 200 s:
+    # +0.1 to +0.3 MiB per node; a leak of 1 KiB per step would add 2 MiB here).
+    rss = s["rss_mb"]
+    assert set(rss) == {"quad_sim/plant", "quad_trajectory/reference",
+                        "quad_backstepping/controller", "quad_mpc/controller", "launcher"}
+    for name, r in rss.items():
+        if name != "launcher":
+            assert 10.0 < r["start"] and r["end"] - r["start"] < 2.0, (name, r)
     with open(run / "flight.csv") as f:
         rows = list(csv.DictReader(f))
     assert float(rows[0]["z"]) == -1.0 and float(rows[-1]["t"]) == 30.0

@@ -119,6 +119,17 @@ def release_domain_id(i: int) -> None:
         os.close(fd)
 
 
+def rss_mb(pid: int | None = None) -> float:
+    """Resident set size of a process (default: this one) in MiB; NaN once it is gone."""
+    try:
+        for line in Path(f"/proc/{pid or os.getpid()}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except (FileNotFoundError, ProcessLookupError, ValueError):
+        pass
+    return float("nan")
+
+
 def graph_env(domain_id: int, base: dict | None = None) -> dict:
     env = dict(base if base is not None else os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -165,6 +176,9 @@ class Process:
 
     def alive(self) -> bool:
         return self.proc.poll() is None
+
+    def rss_mb(self) -> float:
+        return rss_mb(self.proc.pid)
 
     def interrupt(self) -> None:
         if self.alive():

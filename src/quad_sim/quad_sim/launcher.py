@@ -22,7 +22,7 @@ import threading
 import time
 
 from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
-                            release_domain_id, stop_all)
+                            release_domain_id, rss_mb, stop_all)
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted")
 
@@ -119,6 +119,7 @@ def main(argv=None) -> int:
     message = ""
     last_print = 0.0
     died = None
+    rss_start = None
     try:
         while True:
             time.sleep(0.05)
@@ -131,6 +132,8 @@ def main(argv=None) -> int:
                 started = False      # the request or its answer got lost: ask again
             if t_first is None and rec.last_stamp >= 0:
                 t_first = now
+            if rss_start is None and _sim_time(st) >= RSS_WARMUP_S:
+                rss_start = _rss(procs)
             if st.get("outcome") in FINAL:
                 status, message = st["outcome"], st.get("message", "")
                 break
@@ -144,7 +147,7 @@ def main(argv=None) -> int:
                 break
             if now - last_print > 5.0 and t_first is not None:
                 last_print = now
-                sim = float(st.get("sim_time", "nan")) - float(st.get("episode_start", 0.0))
+                sim = _sim_time(st)
                 say(f"  t = {sim:7.2f} s simulated, {now - t_first:6.1f} s wall, "
                     f"real-time factor {sim / max(1e-9, now - t_first):5.1f}")
     except KeyboardInterrupt:
@@ -156,6 +159,7 @@ def main(argv=None) -> int:
     deadline = time.monotonic() + 5.0
     while not rec.complete(final_ns) and time.monotonic() < deadline:
         time.sleep(0.02)
+    rss_end = _rss(procs)
     codes = stop_all(procs)
     rclpy.shutdown(context=ctx)      # ends the spin thread's loop
     spin.join(timeout=5.0)
@@ -174,7 +178,10 @@ def main(argv=None) -> int:
         "saturated_steps": int(rec.status.get("saturated_steps", 0)),
         "plant_refused_inputs": int(rec.status.get("refused_inputs", 0)),
         "node_exit_codes": codes, "ros_domain_id": domain, "gains_file": a.gains,
-        "overrides": overrides})
+        "overrides": overrides,
+        # MiB per process after RSS_WARMUP_S of simulated flight and at the end
+        "rss_mb": {k: {"start": (rss_start or {}).get(k, math.nan), "end": v}
+                   for k, v in rss_end.items()}})
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     if not a.no_plots and len(table) > 1:
         from quad_sim.plots import plot_flight
@@ -191,6 +198,20 @@ def main(argv=None) -> int:
         say(f"fly: nodes that did not exit cleanly: {bad_exit}")
     print(run_dir)
     return 0 if status == "finished" and not bad_exit else 1
+
+
+RSS_WARMUP_S = 10.0      # s of simulated flight before the "start" memory sample
+
+
+def _sim_time(status: dict) -> float:
+    """Simulated time into the episode, from the plant's status (NaN before the first)."""
+    return float(status.get("sim_time", "nan")) - float(status.get("episode_start", 0.0))
+
+
+def _rss(procs) -> dict:
+    out = {p.name: p.rss_mb() for p in procs}
+    out["launcher"] = rss_mb()
+    return out
 
 
 if __name__ == "__main__":
