@@ -119,6 +119,13 @@ def test_reset_starts_a_new_episode_on_a_monotonic_clock(graph):
     wait_for(lambda: len({M.stamp_ns(m.header.stamp) for m in states}) == 51, 10,
              "the 51 states of episode 1")
     n1 = len(states)
+    # What cannot change on a running plant is read-only, and a set says so.
+    mode = Parameter(name="mode", value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                       string_value="realtime"))
+    ro = call(graph, SetParameters, "/plant/set_parameters",
+              SetParameters.Request(parameters=[mode, double_param("control_period", 0.02)]))
+    assert [r.successful for r in ro.results] == [False, False]
+    assert all("read-only" in r.reason for r in ro.results), [r.reason for r in ro.results]
     res = call(graph, Trigger, "/mpc/reset", Trigger.Request())
     assert res.success
     res = call(graph, Trigger, "/plant/reset", Trigger.Request())

@@ -46,7 +46,7 @@ PARAMS = [
     Param("resend_period", 0.25, "s (wall) between re-sends of an unanswered tick",
           0.01, 60.0),
     Param("startup_timeout", 60.0, "s (wall) to wait for the controllers to appear",
-          0.1, 3600.0),
+          0.1, 3600.0, read_only=True),
     Param("autostart", True, "start the first episode as soon as the controllers are there; "
           "false: wait for ~/reset (the launcher and the tuner start it when their recorders "
           "are connected)", read_only=True),
@@ -54,7 +54,7 @@ PARAMS = [
           "the onboard failsafe levels the vehicle, holds 1 s, then descends at 0.5 m/s",
           0.01, 60.0),
     Param("min_subscribers", 2, "subscribers of state to wait for before the first tick "
-          "(the two controllers; the launcher adds its recorder)", 0, 100),
+          "(the two controllers; the launcher adds its recorder)", 0, 100, read_only=True),
     Param("vehicle", "paper", "vehicle preset: paper (Table 1) or realistic (d = 6e-7)"),
     Param("frame", "plus", "rotor layout: plus (paper, eq. 10) or x"),
     Param("mass_scale", 1.0, "true mass / nominal mass (model mismatch)", 0.1, 10.0),
