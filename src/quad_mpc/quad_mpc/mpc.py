@@ -285,9 +285,12 @@ class LpvMpc:
             self._plan_age += 1
             u = self._plan[self._plan_age]
             return MpcResult(tuple(u.tolist()), "fallback_shifted", iters, self._plan)
-        # Saturated PD on each axis: critically damped at 4 rad/s natural frequency.
+        # Saturated PD on each axis, critically damped. Its bandwidth must keep up with the
+        # position loop (4 rad/s lets the tuned 100 Hz stack drift metres away while every
+        # solve fails; 20 rad/s holds it to 1e-8 m, tested) yet stay well inside the
+        # sample rate: wn ts <= 0.4, so 4 rad/s at the paper's ts = 0.1 s.
         inertia = (c.ixx, c.iyy, c.izz)
-        wn = 4.0
+        wn = min(20.0, 0.4 / c.ts)
         u = []
         for a in range(3):
             e = xr[2 * a] - x0[2 * a]
