@@ -15,7 +15,9 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-osqp-pip</exec_depend>
+  <!-- osqp: rosdep has no key for it (neither python3-osqp nor python3-osqp-pip in
+       ros/rosdistro rosdep/python.yaml), so it is not declared here; install it with
+       `pip install osqp==1.1.3` (the pin in requirements.lock). -->
 
   <test_depend>python3-pytest</test_depend>
 
