@@ -79,7 +79,7 @@ PARAMS = [
 def _vec3(values, name):
     v = list(values)
     if len(v) != 3 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
-        raise ValueError(f"{name} needs 3 finite numbers, got {values!r}")
+        raise ValueError(f"{name} needs 3 finite numbers, got {list(values)}")
     return tuple(float(x) for x in v)
 
 
