@@ -46,7 +46,7 @@ PARAMS = [
     Param("resend_period", 0.25, "s (wall) between re-sends of an unanswered tick",
           0.01, 60.0),
     Param("startup_timeout", 60.0, "s (wall) to wait for the controllers to appear",
-          0.1, 3600.0),
+          0.1, 3600.0, read_only=True),
     Param("autostart", True, "start the first episode as soon as the controllers are there; "
           "false: wait for ~/reset (the launcher and the tuner start it when their recorders "
           "are connected)", read_only=True),
@@ -54,7 +54,7 @@ PARAMS = [
           "the onboard failsafe levels the vehicle, holds 1 s, then descends at 0.5 m/s",
           0.01, 60.0),
     Param("min_subscribers", 2, "subscribers of state to wait for before the first tick "
-          "(the two controllers; the launcher adds its recorder)", 0, 100),
+          "(the two controllers; the launcher adds its recorder)", 0, 100, read_only=True),
     Param("vehicle", "paper", "vehicle preset: paper (Table 1) or realistic (d = 6e-7)"),
     Param("frame", "plus", "rotor layout: plus (paper, eq. 10) or x"),
     Param("mass_scale", 1.0, "true mass / nominal mass (model mismatch)", 0.1, 10.0),
@@ -79,7 +79,7 @@ PARAMS = [
 def _vec3(values, name):
     v = list(values)
     if len(v) != 3 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
-        raise ValueError(f"{name} needs 3 finite numbers, got {values!r}")
+        raise ValueError(f"{name} needs 3 finite numbers, got {list(values)}")
     return tuple(float(x) for x in v)
 
 
@@ -286,7 +286,10 @@ class PlantNode(Node):
         if stamp != self.t_ns:
             if stamp > self.t_ns:
                 self.refusals.refuse(f"{key}: stamp from the future")
-            return   # older: a late duplicate of an answered step
+            elif (stamp < self.episode_start_ns
+                  or (stamp - self.episode_start_ns) % self.period_ns):
+                self.refusals.refuse(f"{key}: stale stamp (not a step of this episode)")
+            return   # else a late duplicate of an answered step: dropped, not an error
         self.sync.add(key, stamp, value)
 
     def _on_commands(self, stamp: int, cmds: dict) -> None:
