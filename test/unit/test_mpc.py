@@ -246,3 +246,61 @@ def test_closed_loop_roll_step_on_plant():
     assert abs(pitch) < 1e-3 and abs(yaw) < 1e-3
     assert max(abs(h[0]) for h in hist) < 0.1 * 1.1           # no big overshoot
     assert mpc.failures == 0
+
+
+@pytest.mark.parametrize("cfg, scale", [
+    (MpcConfig(eps=1e-9, max_iter=200000, condensed=False), 1.0),
+    (MpcConfig(eps=1e-9, max_iter=200000, condensed=False, **FAST), 0.1),
+])
+def test_sparse_qp_first_move_matches_condensed_solution(cfg, scale):
+    """The sparse QP (path 3, the only one with condensed=False) is optimal too."""
+    test_unconstrained_first_move_matches_condensed_solution(cfg, scale)
+
+
+def _random_inputs(rng, n, rate=1.0):
+    """(euler, rates, setpoint, Omega_d): setpoints from a hair to ~0.6 rad off, so some steps
+    leave every bound inactive and others saturate."""
+    out = []
+    for _ in range(n):
+        euler = rng.uniform(-0.4, 0.4, 3)
+        size = 10.0 ** rng.uniform(-4.0, -0.2)
+        rates = rate * size * rng.uniform(-1, 1, 3)
+        out.append((tuple(euler), tuple(rates), tuple(euler + size * rng.uniform(-1, 1, 3)),
+                    rng.uniform(-200, 200)))
+    return out
+
+
+@pytest.mark.parametrize("base", [dict(FAST), {}], ids=["tuned-100Hz", "table1"])
+def test_condensed_paths_give_the_sparse_qp_solution(base):
+    """Paths 1 (closed form) and 2 (condensed OSQP) answer what the sparse QP answers."""
+    cfg = dict(base, eps=1e-9, max_iter=200000)
+    fast, sparse_qp = LpvMpc(MpcConfig(**cfg)), LpvMpc(MpcConfig(**cfg, condensed=False))
+    seen = set()
+    for a in _random_inputs(np.random.default_rng(43), 200):
+        r1, r2 = fast.update(*a), sparse_qp.update(*a)
+        assert r1.status == r2.status == "solved" and r2.solver == "osqp"
+        seen.add(r1.solver)
+        umax = np.asarray(MpcConfig(**cfg).u_max)
+        np.testing.assert_allclose(r1.plan, r2.plan, rtol=0, atol=1e-5 * umax.max())
+        assert np.all(np.abs(r1.plan) <= umax)
+    assert {"closed_form", "osqp_condensed"} <= seen     # both paths were exercised
+
+
+def test_active_angle_bound_goes_to_the_sparse_qp_with_slacks():
+    """A roll setpoint beyond angle_max: the slack QP (path 3) answers, as without condensing."""
+    cfg = dict(FAST, eps=1e-9, max_iter=200000, angle_max=0.1)
+    fast, sparse_qp = LpvMpc(MpcConfig(**cfg)), LpvMpc(MpcConfig(**cfg, condensed=False))
+    a = ((0.09, 0.0, 0.0), (0.5, 0.0, 0.0), (0.3, 0.0, 0.0), 0.0)
+    r1, r2 = fast.update(*a), sparse_qp.update(*a)
+    assert r1.solver == "osqp" and r1.status == "solved"
+    np.testing.assert_allclose(r1.plan, r2.plan, rtol=0, atol=1e-6)
+
+
+def test_condensed_answers_are_unchanged_by_reset_and_deterministic():
+    mpc = LpvMpc(MpcConfig(**FAST))
+    inputs = _random_inputs(np.random.default_rng(44), 60)
+    first = [mpc.update(*a) for a in inputs]
+    mpc.reset()
+    second = [mpc.update(*a) for a in inputs]
+    assert [r.torque for r in first] == [r.torque for r in second]
+    assert {r.solver for r in first} >= {"closed_form", "osqp_condensed"}

@@ -14,9 +14,11 @@ from stack_config import tuned_gains, tuned_mpc
 
 
 def starved():
-    """The tuned MPC with an iteration budget OSQP cannot meet at this tolerance."""
+    """The tuned MPC with an iteration budget OSQP cannot meet at this tolerance. Every
+    step goes to OSQP (no closed-form answer for unconstrained steps), so every step fails."""
     c = tuned_mpc()
     c.max_iter, c.eps = 10, 1e-10
+    c.condensed = False
     return c
 
 

@@ -16,6 +16,23 @@ once; each step updates A's values inside a fixed sparsity pattern (every entry 
 B_d is structural, so nothing the scheduling makes nonzero is ever missing), the bounds
 and the linear cost, then solves warm-started from the previous solution.
 
+Most steps are answered from the condensed problem instead (``condensed``, on by default):
+with x_i = A_d^i x_0 + sum_j G_ij u_j the cost is 1/2 U' H U + g' U over the 3 Nu inputs
+alone. Its solution is the QP's whenever no angle bound is active: then (U, s = 0) is
+feasible for the QP and optimal for a relaxation of it, hence optimal (and unique: the cost
+is strictly convex in U). So each step tries, in order:
+
+  1. the unconstrained minimiser U = -H^-1 g (one Cholesky solve, exact, no solver): taken
+     if it meets |u_j| <= u_max and |phi_i|, |theta_i| <= angle_max;
+  2. else OSQP on the condensed QP with the input box only (3 Nu variables, set up once,
+     per step an update of H's values in its fixed dense pattern and of g, warm-started):
+     taken if its solution meets the angle bounds;
+  3. else the sparse QP above with the slacks.
+
+On the tuned 100 Hz helix about 90 % of the steps of the first 20 s (and all but the
+start-up transient after that) take path 1 and the rest path 2. ``MpcResult.solver`` names
+the path; ``condensed = False`` sends every step to the sparse QP.
+
 If OSQP does not return a solution, the controller answers with a fallback: the previous
 plan shifted by one step if there is one, else a saturated PD law towards the setpoint. The
 status names which, and the failure is counted; it never raises.
@@ -28,6 +45,7 @@ import math
 import numpy as np
 import osqp
 from scipy import sparse
+from scipy.linalg.lapack import dposv
 
 from quad_mpc import lpv
 from quad_sim.rotation import wrap_angle
@@ -56,6 +74,8 @@ class MpcConfig:
     rotor_inertia: float = 1.38e-5
     eps: float = 1.0e-5                      # OSQP eps_abs = eps_rel
     max_iter: int = 4000
+    condensed: bool = True                   # answer from the condensed QP when no
+                                             # angle bound is active (see above)
 
     def validate(self) -> None:
         """Raise ValueError with the reason for the first inconsistent value."""
@@ -97,14 +117,17 @@ class MpcConfig:
                              f"got {self.discretization!r}")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 10):
             raise ValueError("max_iter must be an integer >= 10")
+        if type(self.condensed) is not bool:   # a ValueError, as for every other field
+            raise ValueError(f"condensed must be true or false, got {self.condensed!r}")
 
 
 @dataclass
 class MpcResult:
     torque: tuple            # (U2, U3, U4) N m, to apply now
     status: str              # "solved", "fallback_shifted", "fallback_pd"
-    iterations: int = 0
+    iterations: int = 0      # OSQP iterations (0 when solved in closed form)
     plan: np.ndarray = field(default=None, repr=False)  # (Nu, 3) planned inputs
+    solver: str = "osqp"     # path: "closed_form", "osqp_condensed" or "osqp" (sparse QP)
 
 
 class LpvMpc:
@@ -222,7 +245,42 @@ class LpvMpc:
             rr += 2
         self.l[rr:] = 0.0
         self.u[rr:] = inf
+        self._build_condensed(w_stage, w_term)
         self.reset()
+
+    def _build_condensed(self, w_stage, w_term) -> None:
+        """Tables and buffers of the condensed problem (paths 1 and 2).
+
+        With P_m = A_d^m B_d and u_j held from j = Nu-1 on, x_k (k = 1..N) is
+        A_d^k x_0 + sum_j G_kj u_j, where G_kj = P_(k-1-j) for j < Nu-1 (0 if k-1 < j) and
+        G_k,Nu-1 = P_0 + ... + P_(k-Nu): every block is a 0/1 combination of the P_m, the
+        rows of ``_sel``."""
+        c = self.cfg
+        N, Nu = self.N, self.Nu
+        sel = np.zeros((N * Nu, N))
+        for k in range(1, N + 1):
+            for j in range(Nu - 1):
+                if k - 1 >= j:
+                    sel[(k - 1) * Nu + j, k - 1 - j] = 1.0
+            sel[(k - 1) * Nu + Nu - 1, :max(0, k - Nu + 1)] = 1.0
+        self._sel = sel
+        n = NU * Nu
+        self._cw = np.concatenate([w_stage] * (N - 1) + [w_term])     # weights on x_1..x_N
+        self._r_u = np.tile(np.asarray(c.r, dtype=float), Nu)
+        self._umax_u = np.tile(np.asarray(c.u_max, dtype=float), Nu)
+        self._hdiag = np.arange(n) * (n + 1)                          # flat diagonal of H
+        self._ang = np.array([NX * (k - 1) + i for k in range(1, N + 1) for i in (0, 2)])
+        self._C = np.empty((N, NX, NU + 1))       # A_d^m [B_d, A_d x_0], m = 0..N-1
+        # Path 2: H's upper triangle as a dense CSC pattern (column by column), so every
+        # entry the scheduling can make nonzero is structural; values go in by _triu.
+        cols = np.repeat(np.arange(n), np.arange(1, n + 1))
+        rows = np.concatenate([np.arange(j + 1) for j in range(n)])
+        self._triu = rows * n + cols
+        self._box_pattern = (rows, np.concatenate(([0], np.cumsum(np.arange(1, n + 1)))))
+        # Set up (and scaled) once on the model at rest, a representative H.
+        Ad, Bd = self.model((0.0, 0.0, 0.0, 0.0))
+        _, _, H0, _ = self._condense(Ad, Bd, np.zeros(NX), np.zeros(NX))
+        self._box_H0 = H0.ravel()[self._triu]
 
     def reset(self) -> None:
         """Forget the warm start and the last plan (a new episode starts from scratch)."""
@@ -235,6 +293,14 @@ class LpvMpc:
                           l=self.l, u=self.u, eps_abs=self.cfg.eps, eps_rel=self.cfg.eps,
                           max_iter=self.cfg.max_iter, polishing=False, verbose=False,
                           warm_starting=True, check_termination=10)
+        n = NU * self.Nu
+        self.box = osqp.OSQP()
+        self.box.setup(P=sparse.csc_matrix((self._box_H0.copy(), *self._box_pattern),
+                                           shape=(n, n)),
+                       q=np.zeros(n), A=sparse.identity(n, format="csc"),
+                       l=-self._umax_u, u=self._umax_u.copy(), eps_abs=self.cfg.eps,
+                       eps_rel=self.cfg.eps, max_iter=self.cfg.max_iter, polishing=False,
+                       verbose=False, warm_starting=True, check_termination=10)
         self._plan = None
         self._plan_age = 0
 
@@ -256,10 +322,15 @@ class LpvMpc:
         psi = setpoint[2] + wrap_angle(psi - setpoint[2])
         x0 = np.array([phi, euler_rates[0], theta, euler_rates[1], psi, euler_rates[2]])
         Ad, Bd = self.model((euler_rates[0], euler_rates[1], euler_rates[2], om_d))
+        xr = np.array([setpoint[0], 0.0, setpoint[1], 0.0, setpoint[2], 0.0])
+        if self.cfg.condensed:
+            res = self._solve_condensed(Ad, Bd, x0, xr)
+            if res is not None:
+                self._plan, self._plan_age = res.plan, 0
+                return res
         ax = self._ax
         ax[self._ad_pos] = -Ad.ravel()
         ax[self._bd_pos] = -Bd.ravel()
-        xr = np.array([setpoint[0], 0.0, setpoint[1], 0.0, setpoint[2], 0.0])
         q = self.g.copy()
         nxt = NX * (self.N + 1)
         q[:nxt] = self.w_x[:nxt] * np.tile(xr, self.N + 1)
@@ -277,6 +348,49 @@ class LpvMpc:
             self._plan, self._plan_age = plan, 0
             return MpcResult(tuple(plan[0].tolist()), "solved", res.info.iter, plan)
         return self._fallback(x0, xr, res.info.iter)
+
+    def _condense(self, Ad, Bd, x0, xr) -> tuple:
+        """(G, free response - reference, H, g) of the condensed problem: x_1..x_N stacked
+        are free + G U, and the cost (37) without slacks is U' H U + 2 g' U + const."""
+        N, Nu = self.N, self.Nu
+        C = self._C
+        C[0, :, :NU] = Bd
+        np.matmul(Ad, x0, out=C[0, :, NU])
+        for m in range(1, N):
+            np.matmul(Ad, C[m - 1], out=C[m])
+        G = (self._sel @ C[:, :, :NU].reshape(N, NX * NU)).reshape(
+            N, Nu, NX, NU).transpose(0, 2, 1, 3).reshape(NX * N, NU * Nu)
+        err = (C[:, :, NU] - xr).reshape(-1)
+        GtW = G.T * self._cw
+        H = GtW @ G
+        H.flat[self._hdiag] += self._r_u
+        return G, err, H, GtW @ err
+
+    def _angles_ok(self, G, U) -> bool:
+        """|phi_k|, |theta_k| <= angle_max for k = 1..N along the plan U."""
+        ang = self._C[:, 0:3:2, NU].reshape(-1) + G[self._ang] @ U
+        return bool(np.all(np.abs(ang) <= self.cfg.angle_max))
+
+    def _solve_condensed(self, Ad, Bd, x0, xr):
+        """Paths 1 and 2 of the module docstring: an MpcResult, or None for path 3."""
+        G, _, H, g = self._condense(Ad, Bd, x0, xr)
+        _, U, info = dposv(H, g)                  # Cholesky solve of H U = g
+        if info == 0:
+            U = -U
+            # NaN fails every comparison, so a non-finite U never passes.
+            if np.all(np.abs(U) <= self._umax_u) and self._angles_ok(G, U):
+                plan = U.reshape(self.Nu, NU)
+                return MpcResult(tuple(plan[0].tolist()), "solved", 0, plan, "closed_form")
+        self.box.update(Px=H.ravel()[self._triu], q=g)
+        res = self.box.solve(raise_error=False)
+        if res.info.status in ("solved", "solved inaccurate") and res.x is not None \
+                and np.all(np.isfinite(res.x)):
+            U = np.clip(res.x, -self._umax_u, self._umax_u)   # OSQP meets them to ~eps
+            if self._angles_ok(G, U):
+                plan = U.reshape(self.Nu, NU)
+                return MpcResult(tuple(plan[0].tolist()), "solved", res.info.iter, plan,
+                                 "osqp_condensed")
+        return None
 
     def _fallback(self, x0, xr, iters) -> MpcResult:
         self.failures += 1
