@@ -191,8 +191,9 @@ def test_unconstrained_first_move_matches_condensed_solution(cfg, scale):
     np.testing.assert_allclose(res.plan.ravel(), U, rtol=1e-3, atol=1e-3 * np.abs(U).max())
 
 
-def test_reset_gives_bit_identical_results():
-    mpc = LpvMpc(MpcConfig(**FAST))
+@pytest.mark.parametrize("condensed", [False, True])
+def test_reset_gives_bit_identical_results(condensed):
+    mpc = LpvMpc(MpcConfig(**FAST, condensed=condensed))
     rng = np.random.default_rng(42)
     inputs = [(tuple(rng.uniform(-0.3, 0.3, 3)), tuple(rng.uniform(-1, 1, 3)),
                tuple(rng.uniform(-0.5, 0.5, 3)), rng.uniform(-50, 50)) for _ in range(30)]
@@ -204,10 +205,17 @@ def test_reset_gives_bit_identical_results():
     mpc.reset()
     second = run()
     assert first == second
-    third = [LpvMpc(MpcConfig(**FAST)).update(*inputs[0]).torque]
+    third = [LpvMpc(MpcConfig(**FAST, condensed=condensed)).update(*inputs[0]).torque]
     assert third[0] == first[0]
-    # Warm starting matters without reset: the state of the solver is really reset.
-    assert len(set(first)) == len(first)
+    if not condensed:
+        # Warm starting matters without reset: the state of the solver is really reset.
+        assert len(set(first)) == len(first)
+    else:
+        # The condensed answers are exact (closed form) or polished on OSQP's active set:
+        # saturated plans repeat exactly, and the solver's history (its warm start) moves
+        # no answer by more than the solver's tolerance.
+        fresh = [LpvMpc(MpcConfig(**FAST)).update(*a).torque for a in inputs]
+        np.testing.assert_allclose(first, fresh, rtol=0, atol=1e-5)
 
 
 @pytest.mark.parametrize("eps", [1e-5, 1e-9])

@@ -299,7 +299,11 @@ class LpvMpc:
                                            shape=(n, n)),
                        q=np.zeros(n), A=sparse.identity(n, format="csc"),
                        l=-self._umax_u, u=self._umax_u.copy(), eps_abs=self.cfg.eps,
-                       eps_rel=self.cfg.eps, max_iter=self.cfg.max_iter, polishing=False,
+                       eps_rel=self.cfg.eps, max_iter=self.cfg.max_iter,
+                       # Polished: the exact optimum on the active set OSQP found, so this
+                       # path and the closed form agree (to ~1e-12) where a bound just
+                       # becomes active; without it the answer would jump by ~eps there.
+                       polishing=True, polish_refine_iter=3,
                        verbose=False, warm_starting=True, check_termination=10)
         self._plan = None
         self._plan_age = 0
