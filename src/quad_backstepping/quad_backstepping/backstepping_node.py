@@ -17,7 +17,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_backstepping.backstepping import (PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
-from quad_sim import messages as M
+from quad_sim import wire as W
 from quad_sim.node_tools import QOS_PUB, LockstepInputs, Param, Refusals, declare
 
 GAIN_DOC = {1: "z position", 2: "z velocity", 3: "x position", 4: "x velocity",
@@ -52,8 +52,8 @@ class BacksteppingNode(Node):
                                              QOS_PUB)
         self.pub_thrust = self.create_publisher(WrenchStamped, "thrust", QOS_PUB)
         self.inputs = LockstepInputs(self, self.refusals, [
-            ("state", Odometry, "state", M.state_from_msg),
-            ("reference", MultiDOFJointTrajectory, "reference", M.reference_from_msg),
+            ("state", Odometry, "state", W.decode_state),
+            ("reference", MultiDOFJointTrajectory, "reference", W.decode_reference),
         ], self._on_pair)
 
     def _apply(self, values: dict) -> None:
@@ -61,9 +61,10 @@ class BacksteppingNode(Node):
 
     def _on_pair(self, stamp: int, m: dict) -> None:
         cmd = self.ctrl.update(m["state"], m["reference"])
-        st = M.ns_to_stamp(stamp)
-        att = M.attitude_to_msg(cmd, stamp=st)
-        thr = M.wrench_to_msg(0.0, force=(0.0, 0.0, cmd.thrust), stamp=st)
+        # Serialized directly (quad_sim.wire): the messages of messages.attitude_to_msg and
+        # wrench_to_msg, without building them.
+        att = W.encode_attitude(stamp, cmd.roll, cmd.pitch, cmd.yaw)
+        thr = W.encode_wrench(stamp, force=(0.0, 0.0, cmd.thrust))
         self.inputs.publish((self.pub_att, att), (self.pub_thrust, thr))
 
 

@@ -20,7 +20,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from quad_mpc.mpc import LpvMpc, MpcConfig
-from quad_sim import messages as M
+from quad_sim import wire as W
 from quad_sim.mixer import omega_d
 from quad_sim.node_tools import QOS_PUB, LockstepInputs, Param, Refusals, declare
 
@@ -66,9 +66,9 @@ class MpcNode(Node):
         self.pub = self.create_publisher(WrenchStamped, "torque", QOS_PUB)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.inputs = LockstepInputs(self, self.refusals, [
-            ("state", Odometry, "state", M.state_from_msg),
-            ("setpoint", QuaternionStamped, "attitude_setpoint", M.attitude_from_msg),
-            ("rotors", JointState, "rotor_speeds", M.rotors_from_msg),
+            ("state", Odometry, "state", W.decode_state),
+            ("setpoint", QuaternionStamped, "attitude_setpoint", W.decode_attitude),
+            ("rotors", JointState, "rotor_speeds", W.decode_rotors),
         ], self._on_inputs)
         self._failures_reported = 0
 
@@ -93,8 +93,7 @@ class MpcNode(Node):
         if res.status != "solved" and self.mpc.failures > self._failures_reported:
             self._failures_reported = self.mpc.failures
             self.refusals.refuse(f"OSQP did not solve: {res.status}")
-        out = M.wrench_to_msg(0.0, torque=res.torque, stamp=M.ns_to_stamp(stamp))
-        self.inputs.publish((self.pub, out))
+        self.inputs.publish((self.pub, W.encode_wrench(stamp, torque=res.torque)))
 
 
 def main(args=None):

@@ -28,18 +28,15 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-from quad_sim.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
+from quad_sim import wire
+from quad_sim.rotation import euler_to_quat, quat_to_matrix
 from quad_sim.types import AttitudeCommand, Reference, VehicleState
 
-WORLD_FRAME = "world"
-BODY_FRAME = "base_link"
-ROTOR_NAMES = ("m1", "m2", "m3", "m4")
-
-# Sanity bounds: anything beyond is a broken message, not a state of this vehicle.
-MAX_POSITION = 1.0e5    # m
-MAX_SPEED = 1.0e3       # m/s
-MAX_RATE = 1.0e3        # rad/s
-MAX_ACCEL = 1.0e3       # m/s^2
+# Frames, sanity bounds (anything beyond is a broken message, not a state of this vehicle)
+# and the checks are shared with quad_sim.wire, the same conversions on serialized bytes.
+WORLD_FRAME, BODY_FRAME, ROTOR_NAMES = wire.WORLD_FRAME, wire.BODY_FRAME, wire.ROTOR_NAMES
+MAX_POSITION, MAX_SPEED = wire.MAX_POSITION, wire.MAX_SPEED
+MAX_RATE, MAX_ACCEL = wire.MAX_RATE, wire.MAX_ACCEL
 
 
 def to_stamp(t: float) -> Time:
@@ -95,25 +92,8 @@ def state_from_msg(msg: Odometry):
     o = msg.pose.pose.orientation
     lin = msg.twist.twist.linear
     ang = msg.twist.twist.angular
-    pos = (p.x, p.y, p.z)
-    quat = (o.w, o.x, o.y, o.z)
-    vb = (lin.x, lin.y, lin.z)
-    om = (ang.x, ang.y, ang.z)
-    if not _finite_bounded(pos, MAX_POSITION):
-        return None, "state: position not finite or absurd"
-    if not _finite_bounded(vb, MAX_SPEED):
-        return None, "state: velocity not finite or absurd"
-    if not _finite_bounded(om, MAX_RATE):
-        return None, "state: body rates not finite or absurd"
-    if not all(math.isfinite(v) for v in quat):
-        return None, "state: orientation not finite"
-    n = math.sqrt(sum(v * v for v in quat))
-    if abs(n - 1.0) > 1e-3:
-        return None, f"state: orientation quaternion not unit (norm {n:.4g})"
-    quat = tuple(v / n for v in quat)
-    R = quat_to_matrix(*quat)
-    vw = tuple(R[i][0] * vb[0] + R[i][1] * vb[1] + R[i][2] * vb[2] for i in range(3))
-    return VehicleState(from_stamp(msg.header.stamp), pos, vw, quat, om), None
+    return wire.check_state(from_stamp(msg.header.stamp), (p.x, p.y, p.z),
+                            (o.w, o.x, o.y, o.z), (lin.x, lin.y, lin.z), (ang.x, ang.y, ang.z))
 
 
 # -- rotors ----------------------------------------------------------------------------
@@ -129,11 +109,7 @@ def rotors_to_msg(t: float, omega, msg: JointState | None = None,
 
 
 def rotors_from_msg(msg: JointState):
-    if len(msg.velocity) != 4:
-        return None, f"rotor_speeds: expected 4 velocities, got {len(msg.velocity)}"
-    if not _finite_bounded(msg.velocity, 1.0e5):
-        return None, "rotor_speeds: not finite or absurd"
-    return tuple(msg.velocity), None
+    return wire.check_rotors(msg.velocity)
 
 
 # -- reference -------------------------------------------------------------------------
@@ -171,21 +147,9 @@ def reference_from_msg(msg: MultiDOFJointTrajectory):
     rq = pt.transforms[0].rotation
     v = pt.velocities[0]
     a = pt.accelerations[0]
-    pos = (tr.x, tr.y, tr.z)
-    vel = (v.linear.x, v.linear.y, v.linear.z)
-    acc = (a.linear.x, a.linear.y, a.linear.z)
-    if not _finite_bounded(pos, MAX_POSITION):
-        return None, "reference: position not finite or absurd"
-    if not _finite_bounded(vel, MAX_SPEED) or not _finite_bounded((v.angular.z,), MAX_RATE):
-        return None, "reference: velocity not finite or absurd"
-    if not _finite_bounded(acc, MAX_ACCEL):
-        return None, "reference: acceleration not finite or absurd"
-    quat = (rq.w, rq.x, rq.y, rq.z)
-    if not all(math.isfinite(x) for x in quat) or sum(x * x for x in quat) < 1e-12:
-        return None, "reference: yaw quaternion not finite or zero"
-    n = math.sqrt(sum(x * x for x in quat))
-    _, _, yaw = quat_to_euler(*(x / n for x in quat))
-    return Reference(from_stamp(msg.header.stamp), pos, vel, acc, yaw, v.angular.z), None
+    return wire.check_reference(from_stamp(msg.header.stamp), (tr.x, tr.y, tr.z),
+                                (v.linear.x, v.linear.y, v.linear.z), v.angular.z,
+                                (a.linear.x, a.linear.y, a.linear.z), (rq.w, rq.x, rq.y, rq.z))
 
 
 # -- position-loop output --------------------------------------------------------------
@@ -202,13 +166,7 @@ def attitude_to_msg(c: AttitudeCommand, msg: QuaternionStamped | None = None,
 def attitude_from_msg(msg: QuaternionStamped):
     """((roll, pitch, yaw), None) or (None, reason)."""
     q = msg.quaternion
-    quat = (q.w, q.x, q.y, q.z)
-    if not all(math.isfinite(v) for v in quat):
-        return None, "attitude_setpoint: not finite"
-    n = math.sqrt(sum(v * v for v in quat))
-    if abs(n - 1.0) > 1e-3:
-        return None, f"attitude_setpoint: quaternion not unit (norm {n:.4g})"
-    return quat_to_euler(*(v / n for v in quat)), None
+    return wire.check_attitude((q.w, q.x, q.y, q.z))
 
 
 def wrench_to_msg(t: float, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
@@ -223,15 +181,9 @@ def wrench_to_msg(t: float, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
 
 
 def thrust_from_msg(msg: WrenchStamped, max_thrust: float):
-    u1 = msg.wrench.force.z
-    if not math.isfinite(u1) or u1 < 0.0 or u1 > 10.0 * max_thrust:
-        return None, f"thrust: U1 {u1!r} N not finite, negative or absurd"
-    return u1, None
+    return wire.check_thrust(msg.wrench.force.z, max_thrust)
 
 
 def torque_from_msg(msg: WrenchStamped, bound: float = 1.0e3):
     t = msg.wrench.torque
-    tau = (t.x, t.y, t.z)
-    if not _finite_bounded(tau, bound):
-        return None, "torque: not finite or absurd"
-    return tau, None
+    return wire.check_torque((t.x, t.y, t.z), bound)

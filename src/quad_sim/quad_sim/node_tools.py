@@ -139,7 +139,9 @@ class LockstepInputs:
     and handed to ``on_inputs(stamp_ns, values)``.
 
     ``inputs`` lists (key, message type, topic, convert) where convert(msg) returns
-    (value, None) or (None, reason); a refused message is counted in ``refusals``. When the
+    (value, None) or (None, reason); a refused message is counted in ``refusals``. A
+    convert marked ``raw`` (the ``quad_sim.wire`` decoders) gets the serialized bytes and
+    returns (stamp_ns, value, reason): no message object is built. When the
     plant re-sends a tick this node already answered, the last answer is published again
     (it may have been lost while the graph was still connecting).
     """
@@ -149,17 +151,22 @@ class LockstepInputs:
         self.sync = StampSync([i[0] for i in inputs], on_inputs)
         self.last = ()
         for key, msg_type, topic, convert in inputs:
+            raw = getattr(convert, "raw", False)
             node.create_subscription(msg_type, topic,
-                                     lambda msg, k=key, c=convert: self._on(k, c, msg),
-                                     QOS_LOCKSTEP)
+                                     lambda msg, k=key, c=convert, r=raw: self._on(k, c, msg, r),
+                                     QOS_LOCKSTEP, raw=raw)
 
-    def _on(self, key, convert, msg) -> None:
-        value, why = convert(msg)
+    def _on(self, key, convert, msg, raw=False) -> None:
+        if raw:
+            stamp, value, why = convert(msg)
+        else:
+            value, why = convert(msg)
         if why:
             self.refusals.refuse(why)
             return
-        st = msg.header.stamp
-        stamp = st.sec * 1_000_000_000 + st.nanosec
+        if not raw:
+            st = msg.header.stamp
+            stamp = st.sec * 1_000_000_000 + st.nanosec
         if self.sync.add(key, stamp, value) == "stale":
             if stamp == self.sync.last_fired:
                 for pub, out in self.last:      # a re-sent tick: answer it again
@@ -168,7 +175,7 @@ class LockstepInputs:
                 self.refusals.refuse(f"{key}: stale or out-of-order stamp")
 
     def publish(self, *pairs) -> None:
-        """Publish the answer to the current stamp: (publisher, message) pairs."""
+        """Publish the answer to the current stamp: (publisher, message or bytes) pairs."""
         self.last = pairs
         for pub, out in pairs:
             pub.publish(out)

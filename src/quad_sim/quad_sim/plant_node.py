@@ -30,7 +30,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
 from std_srvs.srv import Trigger
 
-from quad_sim import messages as M
+from quad_sim import wire as W
 from quad_sim.failsafe import Failsafe
 from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
 from quad_sim.plant import Disturbances, Outcome, Plant
@@ -121,8 +121,12 @@ class PlantNode(Node):
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", QOS_PUB)
         self.pub_rotors = self.create_publisher(JointState, "rotor_speeds", QOS_PUB)
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
-        self.create_subscription(WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP)
-        self.create_subscription(WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP)
+        # Lockstep traffic as serialized bytes both ways (quad_sim.wire): same messages on
+        # the wire, no message objects built per step.
+        self.create_subscription(WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP,
+                                 raw=True)
+        self.create_subscription(WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP,
+                                 raw=True)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.sync = StampSync(("thrust", "torque"), self._on_commands)
 
@@ -139,11 +143,6 @@ class PlantNode(Node):
         self.failsafe = None
         self.failsafe_since = None
         self.failsafe_steps = 0
-        self._clock_msg = Clock()
-        self._ep_msg = TimeReference()
-        self._state_msg = Odometry()
-        self._truth_msg = Odometry()
-        self._rotor_msg = JointState()
         self.wall_started = time.monotonic()
         if self.lockstep:
             self._wait_since = time.monotonic()
@@ -208,28 +207,20 @@ class PlantNode(Node):
 
     # -- publishing ----------------------------------------------------------------------
     def _send_tick(self) -> None:
-        stamp = M.ns_to_stamp(self.t_ns)
-        self._clock_msg.clock = stamp
-        self.pub_clock.publish(self._clock_msg)
-        ep = self._ep_msg
-        ep.header.stamp = stamp
-        ep.time_ref = M.ns_to_stamp(self.episode_start_ns)
-        ep.source = f"episode {self.episode}"
-        self.pub_episode.publish(ep)
+        # episode_time first: the trajectory node waits for it, no node waits for /clock.
+        self.pub_episode.publish(W.encode_time_reference(
+            self.t_ns, self.episode_start_ns, f"episode {self.episode}"))
+        self.pub_clock.publish(W.encode_clock(self.t_ns))
 
     def _send_state(self) -> None:
         meas = self.plant.measure()
-        stamp = M.ns_to_stamp(self.t_ns)
-        msg = M.state_to_msg(meas, self._state_msg, stamp)
-        self.pub_state.publish(msg)
+        self.pub_state.publish(W.encode_state(self.t_ns, meas))
         if self.plant.dist.position_noise or self.plant.dist.velocity_noise \
                 or self.plant.dist.attitude_noise or self.plant.dist.rate_noise:
-            truth = M.state_to_msg(self.plant.state(), self._truth_msg, stamp)
-            self.pub_truth.publish(truth)
-        msg = M.rotors_to_msg(0.0, self.plant.omega, self._rotor_msg, stamp)
+            self.pub_truth.publish(W.encode_state(self.t_ns, self.plant.state()))
+        omega = self.plant.omega
         b = self.plant.params.thrust_factor
-        msg.effort = [b * w * w for w in self.plant.omega]
-        self.pub_rotors.publish(msg)
+        self.pub_rotors.publish(W.encode_rotors(self.t_ns, omega, [b * w * w for w in omega]))
         self._last_send = time.monotonic()
 
     def _publish_status(self, message: str) -> None:
@@ -250,39 +241,30 @@ class PlantNode(Node):
         self.pub_status.publish(st)
 
     # -- commands ------------------------------------------------------------------------
-    def _check_thrust(self, msg):
-        u1, why = M.thrust_from_msg(msg, self.plant.params.max_thrust() if self.plant
-                                    else 1e3)
+    def _on_thrust(self, data: bytes) -> None:
+        stamp, u1, why = W.decode_thrust(data, self.plant.params.max_thrust() if self.plant
+                                         else 1e3)
         if why:
             self.refusals.refuse(why)
-        return u1
-
-    def _check_torque(self, msg):
-        tau, why = M.torque_from_msg(msg)
-        if why:
-            self.refusals.refuse(why)
-        return tau
-
-    def _on_thrust(self, msg: WrenchStamped) -> None:
-        u1 = self._check_thrust(msg)
         if self.lockstep:
-            self._offer("thrust", msg, u1)
+            self._offer("thrust", stamp, u1)
         elif u1 is not None:
             self.latest["thrust"] = u1
             self.fresh["thrust"] = time.monotonic()
 
-    def _on_torque(self, msg: WrenchStamped) -> None:
-        tau = self._check_torque(msg)
+    def _on_torque(self, data: bytes) -> None:
+        stamp, tau, why = W.decode_torque(data)
+        if why:
+            self.refusals.refuse(why)
         if self.lockstep:
-            self._offer("torque", msg, tau)
+            self._offer("torque", stamp, tau)
         elif tau is not None:
             self.latest["torque"] = tau
             self.fresh["torque"] = time.monotonic()
 
-    def _offer(self, key, msg, value) -> None:
-        if not self.running:
+    def _offer(self, key, stamp, value) -> None:
+        if not self.running or stamp is None:     # None: not even a message (refused)
             return
-        stamp = M.stamp_ns(msg.header.stamp)
         if stamp != self.t_ns:
             if stamp > self.t_ns:
                 self.refusals.refuse(f"{key}: stamp from the future")

@@ -17,6 +17,7 @@ from sensor_msgs.msg import TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_sim import messages as M
+from quad_sim import wire as W
 from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, declare
 from quad_trajectory.trajectories import KINDS, make_trajectory
 
@@ -65,8 +66,9 @@ class TrajectoryNode(Node):
         declare(self, PARAMS, build, self._apply)
         self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", QOS_PUB)
         self.pub_path = self.create_publisher(Path, "reference_path", QOS_LATCHED)
-        self.create_subscription(TimeReference, "episode_time", self._on_tick, QOS_LOCKSTEP)
-        self._msg = MultiDOFJointTrajectory()
+        # Raw in, raw out (quad_sim.wire): no message objects on the lockstep path.
+        self.create_subscription(TimeReference, "episode_time", self._on_tick, QOS_LOCKSTEP,
+                                 raw=True)
 
     def _apply(self, values: dict) -> None:
         self.traj = build(values)
@@ -88,21 +90,25 @@ class TrajectoryNode(Node):
         self.pub_path.publish(path)
         self._path_published = True
 
-    def _on_tick(self, msg: TimeReference) -> None:
-        t = M.from_stamp(msg.header.stamp)
-        t0 = M.from_stamp(msg.time_ref)
+    def _on_tick(self, data: bytes) -> None:
+        stamp_ns, tick, why = W.decode_time_reference(data)
+        if why:
+            self.refusals.refuse(why)
+            return
+        (sec, nanosec), start_ns = tick
+        t = sec + nanosec * 1e-9
         # Episode time from integer nanoseconds: the same for every episode, wherever the
         # episode sits on the monotonic clock (float seconds would differ in the last bits).
-        tau = (M.stamp_ns(msg.header.stamp) - M.stamp_ns(msg.time_ref)) * 1e-9
+        tau = (stamp_ns - start_ns) * 1e-9
         if not (math.isfinite(tau) and tau >= -1e-9):
             self.refusals.refuse("episode_time: tick before its episode start")
             return
         ref = self.traj.sample(max(0.0, tau))
         ref.t = t
-        out = M.reference_to_msg(ref, self._msg, stamp=msg.header.stamp)  # the tick's own
-        self.pub.publish(out)
+        self.pub.publish(W.encode_reference(sec, nanosec, ref))   # the tick's own stamp
         if not self._path_published:
-            self._publish_path(t0, msg.header.stamp)
+            t0 = start_ns // 1_000_000_000 + (start_ns % 1_000_000_000) * 1e-9  # from_stamp
+            self._publish_path(t0, M.ns_to_stamp(stamp_ns))
 
 
 def main(args=None):
