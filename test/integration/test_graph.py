@@ -8,16 +8,23 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from harness import wait_for
 from quad_sim import messages as M
-from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP
+from quad_sim.node_tools import QOS_LATCHED
 
 
-def collect(graph, msg_type, topic, qos=QOS_LOCKSTEP):
+# An observer that must see every message: as deep as the recorder's (the graph does not wait
+# for it, so on a loaded machine it may lag far behind).
+QOS_OBSERVE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                         reliability=ReliabilityPolicy.RELIABLE)
+
+
+def collect(graph, msg_type, topic, qos=QOS_OBSERVE):
     """A list that fills with the topic's messages; ``.sub`` is the subscription."""
     box = Box()
     box.sub = graph.node.create_subscription(msg_type, topic, box.append, qos)

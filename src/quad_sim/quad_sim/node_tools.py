@@ -21,11 +21,14 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # Lockstep traffic: nothing may be lost, one message per topic is in flight at a time.
 QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                           reliability=ReliabilityPolicy.RELIABLE)
-# Publishers of lockstep topics keep their last 50 samples for late joiners
-# (transient-local): a recorder whose match completes a few steps late still gets them,
-# so a run folder or a GA episode never misses its first steps. The controllers subscribe
-# volatile (QOS_LOCKSTEP) and get no history.
-QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+# Publishers of lockstep topics keep their last 2000 samples (20 s of flight at 100 Hz) for
+# late joiners (transient-local) and for readers that fall behind: a recorder whose match
+# completes a few steps late still gets them, and so does one descheduled for a while on a
+# loaded machine (the lockstep waits for the controllers only; a sample a lagging reader
+# lost in transport is re-sent from this history, which must still hold it). So a run
+# folder or a GA episode never misses a step. The controllers subscribe volatile
+# (QOS_LOCKSTEP) and get no history.
+QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Latched status: a late joiner gets the last one.
