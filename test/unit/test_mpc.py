@@ -93,6 +93,33 @@ def test_zoh_double_integrator_analytic():
     assert Be[0, 0] == 0.0 and Bd[0, 0] > 0.0
 
 
+@pytest.mark.parametrize("ts", [0.01, 0.1])
+def test_structured_zoh_equals_the_block_matrix_exponential(ts):
+    rng = np.random.default_rng(45)
+    done = 0
+    for _ in range(400):
+        rho = (*rng.uniform(-6, 6, 3), rng.uniform(-600, 600))
+        for inertia in ((IXX, IYY, IZZ, JR), (0.022, 0.022, 0.0439, 1.38e-5)):
+            got = lpv.zoh_structured(*inertia, rho, ts)
+            A, B = lpv.continuous(*inertia, rho)
+            if got is None:      # beyond its range it hands over to the exponential
+                assert abs(A[1, 3] * A[3, 1]) * ts * ts > lpv.MU_MAX
+                continue
+            Ad, Bd = lpv.discretize(A, B, ts, "zoh")
+            np.testing.assert_allclose(got[0], Ad, rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(got[1], Bd, rtol=1e-13, atol=1e-15 * np.abs(Bd).max())
+            done += 1
+    assert done > 400
+    mpc = LpvMpc(MpcConfig(discretization="zoh", ts=ts, ixx=IXX, iyy=IYY, izz=IZZ))
+    routes = set()
+    for rho in ((0.3, -0.2, 1.0, 200.0), (500.0, 400.0, 600.0, 5000.0)):
+        routes.add(lpv.zoh_structured(IXX, IYY, IZZ, mpc.cfg.rotor_inertia, rho, ts) is None)
+        A, B = lpv.continuous(IXX, IYY, IZZ, mpc.cfg.rotor_inertia, rho)
+        for got, exp in zip(mpc.model(rho), lpv.discretize(A, B, ts, "zoh")):
+            np.testing.assert_allclose(got, exp, rtol=1e-13, atol=1e-15 * np.abs(exp).max())
+    assert routes == {False, True}          # the structured route and the fallback
+
+
 def test_discretize_rejects_unknown_method():
     A, B = lpv.continuous(IXX, IYY, IZZ, JR, (0, 0, 0, 0))
     with pytest.raises(ValueError):

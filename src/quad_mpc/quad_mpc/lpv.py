@@ -22,6 +22,8 @@ so A(rho) x equals the nonlinear right-hand side exactly when x's rates equal rh
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg import expm
 
@@ -78,3 +80,75 @@ def discretize(A: np.ndarray, B: np.ndarray, ts: float, method: str) -> tuple:
         E = expm(M * ts)
         return E[:n, :n], E[:n, n:]
     raise ValueError(f"discretization must be 'euler' or 'zoh', got {method!r}")
+
+
+# Beyond this |mu| = |A[1,3] A[3,1]| ts^2, zoh_structured hands over to the generic expm
+# (its power series would start to lose digits to cancellation).
+MU_MAX = 1.0
+_INV_FACT = tuple(1.0 / math.factorial(j) for j in range(30))
+
+
+def zoh_structured(ixx: float, iyy: float, izz: float, jr: float, rho, ts: float):
+    """Exact zero-order hold of :func:`continuous` from its structure, without expm.
+
+    The angles integrate the rates, and the rates obey r_dot = F r + G u with
+    F = [[0, al, 0], [be, 0, 0], [ga, de, 0]] (al = A[1,3], be = A[3,1], ga = A[5,1],
+    de = A[5,3]) and G = diag(1/Ixx, 1/Iyy, 1/Izz). K = [[0, al], [be, 0]] squares to
+    lam I (lam = al be), so every power series in F is one in lam t^2: with
+    c_k(t) = sum_n lam^n t^(2n+k) / (2n+k)!,  Phi_m = c_m I + c_(m+1) K is the m-fold
+    integral of exp(K s) from 0 to t, and, g = (ga, de),
+
+        exp(F t)          = [[Phi_0, 0], [g Phi_1, 1]]
+        int_0^t exp(F s)  = [[Phi_1, 0], [g Phi_2, t]]         (Psi_1)
+        int_0^t Psi_1     = [[Phi_2, 0], [g Phi_3, t^2/2]]     (Psi_2)
+
+    so A_d = [[I, Psi_1], [0, exp(F t)]] and B_d = [[Psi_2 G], [Psi_1 G]] (angles, rates).
+    Returns (A_d, B_d) like ``discretize(*continuous(...), ts, "zoh")`` (tested to ~1e-15),
+    or None when |lam| ts^2 > MU_MAX: use that instead then.
+    """
+    dphi, dtheta, dpsi, om_d = rho
+    al = (iyy - izz) / ixx * dpsi - jr / ixx * om_d
+    be = (izz - ixx) / iyy * dpsi + jr / iyy * om_d
+    ga = (ixx - iyy) / izz * dtheta / 2.0
+    de = (ixx - iyy) / izz * dphi / 2.0
+    mu = al * be * ts * ts
+    if not abs(mu) <= MU_MAX:
+        return None
+    # S_k(mu) = sum_n mu^n / (2n+k)!, k = 0..4, by Horner with as many terms as double
+    # precision needs (|mu| <= 1: at most 10; at ts = 0.01 s typically 3).
+    m = abs(mu)
+    n_terms = 1
+    while n_terms < 11 and m ** n_terms * _INV_FACT[2 * n_terms] > 1e-19:
+        n_terms += 1
+    c = []
+    t = ts
+    tk = 1.0
+    for k in range(5):
+        acc = _INV_FACT[k + 2 * (n_terms - 1)]
+        for j in range(n_terms - 2, -1, -1):
+            acc = _INV_FACT[k + 2 * j] + mu * acc
+        c.append(acc * tk)                       # c_k = t^k S_k(mu)
+        tk *= t
+    c0, c1, c2, c3, c4 = c
+    # Phi_m = [[c_m, c_(m+1) al], [c_(m+1) be, c_m]];  g Phi_m = (ga c_m + de be c_(m+1),
+    # ga al c_(m+1) + de c_m).
+    bx, by, bz = 1.0 / ixx, 1.0 / iyy, 1.0 / izz
+    g1, h1 = ga * c1 + de * be * c2, ga * al * c2 + de * c1
+    g2, h2 = ga * c2 + de * be * c3, ga * al * c3 + de * c2
+    g3, h3 = ga * c3 + de * be * c4, ga * al * c4 + de * c3
+    # State order (phi, phi_dot, theta, theta_dot, psi, psi_dot).
+    Ad = np.array((
+        1.0, c1, 0.0, c2 * al, 0.0, 0.0,
+        0.0, c0, 0.0, c1 * al, 0.0, 0.0,
+        0.0, c2 * be, 1.0, c1, 0.0, 0.0,
+        0.0, c1 * be, 0.0, c0, 0.0, 0.0,
+        0.0, g2, 0.0, h2, 1.0, t,
+        0.0, g1, 0.0, h1, 0.0, 1.0)).reshape(6, 6)
+    Bd = np.array((
+        c2 * bx, c3 * al * by, 0.0,
+        c1 * bx, c2 * al * by, 0.0,
+        c3 * be * bx, c2 * by, 0.0,
+        c2 * be * bx, c1 * by, 0.0,
+        g3 * bx, h3 * by, t * t / 2.0 * bz,
+        g2 * bx, h2 * by, t * bz)).reshape(6, 3)
+    return Ad, Bd

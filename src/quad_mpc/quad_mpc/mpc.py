@@ -268,8 +268,7 @@ class LpvMpc:
         self._cw = np.concatenate([w_stage] * (N - 1) + [w_term])     # weights on x_1..x_N
         self._r_u = np.tile(np.asarray(c.r, dtype=float), Nu)
         self._umax_u = np.tile(np.asarray(c.u_max, dtype=float), Nu)
-        self._hdiag = np.arange(n) * (n + 1)                          # flat diagonal of H
-        self._ang = np.array([NX * (k - 1) + i for k in range(1, N + 1) for i in (0, 2)])
+        self._R = np.diag(self._r_u)
         self._C = np.empty((N, NX, NU + 1))       # A_d^m [B_d, A_d x_0], m = 0..N-1
         # Path 2: H's upper triangle as a dense CSC pattern (column by column), so every
         # entry the scheduling can make nonzero is structural; values go in by _triu.
@@ -312,6 +311,11 @@ class LpvMpc:
     def model(self, rho) -> tuple:
         """(A_d, B_d) at scheduling point rho = (phi_dot, theta_dot, psi_dot, Omega_d)."""
         c = self.cfg
+        if c.discretization == "zoh":
+            # The same exact ZOH from the model's structure (no expm), where it applies.
+            ab = lpv.zoh_structured(c.ixx, c.iyy, c.izz, c.rotor_inertia, rho, c.ts)
+            if ab is not None:
+                return ab
         A, B = lpv.continuous(c.ixx, c.iyy, c.izz, c.rotor_inertia, rho)
         return lpv.discretize(A, B, c.ts, c.discretization)
 
@@ -360,20 +364,25 @@ class LpvMpc:
         C = self._C
         C[0, :, :NU] = Bd
         np.matmul(Ad, x0, out=C[0, :, NU])
-        for m in range(1, N):
-            np.matmul(Ad, C[m - 1], out=C[m])
+        # C[m] = A_d^m C[0] by doubling: C[n:2n] = A_d^n C[0:n] (log2 N batched products).
+        n, An = 1, Ad
+        while n < N:
+            k = min(n, N - n)
+            np.matmul(An, C[0:k], out=C[n:n + k])
+            n += k
+            if n < N:
+                An = An @ An
         G = (self._sel @ C[:, :, :NU].reshape(N, NX * NU)).reshape(
             N, Nu, NX, NU).transpose(0, 2, 1, 3).reshape(NX * N, NU * Nu)
         err = (C[:, :, NU] - xr).reshape(-1)
         GtW = G.T * self._cw
-        H = GtW @ G
-        H.flat[self._hdiag] += self._r_u
+        H = GtW @ G + self._R
         return G, err, H, GtW @ err
 
     def _angles_ok(self, G, U) -> bool:
         """|phi_k|, |theta_k| <= angle_max for k = 1..N along the plan U."""
-        ang = self._C[:, 0:3:2, NU].reshape(-1) + G[self._ang] @ U
-        return bool(np.all(np.abs(ang) <= self.cfg.angle_max))
+        ang = self._C[:, 0:3:2, NU] + (G @ U).reshape(self.N, NX)[:, 0:3:2]
+        return bool(np.abs(ang).max() <= self.cfg.angle_max)
 
     def _solve_condensed(self, Ad, Bd, x0, xr):
         """Paths 1 and 2 of the module docstring: an MpcResult, or None for path 3."""
@@ -382,7 +391,7 @@ class LpvMpc:
         if info == 0:
             U = -U
             # NaN fails every comparison, so a non-finite U never passes.
-            if np.all(np.abs(U) <= self._umax_u) and self._angles_ok(G, U):
+            if (np.abs(U) - self._umax_u).max() <= 0.0 and self._angles_ok(G, U):
                 plan = U.reshape(self.Nu, NU)
                 return MpcResult(tuple(plan[0].tolist()), "solved", 0, plan, "closed_form")
         self.box.update(Px=H.ravel()[self._triu], q=g)
