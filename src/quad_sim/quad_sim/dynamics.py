@@ -54,12 +54,14 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     The plant holds its inputs over a control period and integrates it in 1 ms sub-steps,
     so this is the hot loop of the simulation. It is :func:`derivative` inlined four times
     with every constant hoisted out of the loop and each expression kept in the order
-    :func:`derivative` evaluates it (so the rounding is the same; tested); the positions'
-    intermediate stages are dropped (nothing reads them). One call does a whole control
-    period: ~4x faster than calling the readable pair per sub-step.
+    :func:`derivative` evaluates it, so the rounding is the same (tested). Only factors of
+    2 move, which scale a float exactly: r13 a = (..) (2a), the quaternion rates lose their
+    1/2 to the step (h/4, h/12), and the q_w rate its sign to a subtraction. The
+    positions' intermediate stages are dropped (nothing reads them).
     """
     m = p.mass
     a = u1 / m
+    a2 = 2.0 * a
     c = p.linear_drag / m
     g = p.gravity
     fx, fy, fz = f_ext[0] / m, f_ext[1] / m, f_ext[2] / m
@@ -68,70 +70,63 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     t0, t1, t2 = tau
     hh = 0.5 * h
     h6 = h / 6.0
+    hq, hq1, hq6 = 0.5 * hh, 0.5 * h, 0.5 * h6      # steps of the quaternion's 2 q_dot
     x, y, z, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr = s
     for _ in range(n):
-        # k1 at s
-        r13 = 2.0 * (qx * qz + qw * qy)
-        r23 = 2.0 * (qy * qz - qw * qx)
+        # k1 at s. (Pw, Sx, Sy, Sz) = 2 q_dot with the sign of Pw flipped: q_dot_w = -Pw/2.
         r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        a1x = r13 * a - c * vx + fx
-        a1y = r23 * a - c * vy + fy
+        a1x = (qx * qz + qw * qy) * a2 - c * vx + fx
+        a1y = (qy * qz - qw * qx) * a2 - c * vy + fy
         a1z = r33 * a - g - c * vz + fz
-        d1w = 0.5 * (-qx * wp - qy * wq - qz * wr)
-        d1x = 0.5 * (qw * wp + qy * wr - qz * wq)
-        d1y = 0.5 * (qw * wq + qz * wp - qx * wr)
-        d1z = 0.5 * (qw * wr + qx * wq - qy * wp)
+        p1w = qx * wp + qy * wq + qz * wr
+        s1x = qw * wp + qy * wr - qz * wq
+        s1y = qw * wq + qz * wp - qx * wr
+        s1z = qw * wr + qx * wq - qy * wp
         e1p = (wq * wr * kp - jr * wq * om_d + t0) / ixx
         e1q = (wp * wr * kq + jr * wp * om_d + t1) / iyy
         e1r = (wp * wq * kr + t2) / izz
         # k2 at s + h/2 k1
         v2x, v2y, v2z = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
-        bw, bx, by, bz = qw + hh * d1w, qx + hh * d1x, qy + hh * d1y, qz + hh * d1z
+        bw, bx, by, bz = qw - hq * p1w, qx + hq * s1x, qy + hq * s1y, qz + hq * s1z
         bp, bq, br = wp + hh * e1p, wq + hh * e1q, wr + hh * e1r
-        r13 = 2.0 * (bx * bz + bw * by)
-        r23 = 2.0 * (by * bz - bw * bx)
         r33 = 1.0 - 2.0 * (bx * bx + by * by)
-        a2x = r13 * a - c * v2x + fx
-        a2y = r23 * a - c * v2y + fy
+        a2x = (bx * bz + bw * by) * a2 - c * v2x + fx
+        a2y = (by * bz - bw * bx) * a2 - c * v2y + fy
         a2z = r33 * a - g - c * v2z + fz
-        d2w = 0.5 * (-bx * bp - by * bq - bz * br)
-        d2x = 0.5 * (bw * bp + by * br - bz * bq)
-        d2y = 0.5 * (bw * bq + bz * bp - bx * br)
-        d2z = 0.5 * (bw * br + bx * bq - by * bp)
+        p2w = bx * bp + by * bq + bz * br
+        s2x = bw * bp + by * br - bz * bq
+        s2y = bw * bq + bz * bp - bx * br
+        s2z = bw * br + bx * bq - by * bp
         e2p = (bq * br * kp - jr * bq * om_d + t0) / ixx
         e2q = (bp * br * kq + jr * bp * om_d + t1) / iyy
         e2r = (bp * bq * kr + t2) / izz
         # k3 at s + h/2 k2
         v3x, v3y, v3z = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
-        bw, bx, by, bz = qw + hh * d2w, qx + hh * d2x, qy + hh * d2y, qz + hh * d2z
+        bw, bx, by, bz = qw - hq * p2w, qx + hq * s2x, qy + hq * s2y, qz + hq * s2z
         bp, bq, br = wp + hh * e2p, wq + hh * e2q, wr + hh * e2r
-        r13 = 2.0 * (bx * bz + bw * by)
-        r23 = 2.0 * (by * bz - bw * bx)
         r33 = 1.0 - 2.0 * (bx * bx + by * by)
-        a3x = r13 * a - c * v3x + fx
-        a3y = r23 * a - c * v3y + fy
+        a3x = (bx * bz + bw * by) * a2 - c * v3x + fx
+        a3y = (by * bz - bw * bx) * a2 - c * v3y + fy
         a3z = r33 * a - g - c * v3z + fz
-        d3w = 0.5 * (-bx * bp - by * bq - bz * br)
-        d3x = 0.5 * (bw * bp + by * br - bz * bq)
-        d3y = 0.5 * (bw * bq + bz * bp - bx * br)
-        d3z = 0.5 * (bw * br + bx * bq - by * bp)
+        p3w = bx * bp + by * bq + bz * br
+        s3x = bw * bp + by * br - bz * bq
+        s3y = bw * bq + bz * bp - bx * br
+        s3z = bw * br + bx * bq - by * bp
         e3p = (bq * br * kp - jr * bq * om_d + t0) / ixx
         e3q = (bp * br * kq + jr * bp * om_d + t1) / iyy
         e3r = (bp * bq * kr + t2) / izz
         # k4 at s + h k3
         v4x, v4y, v4z = vx + h * a3x, vy + h * a3y, vz + h * a3z
-        bw, bx, by, bz = qw + h * d3w, qx + h * d3x, qy + h * d3y, qz + h * d3z
+        bw, bx, by, bz = qw - hq1 * p3w, qx + hq1 * s3x, qy + hq1 * s3y, qz + hq1 * s3z
         bp, bq, br = wp + h * e3p, wq + h * e3q, wr + h * e3r
-        r13 = 2.0 * (bx * bz + bw * by)
-        r23 = 2.0 * (by * bz - bw * bx)
         r33 = 1.0 - 2.0 * (bx * bx + by * by)
-        a4x = r13 * a - c * v4x + fx
-        a4y = r23 * a - c * v4y + fy
+        a4x = (bx * bz + bw * by) * a2 - c * v4x + fx
+        a4y = (by * bz - bw * bx) * a2 - c * v4y + fy
         a4z = r33 * a - g - c * v4z + fz
-        d4w = 0.5 * (-bx * bp - by * bq - bz * br)
-        d4x = 0.5 * (bw * bp + by * br - bz * bq)
-        d4y = 0.5 * (bw * bq + bz * bp - bx * br)
-        d4z = 0.5 * (bw * br + bx * bq - by * bp)
+        p4w = bx * bp + by * bq + bz * br
+        s4x = bw * bp + by * br - bz * bq
+        s4y = bw * bq + bz * bp - bx * br
+        s4z = bw * br + bx * bq - by * bp
         e4p = (bq * br * kp - jr * bq * om_d + t0) / ixx
         e4q = (bp * br * kq + jr * bp * om_d + t1) / iyy
         e4r = (bp * bq * kr + t2) / izz
@@ -142,10 +137,10 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
         vx = vx + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x)
         vy = vy + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y)
         vz = vz + h6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z)
-        qw = qw + h6 * (d1w + 2.0 * d2w + 2.0 * d3w + d4w)
-        qx = qx + h6 * (d1x + 2.0 * d2x + 2.0 * d3x + d4x)
-        qy = qy + h6 * (d1y + 2.0 * d2y + 2.0 * d3y + d4y)
-        qz = qz + h6 * (d1z + 2.0 * d2z + 2.0 * d3z + d4z)
+        qw = qw - hq6 * (p1w + 2.0 * p2w + 2.0 * p3w + p4w)
+        qx = qx + hq6 * (s1x + 2.0 * s2x + 2.0 * s3x + s4x)
+        qy = qy + hq6 * (s1y + 2.0 * s2y + 2.0 * s3y + s4y)
+        qz = qz + hq6 * (s1z + 2.0 * s2z + 2.0 * s3z + s4z)
         wp = wp + h6 * (e1p + 2.0 * e2p + 2.0 * e3p + e4p)
         wq = wq + h6 * (e1q + 2.0 * e2q + 2.0 * e3q + e4q)
         wr = wr + h6 * (e1r + 2.0 * e2r + 2.0 * e3r + e4r)

@@ -53,11 +53,11 @@ class Mixer:
 
     def wrench(self, omega_sq) -> tuple:
         """(U1 N, U2, U3, U4 N m) produced by squared rotor speeds W (rad^2/s^2)."""
-        return tuple(sum(r[i] * omega_sq[i] for i in range(4)) for r in self._m)
+        return _mul(self._m, omega_sq)
 
     def omega_sq_unclipped(self, u) -> tuple:
         """Squared rotor speeds that produce U exactly (may be negative or too large)."""
-        return tuple(sum(r[i] * u[i] for i in range(4)) for r in self._minv)
+        return _mul(self._minv, u)
 
     def allocate(self, u) -> tuple:
         """Rotor speeds (rad/s) for a command U, within [omega_min, omega_max].
@@ -85,9 +85,19 @@ class Mixer:
                 w = [wi + (w_min - lo) for wi in w]
             elif hi > w_max:
                 w = [wi - (hi - w_max) for wi in w]
-        # Rounding can leave a value a hair outside; sqrt of a tiny negative is an error.
-        out = tuple(math.sqrt(min(w_max, max(w_min, wi))) for wi in w)
-        return out, saturated
+        w0, w1, w2, w3 = w
+        if not (w_min <= w0 <= w_max and w_min <= w1 <= w_max and w_min <= w2 <= w_max
+                and w_min <= w3 <= w_max):
+            # Rounding can leave a value a hair outside; sqrt of a tiny negative is an error.
+            w = [min(w_max, max(w_min, wi)) for wi in w]
+        sqrt = math.sqrt
+        return (sqrt(w[0]), sqrt(w[1]), sqrt(w[2]), sqrt(w[3])), saturated
+
+
+def _mul(m, v) -> tuple:
+    """4x4 (row tuples) times a 4-vector, each row summed left to right."""
+    v0, v1, v2, v3 = v
+    return tuple(r[0] * v0 + r[1] * v1 + r[2] * v2 + r[3] * v3 for r in m)
 
 
 def omega_d(omega) -> float:

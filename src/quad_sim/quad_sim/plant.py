@@ -86,6 +86,7 @@ class Plant:
         self.saturated = False
         self._rng = random.Random(self.dist.seed)
         self._gust = [0.0, 0.0, 0.0]
+        self._wind = (None, None)
         self.outcome = Outcome.RUNNING
 
     def state(self) -> VehicleState:
@@ -117,7 +118,7 @@ class Plant:
         """
         if self.outcome != Outcome.RUNNING:
             return self.outcome
-        if not all(math.isfinite(v) for v in u_cmd):
+        if not all(map(math.isfinite, u_cmd)):
             # The nodes refuse non-finite commands before they get here; the plant still
             # never integrates one.
             raise ValueError(f"non-finite command {u_cmd}")
@@ -134,7 +135,12 @@ class Plant:
             a = math.exp(-duration / d.gust_time_constant)
             sig = d.gust_std * math.sqrt(1.0 - a * a)
             self._gust = [a * gi + self._rng.gauss(0.0, sig) for gi in self._gust]
-        f_ext = tuple(w + g for w, g in zip(d.wind_force, self._gust))
+            f_ext = tuple(w + g for w, g in zip(d.wind_force, self._gust))
+        else:
+            # Wind plus the zero gust, added once per wind vector (w + 0.0 as above).
+            if self._wind[0] is not d.wind_force:
+                self._wind = (d.wind_force, tuple(w + 0.0 for w in d.wind_force))
+            f_ext = self._wind[1]
         s = self.s
         omega = self.omega
         mixer = self.mixer
@@ -165,7 +171,7 @@ class Plant:
 
     def _check(self) -> str:
         s = self.s
-        if not all(math.isfinite(v) for v in s):
+        if not all(map(math.isfinite, s)):
             return Outcome.DIVERGED
         if s[0] ** 2 + s[1] ** 2 + s[2] ** 2 > self.max_distance ** 2:
             return Outcome.FLEW_AWAY
