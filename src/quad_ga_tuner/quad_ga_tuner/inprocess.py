@@ -14,6 +14,7 @@ from quad_backstepping.backstepping import BacksteppingController
 from quad_mpc.mpc import LpvMpc
 from quad_sim.mixer import omega_d
 from quad_sim.plant import Outcome, Plant
+from quad_sim.rotation import body_rates_to_euler_rates
 
 
 @dataclass
@@ -50,17 +51,20 @@ def fly(plant: Plant, trajectory, position_ctrl: BacksteppingController, attitud
     attitude_ctrl.reset()
     log = FlightLog()
     steps = int(round(duration / period))
+    exact = plant.noise_free          # then the measured attitude is the true one
     for k in range(steps + 1):
         t = k * period
         meas = plant.measure()
         ref = trajectory.sample(t)
         cmd = position_ctrl.update(meas, ref)
-        res = attitude_ctrl.update(meas.euler(), meas.euler_rates(),
-                                   (cmd.roll, cmd.pitch, cmd.yaw), omega_d(plant.omega))
+        euler = meas.euler()
+        rates = body_rates_to_euler_rates(euler[0], euler[1], *meas.omega)  # euler_rates()
+        res = attitude_ctrl.update(euler, rates, (cmd.roll, cmd.pitch, cmd.yaw),
+                                   omega_d(plant.omega))
         log.t.append(t)
         log.pos.append(plant.s[0:3])
         log.ref.append(ref.position)
-        log.euler.append(plant.state().euler())
+        log.euler.append(euler if exact else plant.state().euler())
         log.att_sp.append((cmd.roll, cmd.pitch, cmd.yaw))
         log.u.append((cmd.thrust, *res.torque))
         if k == steps:

@@ -95,11 +95,17 @@ class Plant:
         return VehicleState(self.t, tuple(s[0:3]), tuple(s[3:6]), tuple(s[6:10]),
                             tuple(s[10:13]))
 
+    @property
+    def noise_free(self) -> bool:
+        """True when :meth:`measure` reports the true state (no sensor noise configured)."""
+        d = self.dist
+        return not (d.position_noise or d.velocity_noise or d.attitude_noise or d.rate_noise)
+
     def measure(self) -> VehicleState:
         """What the sensors report: the true state plus the configured (seeded) noise."""
         d = self.dist
         st = self.state()
-        if not (d.position_noise or d.velocity_noise or d.attitude_noise or d.rate_noise):
+        if self.noise_free:
             return st
         g = self._rng.gauss
         pos = tuple(v + g(0.0, d.position_noise) for v in st.position)
