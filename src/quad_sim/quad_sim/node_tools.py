@@ -21,14 +21,15 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # Lockstep traffic: nothing may be lost, one message per topic is in flight at a time.
 QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                           reliability=ReliabilityPolicy.RELIABLE)
-# Publishers of lockstep topics keep their last 2000 samples (20 s of flight at 100 Hz) for
+# Publishers of lockstep topics keep their last 1000 samples (10 s of flight at 100 Hz) for
 # late joiners (transient-local) and for readers that fall behind: a recorder whose match
 # completes a few steps late still gets them, and so does one descheduled for a while on a
 # loaded machine (the lockstep waits for the controllers only; a sample a lagging reader
-# lost in transport is re-sent from this history, which must still hold it). So a run
-# folder or a GA episode never misses a step. The controllers subscribe volatile
-# (QOS_LOCKSTEP) and get no history.
-QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+# lost in transport is re-sent from this history, which must still hold it: 1000 covers a
+# ~1 s stall at 10x real time). So a run folder or a GA episode never misses a step. The
+# history is full after 10 s of flight (~1 MiB for state), flat from then on. The
+# controllers subscribe volatile (QOS_LOCKSTEP) and get no history.
+QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Latched status: a late joiner gets the last one.
