@@ -4,6 +4,8 @@ from __future__ import annotations
 import math
 import signal
 
+import numpy as np
+
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -165,3 +167,40 @@ def test_a_dead_controller_ends_the_episode_with_a_clear_status(graph):
     assert nodes["plant"].alive()                          # the plant itself is fine
     codes = graph.stop()
     assert codes[nodes["plant"].name] == 0
+
+
+def test_a_reset_mid_flight_starts_clean_after_the_announced_tick(graph):
+    """episode_time for t_(k+1) goes out with the state of t_k. A reset in mid-flight
+    starts the next episode after that tick, so no controller pairs the new episode's
+    state with the old episode's reference: the second flight is the in-process one."""
+    from quad_backstepping.backstepping import BacksteppingController
+    from quad_ga_tuner.inprocess import fly
+    from quad_mpc.mpc import LpvMpc
+    from quad_sim.plant import Plant
+    from quad_sim.vehicle import PAPER
+    from quad_trajectory.trajectories import Helix
+    from stack_config import tuned_gains, tuned_mpc
+    states = collect(graph, Odometry, "state")
+    refs = collect(graph, MultiDOFJointTrajectory, "reference")
+    graph.start_stack(plant={"duration": 60.0, "autostart": "false"})
+    graph.begin([states.sub, refs.sub])
+    wait_for(lambda: len(states) > 150, 60, "episode 1 under way")
+    res = call(graph, Trigger, "/plant/reset", Trigger.Request())     # mid-flight
+    assert res.success and "episode 2" in res.message
+    start2 = round(float(res.message.split("t=")[1].split()[0]) * 1e9)
+    wait_for(lambda: sum(M.stamp_ns(m.header.stamp) >= start2 for m in states) > 100, 60,
+             "episode 2 under way")
+    assert graph.stop() is not None
+    last1 = max(M.stamp_ns(m.header.stamp) for m in states if M.stamp_ns(m.header.stamp)
+                < start2)
+    # The old episode announced last1 + 1 period; episode 2 starts one period after that.
+    assert start2 == last1 + 2 * 10_000_000
+    assert last1 + 10_000_000 in {M.stamp_ns(r.header.stamp) for r in refs}
+    second = {M.stamp_ns(m.header.stamp) - start2: m.pose.pose.position for m in states
+              if M.stamp_ns(m.header.stamp) >= start2}
+    solo = fly(Plant(PAPER), Helix(), BacksteppingController(PAPER.mass, PAPER.gravity,
+                                                             tuned_gains()),
+               LpvMpc(tuned_mpc()), 1.0, 0.01)
+    got = np.array([(second[k * 10_000_000].x, second[k * 10_000_000].y,
+                     second[k * 10_000_000].z) for k in range(101)])
+    np.testing.assert_allclose(got, np.asarray(solo.pos), rtol=0, atol=1e-9)

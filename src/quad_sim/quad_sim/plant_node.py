@@ -1,11 +1,14 @@
 """``plant`` node: simulates the vehicle and owns time (publishes /clock).
 
-Lockstep mode (default): the plant publishes the tick for time t_k (/clock, episode_time,
-state, rotor_speeds), waits until the thrust and torque stamped t_k have arrived, holds them
-for one control period while it integrates, and publishes the next tick. A flight is
-therefore the same whatever the machine's load. If the commands do not arrive the tick is
-sent again every ``resend_period`` s (covers discovery races at start); after
-``command_timeout`` s the episode ends with status ``command_timeout``: it never hangs.
+Lockstep mode (default): the plant publishes the tick for time t_k (/clock, state,
+rotor_speeds), waits until the thrust and torque stamped t_k have arrived, holds them for
+one control period while it integrates, and publishes the next tick. ``episode_time`` for
+t_(k+1) goes out right after the state of t_k (the next time is known by then), so the
+trajectory computes the next reference while the controllers compute the commands: it is
+off the step's critical path. A flight is therefore the same whatever the machine's load.
+If the commands do not arrive the tick is sent again every ``resend_period`` s (covers
+discovery races at start); after ``command_timeout`` s the episode ends with status
+``command_timeout``: it never hangs.
 
 Real-time mode: a wall-clock timer steps the plant with the latest commands. When thrust
 or torque has not come for ``failsafe_timeout`` s (a controller died or hangs), the onboard
@@ -131,6 +134,7 @@ class PlantNode(Node):
         self.sync = StampSync(("thrust", "torque"), self._on_commands)
 
         self.t_ns = 0                  # current simulated time
+        self._announced_ns = -1        # latest episode_time stamp sent
         self.episode = 0
         self.episode_start_ns = 0
         self.steps = 0
@@ -194,7 +198,9 @@ class PlantNode(Node):
         if self.running:
             self._end_episode(Outcome.ABORTED, "reset")
         if self.episode > 0:
-            self.t_ns += self.period_ns  # /clock stays monotonic across episodes
+            # /clock stays monotonic across episodes, and the new episode's stamps start
+            # after any tick announced in the old one (an aborted flight announced t_(k+1)).
+            self.t_ns = max(self.t_ns, self._announced_ns) + self.period_ns
         try:
             self._start_episode()
         except ValueError as e:
@@ -206,11 +212,16 @@ class PlantNode(Node):
         return response
 
     # -- publishing ----------------------------------------------------------------------
-    def _send_tick(self) -> None:
-        # episode_time first: the trajectory node waits for it, no node waits for /clock.
-        self.pub_episode.publish(W.encode_time_reference(
-            self.t_ns, self.episode_start_ns, f"episode {self.episode}"))
+    def _send_tick(self, episode_time: bool = True) -> None:
+        """/clock for t_k, and episode_time for it unless it was announced with t_(k-1)."""
+        if episode_time or self._announced_ns != self.t_ns:
+            self._announce(self.t_ns)
         self.pub_clock.publish(W.encode_clock(self.t_ns))
+
+    def _announce(self, t_ns: int) -> None:
+        self.pub_episode.publish(W.encode_time_reference(
+            t_ns, self.episode_start_ns, f"episode {self.episode}"))
+        self._announced_ns = max(self._announced_ns, t_ns)
 
     def _send_state(self) -> None:
         meas = self.plant.measure()
@@ -221,6 +232,10 @@ class PlantNode(Node):
         omega = self.plant.omega
         b = self.plant.params.thrust_factor
         self.pub_rotors.publish(W.encode_rotors(self.t_ns, omega, [b * w * w for w in omega]))
+        nxt = self.t_ns + self.period_ns
+        dur = self.values["duration"]
+        if self.running and not (dur > 0.0 and nxt - self.episode_start_ns > round(dur * 1e9)):
+            self._announce(nxt)            # the trajectory's next tick, ahead of the step
         self._last_send = time.monotonic()
 
     def _publish_status(self, message: str) -> None:
@@ -293,9 +308,9 @@ class PlantNode(Node):
         self.last_cmd = cmd
         self.t_ns += self.period_ns
         self.steps += 1
-        # Announce the new time before integrating: the trajectory computes its reference
-        # while the plant integrates (lockstep order is still exact: the stamps match).
-        self._send_tick()
+        # episode_time for this time went out with the last state: the trajectory has
+        # computed its reference meanwhile (lockstep order is still exact: stamps match).
+        self._send_tick(episode_time=False)
         out = self.plant.step(cmd, self.period_ns * 1e-9)
         self.plant.t = self.t_ns * 1e-9    # integer-ns time, no float drift
         if self.plant.saturated:
