@@ -1,14 +1,21 @@
 """``./quad bench``: how fast the stack is, printed as figures (no timed assertions).
 
 Writes runs/bench-<time>/bench.json and bench.md:
-  1. MPC step (LPV update + OSQP solve) for Np in {6, 10, 20}: median and p99, next to the
-     same QP solved cold and to the unconstrained closed-form solution (the floor);
-  2. control cycle at 100 Hz: the lockstep DDS graph against the same objects composed in one
-     process (the ratio is the middleware's price);
+  1. MPC step (LPV update + solve) for Np in {6, 10, 20}: median and p99 of the condensed
+     paths (the default) warm and cold, next to the sparse slack QP alone (``condensed =
+     False``, the previous formulation) in the same run, the share of steps each path
+     answered, and an unconstrained least-squares solution with numpy as a yardstick;
+  2. control cycle at 100 Hz: the lockstep DDS graph against the same objects composed in
+     one process, and the in-process step broken down by stage (trajectory, backstepping,
+     MPC, plant, the rest of the loop);
   3. 1, 2, 4, 8 vehicles in one graph (namespaces /quadN): wall time per simulated second;
   4. GA throughput: episodes per minute with 1 and 2 workers;
   5. the profile-driven executor choice, before/after in the same run: rclpy's
-     SingleThreadedExecutor against the EventsExecutor the nodes use.
+     SingleThreadedExecutor against the EventsExecutor the nodes use;
+  6. message conversions, before/after in the same run: rclpy message objects
+     (messages.*_to_msg + serialization, deserialization + *_from_msg) against the
+     serialized CDR of quad_sim.wire the nodes use, per lockstep message type;
+  7. messages per control step over the graph, counted by a raw probe on every topic.
 Options: --quick (shorter runs), --paper (also the paper-preset study), --only N,N.
 """
 from __future__ import annotations
@@ -89,9 +96,11 @@ def bench_mpc(calls) -> dict:
     out = {}
     for N in (6, 10, 20):
         res = {}
-        for mode in ("warm", "cold", "closed_form"):
-            m = LpvMpc(tuned_mpc(N))
-            times = []
+        for mode in ("warm", "cold", "sparse", "closed_form"):
+            cfg = tuned_mpc(N)
+            cfg.condensed = mode != "sparse"
+            m = LpvMpc(cfg)
+            times, paths = [], {}
             for a in calls:
                 t0 = time.perf_counter()
                 if mode == "closed_form":
@@ -99,12 +108,17 @@ def bench_mpc(calls) -> dict:
                 else:
                     if mode == "cold":
                         m.solver.warm_start(x=np.zeros(m.nz), y=np.zeros(m.A.shape[0]))
-                    m.update(*a)
+                        m.box.warm_start(x=np.zeros(3 * m.Nu), y=np.zeros(3 * m.Nu))
+                    r = m.update(*a)
+                    paths[r.solver] = paths.get(r.solver, 0) + 1
                 times.append(time.perf_counter() - t0)
             t = np.array(times) * 1e6
-            res[mode] = {"median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99))}
+            res[mode] = {"median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99)),
+                         "mean_us": float(np.mean(t))}
+            if mode == "warm":
+                res["paths"] = {k: v / len(calls) for k, v in sorted(paths.items())}
         res["warm_over_cold"] = res["warm"]["median_us"] / res["cold"]["median_us"]
-        res["warm_over_floor"] = res["warm"]["median_us"] / res["closed_form"]["median_us"]
+        res["sparse_over_warm"] = res["sparse"]["median_us"] / res["warm"]["median_us"]
         out[f"Np={N}"] = res
     return out
 
@@ -116,18 +130,57 @@ def fly_graph(duration, tmp: Path, name: str, env=None) -> dict:
     return json.loads((tmp / name / "summary.json").read_text())
 
 
+class _Timed:
+    """Wraps one method of an object and collects its wall times (perf_counter_ns)."""
+
+    def __init__(self, obj, name):
+        self.times = []
+        inner = getattr(obj, name)
+
+        def timed(*a, **k):
+            t0 = time.perf_counter_ns()
+            r = inner(*a, **k)
+            self.times.append(time.perf_counter_ns() - t0)
+            return r
+        setattr(obj, name, timed)
+
+    def mean_us(self) -> float:
+        return float(np.mean(self.times)) / 1e3 if self.times else 0.0
+
+
+def stage_breakdown(duration) -> dict:
+    """Mean us per control step of each stage of the in-process loop (instrumented run)."""
+    plant, traj = Plant(PAPER), Helix()
+    bs, mpc = BacksteppingController(1.8, 9.81, TUNED_GAINS), LpvMpc(tuned_mpc())
+    stages = {"trajectory": _Timed(traj, "sample"), "backstepping": _Timed(bs, "update"),
+              "mpc": _Timed(mpc, "update"), "plant": _Timed(plant, "step")}
+    t0 = time.perf_counter_ns()
+    fly_inprocess(plant, traj, bs, mpc, duration, 0.01)
+    steps = int(round(duration / 0.01))
+    total = (time.perf_counter_ns() - t0) / 1e3 / steps
+    out = {k: v.mean_us() for k, v in stages.items()}
+    out["rest_of_loop"] = total - sum(out.values())
+    out["total"] = total
+    return out
+
+
 def bench_cycle(duration, tmp) -> dict:
-    t0 = time.perf_counter()
-    log = fly_inprocess(Plant(PAPER), Helix(), BacksteppingController(1.8, 9.81, TUNED_GAINS),
-                        LpvMpc(tuned_mpc()), duration, 0.01)
-    wall_in = time.perf_counter() - t0
+    walls = []
+    for _ in range(3):                  # best of 3: the machine is shared
+        t0 = time.perf_counter()
+        log = fly_inprocess(Plant(PAPER), Helix(),
+                            BacksteppingController(1.8, 9.81, TUNED_GAINS),
+                            LpvMpc(tuned_mpc()), duration, 0.01)
+        walls.append(time.perf_counter() - t0)
+    wall_in = min(walls)
     s = fly_graph(duration, tmp, "cycle")
     rtf_in = duration / wall_in
     return {"duration_s": duration, "graph_rtf": s["real_time_factor"],
             "graph_ms_per_step": 10.0 / s["real_time_factor"],
             "inprocess_rtf": rtf_in, "inprocess_ms_per_step": 10.0 / rtf_in,
             "middleware_factor": rtf_in / s["real_time_factor"],
-            "graph_outcome": s["exit_status"], "inprocess_outcome": log.outcome}
+            "graph_outcome": s["exit_status"], "inprocess_outcome": log.outcome,
+            "stages_us": stage_breakdown(duration)}
 
 
 def bench_executor(duration, tmp) -> dict:
@@ -137,6 +190,103 @@ def bench_executor(duration, tmp) -> dict:
     return {"single_threaded_rtf": before["real_time_factor"],
             "events_rtf": after["real_time_factor"],
             "speedup": after["real_time_factor"] / before["real_time_factor"]}
+
+
+def bench_conversions(n=20000) -> dict:
+    """us per message: rclpy message objects (before) against quad_sim.wire (after)."""
+    from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+    from quad_sim import messages as M
+    from quad_sim import wire as W
+    from quad_sim.types import AttitudeCommand, Reference, VehicleState
+
+    def per_call(f):
+        f()
+        t0 = time.perf_counter_ns()
+        for _ in range(n):
+            f()
+        return (time.perf_counter_ns() - t0) / n / 1e3
+
+    st = VehicleState(1.0, (1.0, 2.0, 3.0), (0.1, 0.2, 0.3), (1.0, 0.0, 0.0, 0.0),
+                      (0.01, 0.02, 0.03))
+    ref = Reference(1.0, (1.0, 2.0, 3.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0), 0.2, 0.0)
+    att = AttitudeCommand(1.0, 0.1, -0.2, 0.3, 17.0)
+    omega = (340.0, 341.0, 342.0, 343.0)
+    stamp = M.ns_to_stamp(1_000_000_000)
+    cases = {
+        "state (Odometry)": (
+            lambda: serialize_message(M.state_to_msg(st, stamp=stamp)),
+            lambda b: M.state_from_msg(deserialize_message(b, Odometry)),
+            lambda: W.encode_state(10**9, st), W.decode_state),
+        "reference (MultiDOFJointTrajectory)": (
+            lambda: serialize_message(M.reference_to_msg(ref, stamp=stamp)),
+            lambda b: M.reference_from_msg(deserialize_message(b, MultiDOFJointTrajectory)),
+            lambda: W.encode_reference(1, 0, ref), W.decode_reference),
+        "rotor_speeds (JointState)": (
+            lambda: serialize_message(M.rotors_to_msg(1.0, omega, stamp=stamp)),
+            lambda b: M.rotors_from_msg(deserialize_message(b, JointState)),
+            lambda: W.encode_rotors(10**9, omega, omega), W.decode_rotors),
+        "attitude_setpoint (QuaternionStamped)": (
+            lambda: serialize_message(M.attitude_to_msg(att, stamp=stamp)),
+            lambda b: M.attitude_from_msg(deserialize_message(b, QuaternionStamped)),
+            lambda: W.encode_attitude(10**9, 0.1, -0.2, 0.3), W.decode_attitude),
+        "torque (WrenchStamped)": (
+            lambda: serialize_message(M.wrench_to_msg(1.0, torque=(0.1, 0.2, 0.3),
+                                                      stamp=stamp)),
+            lambda b: M.torque_from_msg(deserialize_message(b, WrenchStamped)),
+            lambda: W.encode_wrench(10**9, torque=(0.1, 0.2, 0.3)), W.decode_torque),
+    }
+    out = {}
+    for name, (enc_typed, dec_typed, enc_wire, dec_wire) in cases.items():
+        b_typed, b_wire = enc_typed(), enc_wire()
+        out[name] = {"typed_encode_us": per_call(enc_typed),
+                     "typed_decode_us": per_call(lambda: dec_typed(b_typed)),
+                     "wire_encode_us": per_call(enc_wire),
+                     "wire_decode_us": per_call(lambda: dec_wire(b_wire))}
+    return out
+
+
+def bench_messages(duration, tmp) -> dict:
+    """Messages per control step on each topic of one flight (raw probe: no decoding)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+    from harness import Graph, wait_for
+    from nav_msgs.msg import Odometry
+    from quad_sim.node_tools import QOS_LATCHED, QOS_PUB
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState, TimeReference
+    from trajectory_msgs.msg import MultiDOFJointTrajectory
+    g = Graph(tmp / "messages")
+    try:
+        status = {}
+        g.node.create_subscription(DiagnosticStatus, "status", lambda m: status.update(
+            {kv.key: kv.value for kv in m.values}), QOS_LATCHED)
+        g.start_stack(plant={"duration": duration, "autostart": "false"})
+        topics = {"/clock": Clock, "/episode_time": TimeReference, "/state": Odometry,
+                  "/rotor_speeds": JointState, "/reference": MultiDOFJointTrajectory,
+                  "/attitude_setpoint": QuaternionStamped, "/thrust": WrenchStamped,
+                  "/torque": WrenchStamped}
+        counts = dict.fromkeys(topics, 0)
+        subs = []
+        for t, ty in topics.items():
+            subs.append(g.node.create_subscription(
+                ty, t, lambda m, t=t: counts.__setitem__(t, counts[t] + 1), QOS_PUB,
+                raw=True))
+        g.begin(subs)
+        wait_for(lambda: status.get("outcome") == "finished", 600, "episode end")
+        time.sleep(1.0)
+        steps = int(status["steps"])
+        subscribers = {t: g.node.count_subscribers(t) - 1 for t in topics}   # minus probe
+        return {"steps": steps,
+                "per_step": {t: c / steps for t, c in counts.items()},
+                "subscribers_in_graph": subscribers,
+                "publishes_per_step": sum(counts.values()) / steps,
+                "deliveries_per_step": sum(counts[t] * subscribers[t] for t in topics) / steps}
+    finally:
+        g.close()
 
 
 def bench_scale(duration, counts, tmp) -> dict:
@@ -195,14 +345,20 @@ def bench_ga(tmp, episodes=6) -> dict:
 def markdown(r: dict) -> str:
     L = ["# ./quad bench", ""]
     if "mpc" in r:
-        L += ["## MPC step (LPV update + OSQP), tuned weights, 100 Hz flight inputs", "",
-              "| Np | warm median / p99 (us) | cold median / p99 (us) | closed-form floor (us) "
-              "| warm/cold | warm/floor |", "|---|---|---|---|---|---|"]
+        L += ["## MPC step (LPV update + solve), tuned weights, 100 Hz flight inputs", "",
+              "| Np | condensed, warm median / p99 / mean (us) | cold median / p99 (us) "
+              "| sparse QP only (before) median / p99 (us) | numpy least squares (us) "
+              "| steps: closed form / condensed OSQP / sparse |",
+              "|---|---|---|---|---|---|"]
         for k, v in r["mpc"].items():
-            L.append(f"| {k[3:]} | {v['warm']['median_us']:.0f} / {v['warm']['p99_us']:.0f} | "
+            pa = v.get("paths", {})
+            L.append(f"| {k[3:]} | {v['warm']['median_us']:.0f} / {v['warm']['p99_us']:.0f} / "
+                     f"{v['warm']['mean_us']:.0f} | "
                      f"{v['cold']['median_us']:.0f} / {v['cold']['p99_us']:.0f} | "
-                     f"{v['closed_form']['median_us']:.0f} | {v['warm_over_cold']:.2f} | "
-                     f"{v['warm_over_floor']:.2f} |")
+                     f"{v['sparse']['median_us']:.0f} / {v['sparse']['p99_us']:.0f} | "
+                     f"{v['closed_form']['median_us']:.0f} | "
+                     f"{pa.get('closed_form', 0):.0%} / {pa.get('osqp_condensed', 0):.0%} / "
+                     f"{pa.get('osqp', 0):.0%} |")
         L.append("")
     if "cycle" in r:
         c = r["cycle"]
@@ -213,6 +369,13 @@ def markdown(r: dict) -> str:
               f"| same objects in one process | {c['inprocess_rtf']:.1f} | "
               f"{c['inprocess_ms_per_step']:.2f} |",
               f"| middleware factor | {c['middleware_factor']:.1f}x | |", ""]
+        st = c.get("stages_us")
+        if st:
+            L += ["In-process step by stage (mean us, instrumented run):", "",
+                  "| trajectory | backstepping | MPC | plant (RK4, 10 x 1 ms) | rest of loop "
+                  "| total |", "|---|---|---|---|---|---|",
+                  f"| {st['trajectory']:.1f} | {st['backstepping']:.1f} | {st['mpc']:.1f} | "
+                  f"{st['plant']:.1f} | {st['rest_of_loop']:.1f} | {st['total']:.1f} |", ""]
     if "executor" in r:
         e = r["executor"]
         L += ["## Profile-driven pass: executor", "",
@@ -220,6 +383,22 @@ def markdown(r: dict) -> str:
               f"| rclpy SingleThreadedExecutor (before) | {e['single_threaded_rtf']:.2f} |",
               f"| rclpy EventsExecutor (after) | {e['events_rtf']:.2f} |",
               f"| speed-up | {e['speedup']:.2f}x |", ""]
+    if "conversions" in r:
+        L += ["## Message conversions (us per message, same run)", "",
+              "| message | rclpy objects: build + serialize | deserialize + check "
+              "| quad_sim.wire: encode | decode + check |", "|---|---|---|---|---|"]
+        for k, v in r["conversions"].items():
+            L.append(f"| {k} | {v['typed_encode_us']:.1f} | {v['typed_decode_us']:.1f} | "
+                     f"{v['wire_encode_us']:.1f} | {v['wire_decode_us']:.1f} |")
+        L.append("")
+    if "messages" in r:
+        m = r["messages"]
+        L += ["## Messages per control step over the graph", "",
+              "| topic | per step | subscribers in the graph |", "|---|---|---|"]
+        for t, v in m["per_step"].items():
+            L.append(f"| {t} | {v:.2f} | {m['subscribers_in_graph'][t]} |")
+        L += [f"| **all** | **{m['publishes_per_step']:.2f} publishes** | "
+              f"**{m['deliveries_per_step']:.1f} deliveries** |", ""]
     if "scale" in r:
         L += ["## Vehicles in one graph", "", "| vehicles | wall s per sim s | per vehicle |",
               "|---|---|---|"]
@@ -241,7 +420,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--paper", action="store_true")
-    ap.add_argument("--only", default="1,2,3,4,5")
+    ap.add_argument("--only", default="1,2,3,4,5,6,7")
     ap.add_argument("--runs-dir", default="runs")
     a = ap.parse_args(argv)
     only = set(a.only.split(","))
@@ -259,6 +438,12 @@ def main(argv=None) -> int:
     if "5" in only:
         say("bench: executor")
         r["executor"] = bench_executor(dur, out)
+    if "6" in only:
+        say("bench: message conversions")
+        r["conversions"] = bench_conversions()
+    if "7" in only:
+        say("bench: messages per step")
+        r["messages"] = bench_messages(5.0 if a.quick else 10.0, out)
     if "3" in only:
         say("bench: vehicles in one graph")
         r["scale"] = bench_scale(5.0 if a.quick else 10.0, (1, 2, 4, 8), out)

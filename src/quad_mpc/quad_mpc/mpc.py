@@ -391,7 +391,9 @@ class LpvMpc:
         if info == 0:
             U = -U
             # NaN fails every comparison, so a non-finite U never passes.
-            if (np.abs(U) - self._umax_u).max() <= 0.0 and self._angles_ok(G, U):
+            if (np.abs(U) - self._umax_u).max() <= 0.0:
+                if not self._angles_ok(G, U):
+                    return None      # the box QP's answer would be this U: path 3
                 plan = U.reshape(self.Nu, NU)
                 return MpcResult(tuple(plan[0].tolist()), "solved", 0, plan, "closed_form")
         self.box.update(Px=H.ravel()[self._triu], q=g)
