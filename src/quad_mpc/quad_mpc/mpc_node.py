@@ -43,6 +43,8 @@ PARAMS = [
     Param("rotor_inertia", D.rotor_inertia, "kg m^2, Jr", 0.0, 1.0),
     Param("eps", D.eps, "OSQP absolute and relative tolerance", 1e-10, 1.0),
     Param("max_iter", D.max_iter, "OSQP iteration limit", 10, 1000000),
+    Param("condensed", D.condensed, "answer from the condensed QP when no angle bound is "
+          "active (closed form, or OSQP on the 3 Nu inputs); false: always the sparse slack QP"),
 ]
 
 
@@ -52,7 +54,8 @@ def build(v: dict) -> MpcConfig:
         q=tuple(v["q"]), p=tuple(v["p"]), r=tuple(v["r"]), q_rate=tuple(v["q_rate"]),
         u_max=tuple(v["u_max"]), angle_max=v["angle_max"], slack_weight=v["slack_weight"],
         discretization=v["discretization"], ixx=v["ixx"], iyy=v["iyy"], izz=v["izz"],
-        rotor_inertia=v["rotor_inertia"], eps=v["eps"], max_iter=v["max_iter"])
+        rotor_inertia=v["rotor_inertia"], eps=v["eps"], max_iter=v["max_iter"],
+        condensed=v["condensed"])
     cfg.validate()
     return cfg
 
