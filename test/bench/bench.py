@@ -156,7 +156,7 @@ def stage_breakdown(duration) -> dict:
               "mpc": _Timed(mpc, "update"), "plant": _Timed(plant, "step")}
     t0 = time.perf_counter_ns()
     fly_inprocess(plant, traj, bs, mpc, duration, 0.01)
-    steps = int(round(duration / 0.01))
+    steps = round(duration / 0.01)
     total = (time.perf_counter_ns() - t0) / 1e3 / steps
     out = {k: v.mean_us() for k, v in stages.items()}
     out["rest_of_loop"] = total - sum(out.values())
@@ -196,12 +196,13 @@ def bench_conversions(n=20000) -> dict:
     """us per message: rclpy message objects (before) against quad_sim.wire (after)."""
     from geometry_msgs.msg import QuaternionStamped, WrenchStamped
     from nav_msgs.msg import Odometry
+    from quad_sim.types import AttitudeCommand, Reference, VehicleState
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import MultiDOFJointTrajectory
+
     from quad_sim import messages as M
     from quad_sim import wire as W
-    from quad_sim.types import AttitudeCommand, Reference, VehicleState
 
     def per_call(f):
         f()
@@ -243,9 +244,9 @@ def bench_conversions(n=20000) -> dict:
     for name, (enc_typed, dec_typed, enc_wire, dec_wire) in cases.items():
         b_typed, b_wire = enc_typed(), enc_wire()
         out[name] = {"typed_encode_us": per_call(enc_typed),
-                     "typed_decode_us": per_call(lambda: dec_typed(b_typed)),
+                     "typed_decode_us": per_call(lambda d=dec_typed, b=b_typed: d(b)),
                      "wire_encode_us": per_call(enc_wire),
-                     "wire_decode_us": per_call(lambda: dec_wire(b_wire))}
+                     "wire_decode_us": per_call(lambda d=dec_wire, b=b_wire: d(b))}
     return out
 
 
@@ -346,9 +347,9 @@ def markdown(r: dict) -> str:
     L = ["# ./quad bench", ""]
     if "mpc" in r:
         L += ["## MPC step (LPV update + solve), tuned weights, 100 Hz flight inputs", "",
-              "| Np | condensed, warm median / p99 / mean (us) | cold median / p99 (us) "
-              "| sparse QP only (before) median / p99 (us) | numpy least squares (us) "
-              "| steps: closed form / condensed OSQP / sparse |",
+              ("| Np | condensed, warm median / p99 / mean (us) | cold median / p99 (us) "
+               "| sparse QP only (before) median / p99 (us) | numpy least squares (us) "
+               "| steps: closed form / condensed OSQP / sparse |"),
               "|---|---|---|---|---|---|"]
         for k, v in r["mpc"].items():
             pa = v.get("paths", {})
@@ -372,10 +373,10 @@ def markdown(r: dict) -> str:
         st = c.get("stages_us")
         if st:
             L += ["In-process step by stage (mean us, instrumented run):", "",
-                  "| trajectory | backstepping | MPC | plant (RK4, 10 x 1 ms) | rest of loop "
-                  "| total |", "|---|---|---|---|---|---|",
-                  f"| {st['trajectory']:.1f} | {st['backstepping']:.1f} | {st['mpc']:.1f} | "
-                  f"{st['plant']:.1f} | {st['rest_of_loop']:.1f} | {st['total']:.1f} |", ""]
+                  ("| trajectory | backstepping | MPC | plant (RK4, 10 x 1 ms) | rest of loop "
+                   "| total |"), "|---|---|---|---|---|---|",
+                  (f"| {st['trajectory']:.1f} | {st['backstepping']:.1f} | {st['mpc']:.1f} | "
+                   f"{st['plant']:.1f} | {st['rest_of_loop']:.1f} | {st['total']:.1f} |"), ""]
     if "executor" in r:
         e = r["executor"]
         L += ["## Profile-driven pass: executor", "",
@@ -385,8 +386,8 @@ def markdown(r: dict) -> str:
               f"| speed-up | {e['speedup']:.2f}x |", ""]
     if "conversions" in r:
         L += ["## Message conversions (us per message, same run)", "",
-              "| message | rclpy objects: build + serialize | deserialize + check "
-              "| quad_sim.wire: encode | decode + check |", "|---|---|---|---|---|"]
+              ("| message | rclpy objects: build + serialize | deserialize + check "
+               "| quad_sim.wire: encode | decode + check |"), "|---|---|---|---|---|"]
         for k, v in r["conversions"].items():
             L.append(f"| {k} | {v['typed_encode_us']:.1f} | {v['typed_decode_us']:.1f} | "
                      f"{v['wire_encode_us']:.1f} | {v['wire_decode_us']:.1f} |")
