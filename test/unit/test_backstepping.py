@@ -148,6 +148,16 @@ def test_limits_validation():
             BacksteppingController(M, G, limits=BacksteppingLimits(**bad))
 
 
+@pytest.mark.parametrize("bad, says", [
+    (dict(max_thrust=M * G), "must exceed the weight"),                 # cannot hover
+    (dict(max_thrust=30.0, min_vertical_accel=20.0), "out of order"),   # band inverted
+    (dict(min_vertical_accel=G), "below gravity"),                      # cannot descend
+])
+def test_limits_out_of_order_are_refused_with_the_reason(bad, says):
+    with pytest.raises(ValueError, match=says):
+        BacksteppingController(M, G, limits=BacksteppingLimits(**bad))
+
+
 def test_closed_loop_point_mass_converges(ctrl):
     """p_ddot = R e_z U1/m - g e_z with the commanded attitude applied instantly."""
     dt = 0.001

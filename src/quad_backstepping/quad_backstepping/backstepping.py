@@ -87,6 +87,19 @@ class BacksteppingController:
 
     def set_limits(self, limits: BacksteppingLimits) -> None:
         limits.validate()
+        # The thrust band [m a_min, max_thrust] must be in order and contain the hover
+        # thrust m g, or no command could ever hold the vehicle up.
+        weight = self.mass * self.gravity
+        if limits.max_thrust <= weight:
+            raise ValueError(f"max_thrust {limits.max_thrust} N must exceed the weight "
+                             f"m g = {weight:.3f} N (no thrust left to hover or climb)")
+        if self.mass * limits.min_vertical_accel >= limits.max_thrust:
+            raise ValueError(f"limits out of order: mass * min_vertical_accel = "
+                             f"{self.mass * limits.min_vertical_accel:.3f} N is not below "
+                             f"max_thrust {limits.max_thrust} N")
+        if limits.min_vertical_accel >= self.gravity:
+            raise ValueError(f"min_vertical_accel {limits.min_vertical_accel} m/s^2 must be "
+                             f"below gravity {self.gravity} (else the vehicle cannot descend)")
         self.limits = limits
 
     def update(self, state: VehicleState, ref: Reference) -> AttitudeCommand:
