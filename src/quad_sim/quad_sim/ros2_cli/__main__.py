@@ -1,0 +1,3 @@
+from quad_sim.ros2_cli import main
+
+raise SystemExit(main())
