@@ -305,3 +305,42 @@ def test_unknown_topic_node_and_parameter_fail_clearly(stack):
         assert res.returncode == 1 and res.stderr.strip() == "Node not found", (verb, res)
     res = ros2(env, "param", "get", "/backstepping", "no_such_parameter")
     assert res.returncode == 1 and res.stderr.strip() == "Parameter not set", res
+
+
+def test_param_set_k1_changes_the_next_flight(graph):
+    """`ros2 param set /backstepping k1 20.0` between two lockstep episodes changes the
+    flight; a refused `k1 -1.0` changes nothing (bit-identical episode)."""
+    import numpy as np
+    from quad_sim.metrics import IDX
+    from quad_sim.recorder import FlightRecorder
+    from std_srvs.srv import Trigger
+
+    rec = FlightRecorder(graph.node)
+    graph.start_stack(plant={"duration": 3.0, "autostart": "false"})
+    wait_for(rec.connected, 60, "recorder connected")
+
+    def episode(n: int) -> np.ndarray:
+        rec.clear()
+        assert graph.call(Trigger, "/mpc/reset", Trigger.Request()).success
+        assert graph.call(Trigger, "/plant/reset", Trigger.Request()).success
+        wait_for(lambda: rec.status.get("episode") == str(n)
+                 and rec.status.get("outcome") == "finished", 60, f"episode {n}")
+        end = int(round(float(rec.status["sim_time"]) * 1e9))
+        wait_for(lambda: rec.complete(end), 20, f"every message of episode {n}")
+        return rec.table()
+
+    before = episode(1)
+    refused = ros2(graph.env, "param", "set", "/backstepping", "k1", "-1.0")
+    assert "Setting parameter failed" in refused.stdout + refused.stderr
+    same = episode(2)
+    assert ros2(graph.env, "param", "set", "/backstepping", "k1", "20.0").stdout.strip() \
+        == "Set parameter successful"
+    after = episode(3)
+    assert set(graph.stop().values()) == {0}
+
+    assert len(before) == len(same) == len(after) == 301
+    np.testing.assert_array_equal(before, same)        # the refused set changed nothing
+    # k1, the z position gain, changes the climb from -1 m to the helix (measured: the
+    # two flights part by 8 cm in z; x and y move too, coupled through the thrust limit).
+    z = IDX["z"]
+    assert np.abs(after[:, z] - before[:, z]).max() > 0.01
