@@ -61,3 +61,22 @@ def test_same_seed_gives_bit_identical_gains_over_the_graph(tmp_path):
     assert "k6:" in ga
     for f in ("history.csv", "convergence.png", "summary.json"):
         assert (a / f).stat().st_size > 0
+
+
+def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
+    # `./quad tune --attach N`: the graph runs elsewhere (here: the harness's processes in
+    # their own domain); the worker only drives its parameter and reset services.
+    graph.start_stack(plant={"autostart": "false", "duration": 2.0,
+                             "command_timeout": 10.0})
+    w = Worker(0, episode_duration=2.0, episode_timeout=60.0, domain=graph.domain,
+               spawn=False)
+    try:
+        first = w.evaluate(PAPER_GAINS)
+        assert first["status"] == "finished", first
+        assert 0.0 < first["total"] < 1000.0
+        assert w.evaluate(PAPER_GAINS)["total"] == first["total"]
+        assert w.evaluate([-1.0, 5, 5, 5, 5, 5])["status"] == "failed"
+        assert w.procs == [] and w.restarts == 0       # it never started or restarted nodes
+    finally:
+        w.close()
+    assert set(graph.stop().values()) == {0}
