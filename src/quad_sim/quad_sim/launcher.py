@@ -6,7 +6,8 @@ Starts plant, reference, backstepping and MPC controllers as separate processes 
 ``ros2 run`` would start) with ``share/<pkg>/config/<config>.yaml``, in a ROS domain of
 its own with localhost-only discovery, records what crosses the graph, stops every process
 with SIGINT at the end (or on Ctrl-C) and checks their exit codes. The run folder holds
-flight.csv (quad_sim.metrics.COLUMNS), summary.json, the node logs and the figures.
+flight.csv (quad_sim.metrics.COLUMNS), summary.json, the node logs, the figures and, with
+--record (the default), flight.mcap: every topic of the graph (quad_sim.bag).
 """
 from __future__ import annotations
 
@@ -60,6 +61,8 @@ def main(argv=None) -> int:
     ap.add_argument("--name", help="run folder name (default: time stamp + config)")
     ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free one)")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--record", action=argparse.BooleanOptionalAction, default=True,
+                    help="record every topic of the graph into flight.mcap [on]")
     ap.add_argument("--timeout", type=float, default=3600.0,
                     help="s (wall) after which the flight is abandoned")
     ap.add_argument("--quiet", action="store_true")
@@ -88,7 +91,7 @@ def main(argv=None) -> int:
                                            "RMW_IMPLEMENTATION")})
     import rclpy
     from quad_sim.node_tools import make_executor
-    from quad_sim.recorder import FlightRecorder, write_csv
+    from quad_sim.recorder import FlightRecorder, GraphRecorder, write_csv
     from quad_sim.metrics import summarize
 
     say = (lambda *x: None) if a.quiet else (lambda *x: print(*x, file=sys.stderr, flush=True))
@@ -102,6 +105,8 @@ def main(argv=None) -> int:
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("flight_recorder", context=ctx, namespace=a.namespace or None)
     rec = FlightRecorder(node)
+    graph_rec = GraphRecorder(node, run_dir / "flight.mcap", a.namespace) if a.record else None
+    bag_ready = (lambda: True) if graph_rec is None else graph_rec.ready
     ex = make_executor(ctx)
     ex.add_node(node)
     from quad_sim.node_tools import spin as spin_until_shutdown
@@ -124,7 +129,7 @@ def main(argv=None) -> int:
             time.sleep(0.05)
             now = time.monotonic()
             st = dict(rec.status)
-            if not started and rec.connected() and reset.service_is_ready():
+            if not started and rec.connected() and bag_ready() and reset.service_is_ready():
                 reset.call_async(Trigger.Request())
                 started = now
             elif started and t_first is None and now - started > 5.0:
@@ -154,11 +159,13 @@ def main(argv=None) -> int:
     # Let the recorder drain its queues up to the final state before stopping the nodes.
     final_ns = int(round(float(rec.status.get("sim_time", "0")) * 1e9))
     deadline = time.monotonic() + 5.0
-    while not rec.complete(final_ns) and time.monotonic() < deadline:
+    while not (rec.complete(final_ns) and (graph_rec is None or graph_rec.complete(final_ns))) \
+            and time.monotonic() < deadline:
         time.sleep(0.02)
     codes = stop_all(procs)
     rclpy.shutdown(context=ctx)      # ends the spin thread's loop
     spin.join(timeout=5.0)
+    recording = graph_rec.close() if graph_rec is not None else {}
     if a.domain_id is None:
         release_domain_id(domain)
 
@@ -174,7 +181,7 @@ def main(argv=None) -> int:
         "saturated_steps": int(rec.status.get("saturated_steps", 0)),
         "plant_refused_inputs": int(rec.status.get("refused_inputs", 0)),
         "node_exit_codes": codes, "ros_domain_id": domain, "gains_file": a.gains,
-        "overrides": overrides})
+        "overrides": overrides, **recording})
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     if not a.no_plots and len(table) > 1:
         from quad_sim.plots import plot_flight

@@ -1,11 +1,19 @@
-"""Records what crosses the graph into a flight table (quad_sim.metrics.COLUMNS).
+"""Records what crosses the graph: the flight table, and every topic into an MCAP file.
 
-Attach to any node: it subscribes to the stack's topics (relative names, so the node's
-namespace applies), files every message under its stamp and joins them into rows. The
-launcher uses it for the run folder, the GA tuner to score episodes.
+FlightRecorder: attach to any node; it subscribes to the stack's topics (relative names, so
+the node's namespace applies), files every message under its stamp and joins them into rows
+(quad_sim.flight_table). The launcher uses it for the run folder, the GA tuner to score
+episodes.
+
+GraphRecorder: the thin rclpy part of ``flight.mcap`` (quad_sim.bag writes the file). It
+discovers the graph's topics, subscribes to each with rclpy's raw subscriptions (the CDR
+bytes, never decoded) and a QoS adapted to the publishers' offers, as ``ros2 bag record``
+does: transient local when every publisher is (so latched topics are captured), reliable
+when every publisher is.
 """
 from __future__ import annotations
 
+import importlib
 import threading
 
 import numpy as np
@@ -15,120 +23,40 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState, TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_sim import messages as M
+from quad_sim import bag
+from quad_sim.flight_table import FlightTable
 from quad_sim.metrics import COLUMNS
 from quad_sim.node_tools import QOS_LATCHED, QoSProfile
-from rclpy.qos import DurabilityPolicy
-from quad_sim.rotation import quat_to_euler
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
 # Deep reliable queues: the recorder is off the lockstep path and may lag behind it.
 QOS_RECORD = QoSProfile(depth=2000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class FlightRecorder:
+class FlightRecorder(FlightTable):
     def __init__(self, node, prefix: str = ""):
+        super().__init__()
         self.node = node
-        self.lock = threading.Lock()
-        self.status = {}
-        self.status_seq = 0
-        self.clear()
         p = prefix
         self.subs = {}
 
         def sub(msg_type, topic, cb, qos):
             self.subs[topic] = node.create_subscription(msg_type, topic, cb, qos)
-        sub(Odometry, p + "state", lambda m: self._state(m, "state"), QOS_RECORD)
-        sub(Odometry, p + "ground_truth", lambda m: self._state(m, "truth"), QOS_RECORD)
-        sub(MultiDOFJointTrajectory, p + "reference", self._ref, QOS_RECORD)
-        sub(QuaternionStamped, p + "attitude_setpoint", self._sp, QOS_RECORD)
-        sub(WrenchStamped, p + "thrust", self._thrust, QOS_RECORD)
-        sub(WrenchStamped, p + "torque", self._torque, QOS_RECORD)
-        sub(JointState, p + "rotor_speeds", self._rotors, QOS_RECORD)
-        sub(TimeReference, p + "episode_time", self._episode, QOS_RECORD)
-        sub(DiagnosticStatus, p + "status", self._status, QOS_LATCHED)
+        sub(Odometry, p + "state", lambda m: self.on_state(m, "state"), QOS_RECORD)
+        sub(Odometry, p + "ground_truth", lambda m: self.on_state(m, "truth"), QOS_RECORD)
+        sub(MultiDOFJointTrajectory, p + "reference", self.on_reference, QOS_RECORD)
+        sub(QuaternionStamped, p + "attitude_setpoint", self.on_setpoint, QOS_RECORD)
+        sub(WrenchStamped, p + "thrust", self.on_thrust, QOS_RECORD)
+        sub(WrenchStamped, p + "torque", self.on_torque, QOS_RECORD)
+        sub(JointState, p + "rotor_speeds", self.on_rotors, QOS_RECORD)
+        sub(TimeReference, p + "episode_time", self.on_episode, QOS_RECORD)
+        sub(DiagnosticStatus, p + "status", self.on_status, QOS_LATCHED)
 
     def connected(self) -> bool:
         """True once every lockstep topic has a matched publisher (ground_truth is
         optional): from then on nothing of a flight is lost."""
         return all(s.get_publisher_count() > 0 for t, s in self.subs.items()
                    if not t.endswith(("ground_truth", "status")))
-
-    def complete(self, ns: int) -> bool:
-        """True once every lockstep topic's message stamped ``ns`` has arrived (the last
-        step of a flight: the state may come before its reference or commands)."""
-        with self.lock:
-            return all(ns in self.data[k] for k in ("state", "ref", "sp", "thrust", "torque",
-                                                     "rotors"))
-
-    def clear(self) -> None:
-        with self.lock:
-            self.data = {k: {} for k in ("state", "truth", "ref", "sp", "thrust", "torque",
-                                         "rotors")}
-            self.episode_start = {}
-            self.last_stamp = -1
-
-    def _put(self, key, msg, value):
-        ns = M.stamp_ns(msg.header.stamp)
-        with self.lock:
-            self.data[key][ns] = value
-            if key == "state" and ns > self.last_stamp:
-                self.last_stamp = ns
-
-    def _state(self, msg, key):
-        st, why = M.state_from_msg(msg)
-        if st is not None:
-            self._put(key, msg, (*st.position, *st.velocity, *st.euler(), *st.omega))
-
-    def _ref(self, msg):
-        r, why = M.reference_from_msg(msg)
-        if r is not None:
-            self._put("ref", msg, (*r.position, *r.velocity, r.yaw))
-
-    def _sp(self, msg):
-        q = msg.quaternion
-        self._put("sp", msg, quat_to_euler(q.w, q.x, q.y, q.z))
-
-    def _thrust(self, msg):
-        self._put("thrust", msg, msg.wrench.force.z)
-
-    def _torque(self, msg):
-        t = msg.wrench.torque
-        self._put("torque", msg, (t.x, t.y, t.z))
-
-    def _rotors(self, msg):
-        self._put("rotors", msg, tuple(msg.velocity))
-
-    def _episode(self, msg):
-        with self.lock:
-            self.episode_start[M.stamp_ns(msg.header.stamp)] = M.stamp_ns(msg.time_ref)
-
-    def _status(self, msg):
-        with self.lock:
-            self.status = {kv.key: kv.value for kv in msg.values}
-            self.status["message"] = msg.message
-            self.status_seq += 1
-
-    def table(self, episode_start_ns: int | None = None) -> np.ndarray:
-        """Rows (COLUMNS) for every stamp with a state and a reference; t is episode time.
-
-        Uses the ground truth where the plant publishes one (sensor noise on)."""
-        with self.lock:
-            d = {k: dict(v) for k, v in self.data.items()}
-            starts = dict(self.episode_start)
-        truth = d["truth"]
-        states = truth if truth else d["state"]
-        if episode_start_ns is None:
-            episode_start_ns = max(starts.values()) if starts else min(states, default=0)
-        nan4 = (np.nan,) * 4
-        rows = []
-        for ns in sorted(states):
-            if ns < episode_start_ns or ns not in d["ref"]:
-                continue
-            rows.append((
-                (ns - episode_start_ns) * 1e-9, *states[ns], *d["ref"][ns],
-                *d["sp"].get(ns, (np.nan,) * 3), d["thrust"].get(ns, np.nan),
-                *d["torque"].get(ns, (np.nan,) * 3), *d["rotors"].get(ns, nan4)))
-        return np.array(rows, dtype=float).reshape(-1, len(COLUMNS))
 
 
 def write_csv(path, table: np.ndarray) -> None:
@@ -137,3 +65,108 @@ def write_csv(path, table: np.ndarray) -> None:
 
 def read_csv(path) -> np.ndarray:
     return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+# -- every topic into flight.mcap -------------------------------------------------------
+def message_class(type_name: str):
+    """The Python class of ``pkg/msg/Type`` (ImportError / AttributeError / ValueError)."""
+    pkg, ns, name = bag.split_type(type_name)
+    return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+
+
+def _policy(value) -> str:
+    return getattr(value, "name", str(value)).lower()
+
+
+def offered_qos(profile) -> dict:
+    """rclpy QoSProfile -> the dict quad_sim.bag.qos_yaml takes."""
+    return {"history": _policy(profile.history), "depth": profile.depth,
+            "reliability": _policy(profile.reliability),
+            "durability": _policy(profile.durability), "liveliness": _policy(profile.liveliness),
+            "deadline": profile.deadline.nanoseconds, "lifespan": profile.lifespan.nanoseconds,
+            "liveliness_lease_duration": profile.liveliness_lease_duration.nanoseconds,
+            "avoid_ros_namespace_conventions": profile.avoid_ros_namespace_conventions}
+
+
+def request_qos(profiles) -> QoSProfile:
+    """What to subscribe with to get every publisher's messages, latched ones included."""
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
+
+
+class GraphRecorder:
+    """Records every topic the graph has (discovered every ``period`` s) into ``path``."""
+
+    def __init__(self, node, path, namespace: str = "", period: float = 0.1):
+        self.node = node
+        self.namespace = namespace
+        self.bag = bag.BagWriter(path, namespace)
+        self.lock = threading.Lock()
+        self.subs: dict = {}
+        self.skipped: dict = {}      # topic -> why it is not recorded
+        self.lockstep = [bag.resolve(t, namespace) for t in bag.LOCKSTEP_TOPICS]
+        self.timer = node.create_timer(period, self.discover)
+        self.discover()
+
+    def _log(self, text: str) -> None:
+        self.node.get_logger().warning(f"flight.mcap: {text}")
+
+    def discover(self) -> None:
+        if self.bag.closed:
+            return
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.subs or topic in self.skipped:
+                continue
+            pubs = self.node.get_publishers_info_by_topic(topic)
+            if not pubs:
+                continue             # subscribers only so far: the QoS to ask is not known
+            if len(types) != 1:
+                self.skipped[topic] = f"several types {types}: not recorded"
+                self._log(f"{topic}: {self.skipped[topic]}")
+                continue
+            try:
+                cls = message_class(types[0])
+            except (ImportError, AttributeError, ValueError) as e:
+                self.skipped[topic] = f"type {types[0]} not found ({e}): not recorded"
+                self._log(f"{topic}: {self.skipped[topic]}")
+                continue
+            profiles = [p.qos_profile for p in pubs]
+            hashes = {str(p.topic_type_hash) for p in pubs if getattr(p, "topic_type_hash", "")}
+            with self.lock:
+                why = self.bag.add_topic(topic, types[0],
+                                         bag.qos_yaml([offered_qos(q) for q in profiles]),
+                                         hashes.pop() if len(hashes) == 1 else "")
+            if why:
+                self._log(f"no message definition, recorded without: {why}")
+            self.subs[topic] = self.node.create_subscription(
+                cls, topic, lambda data, t=topic: self._write(t, data),
+                request_qos(profiles), raw=True)
+
+    def _write(self, topic: str, data: bytes) -> None:
+        with self.lock:
+            if not self.bag.closed:
+                self.bag.write(topic, data)
+
+    def ready(self) -> bool:
+        """True once every lockstep topic is subscribed and matched: a flight started now is
+        recorded from its first tick (the other topics are latched or not per step)."""
+        subs = dict(self.subs)
+        return all(t in subs and subs[t].get_publisher_count() > 0 for t in self.lockstep)
+
+    def complete(self, ns: int) -> bool:
+        """True once the lockstep topics (but status) have their message stamped ``ns``."""
+        with self.lock:
+            return all(self.bag.has(t, ns) for t in self.lockstep if not t.endswith("status"))
+
+    def close(self) -> dict:
+        """Stop recording and finish the file (call when the node no longer spins)."""
+        self.timer.cancel()
+        with self.lock:
+            info = self.bag.close()
+        info["mcap_skipped_topics"] = dict(self.skipped)
+        return info
