@@ -1,7 +1,8 @@
 """Paper-style figures (Figures 4-7 of the study) from a flight table.
 
-``plot RUN`` (``./quad plot RUN``) draws them from a run folder (its flight.csv); the PNGs
-go into the folder.
+``plot RUN`` (``./quad plot RUN``) draws them from a run folder (its flight.csv) or from an
+MCAP recording (``runs/<name>/flight.mcap``: the same table, rebuilt by quad_sim.bag); the
+PNGs go into the folder (``--out DIR`` elsewhere).
 """
 from __future__ import annotations
 
@@ -72,22 +73,43 @@ def plot_flight(data: np.ndarray, out_dir: Path, title: str = "") -> list:
     return files
 
 
+def load(src: Path) -> np.ndarray:
+    """The flight table of a run folder (its flight.csv, else its flight.mcap) or of an .mcap
+    recording; FileNotFoundError / ValueError with the reason."""
+    src = Path(src)
+    if src.is_dir():
+        if (src / "flight.csv").exists():
+            from quad_sim.recorder import read_csv
+            return read_csv(src / "flight.csv")
+        if (src / "flight.mcap").exists():
+            src = src / "flight.mcap"
+        else:
+            raise FileNotFoundError(f"{src} holds neither flight.csv nor flight.mcap")
+    if src.suffix == ".mcap" and src.is_file():
+        from quad_sim.bag import read_table
+        return read_table(src)[0]
+    raise FileNotFoundError(f"{src} is neither a run folder nor an .mcap recording")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="plot", description=__doc__.splitlines()[0])
-    ap.add_argument("run", help="run folder (with flight.csv)")
+    ap.add_argument("run", help="run folder (flight.csv) or MCAP recording (flight.mcap)")
+    ap.add_argument("--out", help="folder for the figures (default: the run folder, or the "
+                    "recording's folder)")
     a = ap.parse_args(argv)
     src = Path(a.run)
-    if src.is_dir():
-        from quad_sim.recorder import read_csv
-        csv = src / "flight.csv"
-        if not csv.exists():
-            print(f"plot: {csv} does not exist", file=sys.stderr)
-            return 2
-        data, out = read_csv(csv), src
-    else:
-        print(f"plot: {src} is not a run folder", file=sys.stderr)
+    try:
+        data = load(src)
+    except (FileNotFoundError, ValueError, OSError) as e:
+        print(f"plot: {e}", file=sys.stderr)
         return 2
-    for f in plot_flight(data, out, src.name):
+    if len(data) < 2:
+        print(f"plot: {src} has fewer than two control steps", file=sys.stderr)
+        return 2
+    out = Path(a.out) if a.out else (src if src.is_dir() else src.parent)
+    out.mkdir(parents=True, exist_ok=True)
+    name = src.name if src.is_dir() else f"{src.parent.name}/{src.name}"
+    for f in plot_flight(data, out, name):
         print(f)
     return 0
 
