@@ -14,6 +14,9 @@ Topics (relative names, so a namespace such as /quad1 applies to all of them):
   attitude_setpoint geometry_msgs/QuaternionStamped: desired attitude (phi_d, theta_d, psi_d).
   thrust            geometry_msgs/WrenchStamped in base_link: force.z = U1 (N).
   torque            geometry_msgs/WrenchStamped in base_link: torque = (U2, U3, U4) (N m).
+  path              nav_msgs/Path in ``world``: the flown path (the last poses).
+  markers           visualization_msgs/MarkerArray in ``world``: the vehicle and its
+                    reference point (geometry in quad_sim.viz).
 
 Every ``*_from_msg`` returns None for a message that must be refused (non-finite or absurd
 values) together with the reason, so the node can count it and carry on.
@@ -27,6 +30,9 @@ from geometry_msgs.msg import QuaternionStamped, Transform, Twist, WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Path
 
 from quad_sim.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
 from quad_sim.types import AttitudeCommand, Reference, VehicleState
@@ -235,3 +241,47 @@ def torque_from_msg(msg: WrenchStamped, bound: float = 1.0e3):
     if not _finite_bounded(tau, bound):
         return None, "torque: not finite or absurd"
     return tau, None
+
+
+# -- visualisation (RViz / Foxglove) ---------------------------------------------------
+MARKER_TYPES = {"line_list": Marker.LINE_LIST, "cylinder": Marker.CYLINDER,
+                "sphere": Marker.SPHERE}
+
+
+def pose_to_msg(position, quat, stamp: Time, frame: str = WORLD_FRAME) -> PoseStamped:
+    """geometry_msgs/PoseStamped at ``position`` with ``quat`` (w, x, y, z)."""
+    ps = PoseStamped()
+    ps.header.stamp = stamp
+    ps.header.frame_id = frame
+    p = ps.pose.position
+    p.x, p.y, p.z = (float(v) for v in position)
+    o = ps.pose.orientation
+    o.w, o.x, o.y, o.z = (float(v) for v in quat)
+    return ps
+
+
+def path_to_msg(poses, stamp: Time, msg: Path | None = None) -> Path:
+    """nav_msgs/Path in ``world`` of PoseStamped ``poses`` (oldest first)."""
+    msg = msg or Path()
+    msg.header.stamp = stamp
+    msg.header.frame_id = WORLD_FRAME
+    msg.poses = list(poses)
+    return msg
+
+
+def markers_to_msg(specs, stamp: Time) -> MarkerArray:
+    """visualization_msgs/MarkerArray in ``world`` of quad_sim.viz.MarkerSpec ``specs``."""
+    out = MarkerArray()
+    for s in specs:
+        m = Marker()
+        m.header.stamp = stamp
+        m.header.frame_id = WORLD_FRAME
+        m.ns, m.id, m.type, m.action = s.ns, s.id, MARKER_TYPES[s.kind], Marker.ADD
+        p, o = m.pose.position, m.pose.orientation
+        p.x, p.y, p.z = s.position
+        o.w, o.x, o.y, o.z = s.orientation
+        m.scale.x, m.scale.y, m.scale.z = s.scale
+        m.color.r, m.color.g, m.color.b, m.color.a = s.color
+        m.points = [Point(x=x, y=y, z=z) for x, y, z in s.points]
+        out.markers.append(m)
+    return out

@@ -16,21 +16,33 @@ Services: ``~/reset`` (std_srvs/Trigger) ends the episode and starts a new one f
 initial-state parameters (vehicle and disturbance parameters take effect there too);
 /clock keeps increasing across episodes. Status: ``status`` (diagnostic_msgs/
 DiagnosticStatus, latched) names the outcome (quad_sim.plant.Outcome) of each episode.
+
+Visualisation: every ``viz_period`` s of simulated time (0: never) the plant publishes the
+flown path (``path``, nav_msgs/Path, the last ``path_length`` true poses) and the vehicle
+(``markers``, visualization_msgs/MarkerArray: arms, rotors, the latest reference point), both
+in ``world`` for RViz/Foxglove. Off the per-step path: one comparison per step; the
+reference is taken raw and decoded only when drawn.
 """
 from __future__ import annotations
 
+from collections import deque
 import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from quad_sim import messages as M
+from quad_sim import viz
 from quad_sim.failsafe import Failsafe
 from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
 from quad_sim.plant import Disturbances, Outcome, Plant
@@ -73,6 +85,9 @@ PARAMS = [
     Param("attitude_noise", 0.0, "rad, std-dev of measured Euler angles", 0.0, 1.0),
     Param("rate_noise", 0.0, "rad/s, std-dev of measured body rates", 0.0, 10.0),
     Param("seed", 0, "seed of every random disturbance", 0, 2**31 - 1),
+    Param("viz_period", 0.1, "s of simulated time between path/markers updates for RViz and "
+          "Foxglove; 0 = off, else at least control_period", 0.0, 3600.0),
+    Param("path_length", 500, "poses kept in the flown path (the last ones)", 1, 100000),
 ]
 
 
@@ -102,6 +117,9 @@ def build_plant(v: dict) -> Plant:
         rate_noise=v["rate_noise"], seed=int(v["seed"]))
     _vec3(v["initial_position"], "initial_position")
     _vec3(v["initial_euler"], "initial_euler")
+    if 0.0 < v["viz_period"] < v["control_period"]:
+        raise ValueError(f"viz_period must be 0 (off) or at least control_period "
+                         f"({v['control_period']} s), got {v['viz_period']}")
     return Plant(params, dist, max_substep=v["max_substep"])
 
 
@@ -121,6 +139,12 @@ class PlantNode(Node):
         self.pub_truth = self.create_publisher(Odometry, "ground_truth", QOS_PUB)
         self.pub_rotors = self.create_publisher(JointState, "rotor_speeds", QOS_PUB)
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
+        self.pub_path = self.create_publisher(Path, "path", QOS_PUB)
+        self.pub_markers = self.create_publisher(MarkerArray, "markers", QOS_PUB)
+        self._viz_next_ns = 0
+        self._path = deque(maxlen=self.values["path_length"])
+        self._ref_sub = None
+        self._ref_raw = None
         self.create_subscription(WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP)
         self.create_subscription(WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP)
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -131,6 +155,7 @@ class PlantNode(Node):
         self.episode_start_ns = 0
         self.steps = 0
         self.saturated_steps = 0
+        self.resent_ticks = 0
         self.outcome = Outcome.RUNNING
         self.running = False
         self.last_cmd = None
@@ -172,11 +197,14 @@ class PlantNode(Node):
         self.episode_start_ns = self.t_ns
         self.steps = 0
         self.saturated_steps = 0
+        self.resent_ticks = 0
         self.outcome = Outcome.RUNNING
         self.running = True
         self.sync.reset()
         self.sync.last_fired = self.t_ns - 1
         self.last_cmd = None
+        self._path = deque(maxlen=v["path_length"])
+        self._viz_next_ns = self.t_ns
         self._publish_status("running")
         self._send_tick()
         self._send_state()
@@ -231,6 +259,34 @@ class PlantNode(Node):
         msg.effort = [b * w * w for w in self.plant.omega]
         self.pub_rotors.publish(msg)
         self._last_send = time.monotonic()
+        if self.t_ns >= self._viz_next_ns and self.values["viz_period"] > 0.0:
+            self._publish_viz(stamp)
+
+    def _publish_viz(self, stamp) -> None:
+        """The flown path and the vehicle's markers at the current step (true state)."""
+        viz_ns = round(self.values["viz_period"] * 1e9)
+        self._viz_next_ns += viz_ns          # on the grid of the episode start...
+        if self._viz_next_ns <= self.t_ns:   # ...unless it fell behind (period changed)
+            self._viz_next_ns = self.t_ns + viz_ns
+        if self._ref_sub is None:    # the reference point: only once drawing is on
+            self._ref_sub = self.create_subscription(
+                MultiDOFJointTrajectory, "reference",
+                lambda raw: setattr(self, "_ref_raw", raw), QOS_LOCKSTEP, raw=True)
+        s = self.plant.state()
+        if not viz.finite(s.position, s.quat):
+            return
+        if self._path.maxlen != self.values["path_length"]:
+            self._path = deque(self._path, maxlen=self.values["path_length"])
+        self._path.append(M.pose_to_msg(s.position, s.quat, stamp))
+        self.pub_path.publish(M.path_to_msg(self._path, stamp))
+        ref = None
+        if self._ref_raw is not None:
+            r, _ = M.reference_from_msg(deserialize_message(self._ref_raw,
+                                                            MultiDOFJointTrajectory))
+            ref = r.position if r is not None else None
+        p = self.plant.params
+        self.pub_markers.publish(M.markers_to_msg(
+            viz.vehicle_markers(s.position, s.quat, p.arm_length, p.frame, ref), stamp))
 
     def _publish_status(self, message: str) -> None:
         st = DiagnosticStatus()
@@ -245,7 +301,7 @@ class PlantNode(Node):
                 "steps": self.steps, "saturated_steps": self.saturated_steps,
                 "refused_inputs": self.refusals.total,
                 "failsafe": int(self.failsafe_since is not None),
-                "failsafe_steps": self.failsafe_steps}
+                "failsafe_steps": self.failsafe_steps, "resent_ticks": self.resent_ticks}
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         self.pub_status.publish(st)
 
@@ -353,6 +409,7 @@ class PlantNode(Node):
                               f"no {' and '.join(missing)} for t={self.t_ns * 1e-9:.3f} s "
                               f"within {limit} s")
         elif now - self._last_send > self.values["resend_period"]:
+            self.resent_ticks += 1
             self._send_tick()
             self._send_state()
 
