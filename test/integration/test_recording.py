@@ -1,0 +1,258 @@
+"""flight.mcap over the real graph: every topic, its schema, raw CDR that decodes, simulated
+log times, latched topics, the flight table rebuilt from it, the figures; and the plant's
+path and markers for RViz/Foxglove.
+
+Flights run through the launcher as test_fly.py does (own ROS domain, localhost discovery,
+SIGINT shutdown, exit codes in summary.json); every wait has a timeout, no assertion is
+on time."""
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from collections import Counter, defaultdict
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rcl_interfaces.srv import DescribeParameters, SetParameters
+
+from harness import wait_for
+from quad_sim import bag
+from quad_sim.recorder import read_csv, write_csv
+from test_fly import fly
+from test_graph import double_param
+
+DURATION = 3.0
+PERIOD_NS = 10_000_000
+PATH_LENGTH = 12          # < the 31 poses of a 3 s flight at viz_period 0.1: the path is cut
+GRAPH_TOPICS = {"/clock", "/episode_time", "/state", "/ground_truth", "/rotor_speeds",
+                "/reference", "/reference_path", "/attitude_setpoint", "/thrust", "/torque",
+                "/status", "/diagnostics", "/path", "/markers", "/rosout", "/parameter_events"}
+LOCKSTEP = ("/clock", "/episode_time", "/state", "/rotor_speeds", "/reference",
+            "/attitude_setpoint", "/thrust", "/torque")
+
+
+def read_all(path):
+    """(header, summary, [(topic, log_time, raw bytes, decoded)]) in file order."""
+    with open(path, "rb") as f:
+        r = make_reader(f, decoder_factories=[DecoderFactory()])
+        out = [(ch.topic, m.log_time, m.data, d)
+               for _, ch, m, d in r.iter_decoded_messages(log_time_order=False)]
+        return r.get_header(), r.get_summary(), out
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("rec")
+    p, run, s = fly(tmp, "rec", "--duration", str(DURATION), "--record",
+                    "--set", f"quad_sim.path_length={PATH_LENGTH}")
+    assert p.returncode == 0, p.stderr
+    assert s["exit_status"] == "finished" and set(s["node_exit_codes"].values()) == {0}
+    header, summary, msgs = read_all(run / "flight.mcap")
+    return SimpleNamespace(run=run, s=s, header=header, summary=summary, msgs=msgs)
+
+
+def final_status(msgs, ns=""):
+    st = [d for t, _, _, d in msgs if t == f"{ns}/status"][-1]
+    return {kv.key: kv.value for kv in st.values}
+
+
+def test_every_topic_of_the_graph_with_its_schema(flight):
+    f = flight
+    assert f.header.profile == "ros2"
+    chans = {c.topic: c for c in f.summary.channels.values()}
+    assert GRAPH_TOPICS <= set(chans), GRAPH_TOPICS - set(chans)
+    assert f.s["mcap_topics"] == len(chans) and f.s["mcap_problems"] == []
+    assert f.s["mcap_skipped_topics"] == {}
+    for topic, c in chans.items():
+        assert c.message_encoding == "cdr"
+        schema = f.summary.schemas[c.schema_id]
+        text = schema.data.decode()
+        assert schema.encoding == "ros2msg" and text.strip(), topic
+        assert schema.name.count("/msg/") == 1, schema.name
+        lines = text.split("\n")
+        for i, line in enumerate(lines):
+            if line.startswith("MSG: "):
+                assert lines[i - 1] == "=" * 80
+        assert "offered_qos_profiles" in c.metadata
+    types = {t: f.summary.schemas[c.schema_id].name for t, c in chans.items()}
+    assert types["/state"] == "nav_msgs/msg/Odometry"
+    assert types["/markers"] == "visualization_msgs/msg/MarkerArray"
+    assert types["/clock"] == "rosgraph_msgs/msg/Clock"
+    assert "durability: transient_local" in chans["/status"].metadata["offered_qos_profiles"]
+
+
+def test_every_message_decodes_and_is_logged_at_simulated_time(flight):
+    f = flight
+    assert len(f.msgs) == f.s["mcap_messages"] == f.summary.statistics.message_count
+    assert all(d is not None for _, _, _, d in f.msgs)
+    times = [lt for _, lt, _, _ in f.msgs]
+    assert times == sorted(times)                       # written in log-time order
+    for topic, lt, _, d in f.msgs:
+        if topic == "/clock":
+            assert lt == d.clock.sec * 10**9 + d.clock.nanosec
+        elif topic in LOCKSTEP or topic in ("/path", "/reference_path"):
+            assert lt == d.header.stamp.sec * 10**9 + d.header.stamp.nanosec, topic
+        elif topic == "/markers":
+            assert lt == d.markers[0].header.stamp.sec * 10**9 + \
+                d.markers[0].header.stamp.nanosec
+    assert f.summary.statistics.message_end_time == int(DURATION * 1e9)
+
+
+def test_message_counts_follow_the_lockstep_contract(flight):
+    """The plant publishes the tick of t_0 at the episode start and one per step after the
+    commands, and sends an unanswered tick again (counted in its status as resent_ticks);
+    every other lockstep topic answers each stamp once: one stamp per step plus t_0."""
+    f = flight
+    st = final_status(f.msgs)
+    assert st["outcome"] == "finished"
+    steps, resent = int(st["steps"]), int(st["resent_ticks"])
+    start_ns = round(float(st["episode_start"]) * 1e9)
+    assert steps == round(DURATION * 1e9 / PERIOD_NS)
+    count = Counter(t for t, lt, _, _ in f.msgs if lt >= start_ns)
+    for topic in ("/clock", "/episode_time", "/state", "/rotor_speeds"):
+        assert count[topic] == steps + 1 + resent, (topic, count[topic], resent)
+    stamps = defaultdict(set)
+    for t, lt, _, _ in f.msgs:
+        if t in LOCKSTEP and lt >= start_ns:
+            stamps[t].add(lt)
+    expected = {start_ns + k * PERIOD_NS for k in range(steps + 1)}
+    for topic in LOCKSTEP:
+        assert stamps[topic] == expected, topic
+    # Raw bytes: a re-sent tick is the same message again.
+    by_stamp = defaultdict(set)
+    for t, lt, raw, _ in f.msgs:
+        if t == "/state":
+            by_stamp[lt].add(raw)
+    assert all(len(v) == 1 for v in by_stamp.values())
+
+
+def test_latched_topics_are_captured(flight):
+    f = flight
+    paths = [d for t, _, _, d in f.msgs if t == "/reference_path"]
+    assert len(paths) == 1 and len(paths[0].poses) == 401
+    assert paths[0].header.frame_id == "world"
+    status = [d for t, _, _, d in f.msgs if t == "/status"]
+    assert status[0].message in ("waiting for controllers", "running")   # latched at start
+    assert final_status(f.msgs)["outcome"] == "finished"
+    assert any(t == "/rosout" for t, _, _, _ in f.msgs)
+
+
+def test_the_table_rebuilt_from_the_mcap_is_flight_csv(flight, tmp_path):
+    f = flight
+    table, _ = bag.read_table(f.run / "flight.mcap")
+    csv = read_csv(f.run / "flight.csv")
+    assert table.shape == csv.shape == (f.s["samples"], csv.shape[1])
+    np.testing.assert_allclose(table, csv, rtol=1e-8, atol=1e-12)      # %.9g of the CSV
+    write_csv(tmp_path / "again.csv", table)
+    assert (tmp_path / "again.csv").read_bytes() == (f.run / "flight.csv").read_bytes()
+
+
+def test_plot_draws_the_figures_from_the_mcap(flight, tmp_path):
+    f = flight
+    p = subprocess.run([sys.executable, "-m", "quad_sim.plots", str(f.run / "flight.mcap"),
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=300, check=False)
+    assert p.returncode == 0, p.stderr
+    for fig in ("fig4_path3d", "fig5a_position", "fig5b_attitude", "fig6a_velocity",
+                "fig6b_inputs", "fig7a_position_error", "fig7b_attitude_error"):
+        assert (tmp_path / f"{fig}.png").stat().st_size > 10_000
+    bad = subprocess.run([sys.executable, "-m", "quad_sim.plots", str(tmp_path / "none.mcap")],
+                         capture_output=True, text=True, timeout=60, check=False)
+    assert bad.returncode == 2 and "neither" in bad.stderr
+
+
+def finite(*values):
+    return all(math.isfinite(v) for v in values)
+
+
+def test_path_and_markers_are_well_formed(flight):
+    f = flight
+    paths = [(lt, d) for t, lt, _, d in f.msgs if t == "/path"]
+    markers = [(lt, d) for t, lt, _, d in f.msgs if t == "/markers"]
+    n = round(DURATION / 0.1) + 1                      # viz_period 0.1 s from t = 0
+    assert len(paths) == len(markers) == n
+    assert [lt for lt, _ in paths] == [k * 100_000_000 for k in range(n)]
+    for k, (lt, p) in enumerate(paths):
+        assert p.header.frame_id == "world"
+        assert len(p.poses) == min(k + 1, PATH_LENGTH)     # bounded: the last poses
+        stamps = [ps.header.stamp.sec * 10**9 + ps.header.stamp.nanosec for ps in p.poses]
+        assert stamps == [lt - 100_000_000 * i for i in range(len(stamps))][::-1]
+        for ps in p.poses:
+            q, x = ps.pose.orientation, ps.pose.position
+            assert ps.header.frame_id == "world" and finite(x.x, x.y, x.z)
+            assert abs(math.sqrt(q.w ** 2 + q.x ** 2 + q.y ** 2 + q.z ** 2) - 1.0) < 1e-9
+    assert paths[0][1].poses[0].pose.position.z == -1.0          # the study's start
+    arm = 0.225
+    for lt, m in markers:
+        kinds = [mk.type for mk in m.markers]
+        assert kinds[:5] == [5, 3, 3, 3, 3] and kinds[5:] in ([], [2])   # LINE_LIST, CYLINDER
+        body = m.markers[0]
+        assert len(body.points) == 8
+        centre = np.array([body.pose.position.x, body.pose.position.y, body.pose.position.z])
+        for mk in m.markers:
+            pos = (mk.pose.position.x, mk.pose.position.y, mk.pose.position.z)
+            o = mk.pose.orientation
+            assert mk.header.frame_id == "world" and finite(*pos, o.w, o.x, o.y, o.z)
+            assert mk.header.stamp.sec * 10**9 + mk.header.stamp.nanosec == lt
+            assert min(mk.scale.x, mk.scale.y, mk.scale.z) > 0.0 or mk.type == 5
+        for rotor in m.markers[1:5]:
+            d = np.array([rotor.pose.position.x, rotor.pose.position.y,
+                          rotor.pose.position.z]) - centre
+            assert abs(np.linalg.norm(d) - arm) < 1e-9
+    assert any(len(m.markers) == 6 for _, m in markers)          # the reference point
+
+
+def lockstep_records(msgs, ns=""):
+    """(topic without the namespace, log time) -> bytes; /clock stays global."""
+    out = {}
+    for t, lt, raw, _ in msgs:
+        t = t[len(ns):] if ns and t.startswith(ns + "/") else t
+        if t in LOCKSTEP:
+            out[(t, lt)] = raw
+    return out
+
+
+def test_recording_is_deterministic_and_namespaced(flight, tmp_path):
+    """The same configuration in /quad1, viz off: the lockstep records (topic, log time,
+    bytes) are those of the first flight, under the namespace."""
+    f = flight
+    p, run2, _ = fly(tmp_path, "ns", "--duration", str(DURATION), "--namespace", "/quad1",
+                      "--set", "quad_sim.viz_period=0.0")
+    assert p.returncode == 0, p.stderr
+    _, summary2, msgs2 = read_all(run2 / "flight.mcap")
+    topics2 = {c.topic for c in summary2.channels.values()}
+    assert {"/quad1" + t for t in GRAPH_TOPICS - {"/clock", "/diagnostics", "/rosout",
+                                                  "/parameter_events"}} <= topics2
+    assert "/clock" in topics2 and "/state" not in topics2
+    assert not any(t in ("/quad1/path", "/quad1/markers") for t, *_ in msgs2)  # viz off
+    assert lockstep_records(msgs2, "/quad1") == lockstep_records(f.msgs)
+    table2, _ = bag.read_table(run2 / "flight.mcap")
+    assert (run2 / "flight.csv").read_bytes() == (f.run / "flight.csv").read_bytes()
+    assert table2.shape == read_csv(run2 / "flight.csv").shape
+
+
+def test_no_record_no_mcap(tmp_path):
+    p, run, s = fly(tmp_path, "norec", "--duration", "0.5", "--no-record", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    assert not (run / "flight.mcap").exists() and "mcap" not in s
+
+
+def test_viz_parameters_are_declared_and_validated(graph):
+    plant = graph.start("quad_sim", "plant", {"autostart": "false"})
+    res = graph.call(DescribeParameters, "/plant/describe_parameters",
+                     DescribeParameters.Request(names=["viz_period", "path_length"]))
+    period, length = res.descriptors
+    assert period.description and period.floating_point_range[0].from_value == 0.0
+    assert length.integer_range[0].from_value == 1
+    req = SetParameters.Request(parameters=[double_param("viz_period", 0.001)])
+    r = graph.call(SetParameters, "/plant/set_parameters", req).results[0]
+    assert not r.successful and "control_period" in r.reason
+    for ok in (0.0, 0.25):
+        req = SetParameters.Request(parameters=[double_param("viz_period", ok)])
+        assert graph.call(SetParameters, "/plant/set_parameters", req).results[0].successful
+    assert wait_for(lambda: graph.node.count_publishers("/markers"), 10, "markers publisher")
+    codes = graph.stop()
+    assert codes == {plant.name: 0}
