@@ -256,3 +256,25 @@ def test_viz_parameters_are_declared_and_validated(graph):
     assert wait_for(lambda: graph.node.count_publishers("/markers"), 10, "markers publisher")
     codes = graph.stop()
     assert codes == {plant.name: 0}
+
+
+def test_path_buffer_packs_the_cdr_rclpy_reads():
+    """The plant publishes the path pre-packed (quad_sim.messages.PathBuffer): the bytes
+    must be the Path rclpy deserialises, for the frame it uses and others."""
+    from nav_msgs.msg import Path
+    from rclpy.serialization import deserialize_message
+
+    from quad_sim import messages as M
+    for frame, packed in (("world", True), ("map", False), ("odom_frame_2", True)):
+        buf = M.PathBuffer(4, frame)
+        for k in range(7):
+            buf.append((0.1 * k, -2.5, 1e-3 * k), (0.5, -0.5, 0.5, 0.5),
+                       M.ns_to_stamp(k * 100_000_000 + 3))
+        stamp = M.ns_to_stamp(9_876_543_210)
+        out = buf.serialized(stamp)
+        assert len(buf) == 4 and buf.fast is packed and isinstance(out, bytes) is packed
+        msg = deserialize_message(out, Path) if packed else out
+        assert msg == buf.message(stamp) and msg.header.frame_id == frame
+        assert [p.pose.position.x for p in msg.poses] == [0.1 * k for k in range(3, 7)]
+        if packed:
+            assert out == buf.serialized(stamp)          # zeroed padding: deterministic

@@ -23,7 +23,9 @@ values) together with the reason, so the node can count it and carry on.
 """
 from __future__ import annotations
 
+from collections import deque
 import math
+import struct
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import QuaternionStamped, Transform, Twist, WrenchStamped
@@ -267,6 +269,66 @@ def path_to_msg(poses, stamp: Time, msg: Path | None = None) -> Path:
     msg.header.frame_id = WORLD_FRAME
     msg.poses = list(poses)
     return msg
+
+
+class PathBuffer:
+    """The last ``maxlen`` poses, as a nav_msgs/Path ready to publish.
+
+    rclpy converts a Path from Python at every publish, ~3 us per pose (1.6 ms for 500
+    poses, in the plant's lockstep step). Here each pose is packed into its CDR block once,
+    when it is added, and :meth:`serialized` joins the Path header and the blocks. The
+    layout is little-endian CDR with zeroed padding: header (stamp, frame string), pose
+    count, then per PoseStamped the stamp, the frame string, padding to 8 and seven
+    float64; every block has the same layout when the blocks start 8-aligned (true for
+    ``world``). The first Path is checked against rclpy's own deserialisation and the
+    plain message is published instead if it ever differed."""
+
+    def __init__(self, maxlen: int, frame: str = WORLD_FRAME):
+        self.frame = frame
+        f = frame.encode() + b"\0"
+        n = len(f)
+        self._head = struct.Struct(f"<iII{n}s{(-(12 + n)) % 4}xI")
+        self._block = struct.Struct(f"<iII{n}s{(-(self._head.size + 12 + n)) % 8}x7d")
+        self._f = f
+        self.fast = self._head.size % 8 == 0 and self._block.size % 8 == 0
+        self._checked = False
+        self.poses: deque = deque(maxlen=maxlen)
+        self.blocks: deque = deque(maxlen=maxlen)
+
+    def resize(self, maxlen: int) -> None:
+        if maxlen != self.poses.maxlen:
+            self.poses = deque(self.poses, maxlen=maxlen)
+            self.blocks = deque(self.blocks, maxlen=maxlen)
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    def append(self, position, quat, stamp: Time) -> None:
+        ps = pose_to_msg(position, quat, stamp, self.frame)
+        self.poses.append(ps)
+        p, o = ps.pose.position, ps.pose.orientation
+        self.blocks.append(self._block.pack(stamp.sec, stamp.nanosec, len(self._f), self._f,
+                                            p.x, p.y, p.z, o.x, o.y, o.z, o.w))
+
+    def message(self, stamp: Time) -> Path:
+        msg = path_to_msg(self.poses, stamp)
+        msg.header.frame_id = self.frame
+        return msg
+
+    def serialized(self, stamp: Time):
+        """The Path's CDR bytes (or the message itself if the packed layout is not rclpy's)."""
+        if not self.fast:
+            return self.message(stamp)
+        data = b"".join((b"\x00\x01\x00\x00", self._head.pack(
+            stamp.sec, stamp.nanosec, len(self._f), self._f, len(self.blocks)), *self.blocks))
+        if not self._checked and self.blocks:
+            # Imported here: the rest of this module is used without rclpy (quad_sim.bag).
+            from rclpy.serialization import deserialize_message
+            self._checked = True
+            self.fast = deserialize_message(data, Path) == self.message(stamp)
+            if not self.fast:
+                return self.message(stamp)
+        return data
 
 
 def markers_to_msg(specs, stamp: Time) -> MarkerArray:

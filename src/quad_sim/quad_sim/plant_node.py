@@ -25,7 +25,6 @@ reference is taken raw and decoded only when drawn.
 """
 from __future__ import annotations
 
-from collections import deque
 import math
 import time
 
@@ -142,7 +141,7 @@ class PlantNode(Node):
         self.pub_path = self.create_publisher(Path, "path", QOS_PUB)
         self.pub_markers = self.create_publisher(MarkerArray, "markers", QOS_PUB)
         self._viz_next_ns = 0
-        self._path = deque(maxlen=self.values["path_length"])
+        self._path = M.PathBuffer(self.values["path_length"])
         self._ref_sub = None
         self._ref_raw = None
         self.create_subscription(WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP)
@@ -203,7 +202,7 @@ class PlantNode(Node):
         self.sync.reset()
         self.sync.last_fired = self.t_ns - 1
         self.last_cmd = None
-        self._path = deque(maxlen=v["path_length"])
+        self._path = M.PathBuffer(v["path_length"])
         self._viz_next_ns = self.t_ns
         self._publish_status("running")
         self._send_tick()
@@ -275,10 +274,9 @@ class PlantNode(Node):
         s = self.plant.state()
         if not viz.finite(s.position, s.quat):
             return
-        if self._path.maxlen != self.values["path_length"]:
-            self._path = deque(self._path, maxlen=self.values["path_length"])
-        self._path.append(M.pose_to_msg(s.position, s.quat, stamp))
-        self.pub_path.publish(M.path_to_msg(self._path, stamp))
+        self._path.resize(self.values["path_length"])
+        self._path.append(s.position, s.quat, stamp)
+        self.pub_path.publish(self._path.serialized(stamp))
         ref = None
         if self._ref_raw is not None:
             r, _ = M.reference_from_msg(deserialize_message(self._ref_raw,
