@@ -331,11 +331,15 @@ class PathBuffer:
         return data
 
 
-def markers_to_msg(specs, stamp: Time) -> MarkerArray:
-    """visualization_msgs/MarkerArray in ``world`` of quad_sim.viz.MarkerSpec ``specs``."""
-    out = MarkerArray()
-    for s in specs:
-        m = Marker()
+def markers_to_msg(specs, stamp: Time, msg: MarkerArray | None = None) -> MarkerArray:
+    """visualization_msgs/MarkerArray in ``world`` of quad_sim.viz.MarkerSpec ``specs``.
+
+    Given the previous array ``msg`` of the same markers, it is updated in place: building
+    a Marker from Python costs ~40 us (it nests a CompressedImage, a MeshFile...)."""
+    if msg is None or [(m.ns, m.id) for m in msg.markers] != [(s.ns, s.id) for s in specs]:
+        msg = MarkerArray()
+        msg.markers = [Marker() for _ in specs]
+    for m, s in zip(msg.markers, specs):
         m.header.stamp = stamp
         m.header.frame_id = WORLD_FRAME
         m.ns, m.id, m.type, m.action = s.ns, s.id, MARKER_TYPES[s.kind], Marker.ADD
@@ -344,6 +348,7 @@ def markers_to_msg(specs, stamp: Time) -> MarkerArray:
         o.w, o.x, o.y, o.z = s.orientation
         m.scale.x, m.scale.y, m.scale.z = s.scale
         m.color.r, m.color.g, m.color.b, m.color.a = s.color
-        m.points = [Point(x=x, y=y, z=z) for x, y, z in s.points]
-        out.markers.append(m)
-    return out
+        if len(m.points) != len(s.points) or any(
+                (q.x, q.y, q.z) != v for q, v in zip(m.points, s.points)):
+            m.points = [Point(x=x, y=y, z=z) for x, y, z in s.points]
+    return msg

@@ -33,6 +33,7 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
@@ -46,6 +47,10 @@ from quad_sim.failsafe import Failsafe
 from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
 from quad_sim.plant import Disturbances, Outcome, Plant
 from quad_sim.vehicle import PRESETS
+
+# The reference for the markers: the latest one is enough, no acknowledgements needed.
+QOS_VIZ_INPUT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                           reliability=ReliabilityPolicy.BEST_EFFORT)
 
 PARAMS = [
     Param("mode", "lockstep", "lockstep (deterministic, waits for commands) or realtime",
@@ -86,7 +91,8 @@ PARAMS = [
     Param("seed", 0, "seed of every random disturbance", 0, 2**31 - 1),
     Param("viz_period", 0.1, "s of simulated time between path/markers updates for RViz and "
           "Foxglove; 0 = off, else at least control_period", 0.0, 3600.0),
-    Param("path_length", 500, "poses kept in the flown path (the last ones)", 1, 100000),
+    Param("path_length", 200, "poses kept in the flown path (the last ones; 200 at 0.1 s: "
+          "one lap of the paper helix)", 1, 100000),
 ]
 
 
@@ -143,7 +149,9 @@ class PlantNode(Node):
         self._viz_next_ns = 0
         self._path = M.PathBuffer(self.values["path_length"])
         self._ref_sub = None
+        self._viz_node = None
         self._ref_raw = None
+        self._markers = None
         self.create_subscription(WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP)
         self.create_subscription(WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP)
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -267,10 +275,7 @@ class PlantNode(Node):
         self._viz_next_ns += viz_ns          # on the grid of the episode start...
         if self._viz_next_ns <= self.t_ns:   # ...unless it fell behind (period changed)
             self._viz_next_ns = self.t_ns + viz_ns
-        if self._ref_sub is None:    # the reference point: only once drawing is on
-            self._ref_sub = self.create_subscription(
-                MultiDOFJointTrajectory, "reference",
-                lambda raw: setattr(self, "_ref_raw", raw), QOS_LOCKSTEP, raw=True)
+        self._take_reference()
         s = self.plant.state()
         if not viz.finite(s.position, s.quat):
             return
@@ -283,8 +288,30 @@ class PlantNode(Node):
                                                             MultiDOFJointTrajectory))
             ref = r.position if r is not None else None
         p = self.plant.params
-        self.pub_markers.publish(M.markers_to_msg(
-            viz.vehicle_markers(s.position, s.quat, p.arm_length, p.frame, ref), stamp))
+        self._markers = M.markers_to_msg(
+            viz.vehicle_markers(s.position, s.quat, p.arm_length, p.frame, ref), stamp,
+            self._markers)
+        self.pub_markers.publish(self._markers)
+
+    def _take_reference(self) -> None:
+        """The latest reference, for its marker. A callback per step would cost the plant
+        ~0.1 ms of Python in the lockstep loop, so the subscription belongs to a helper
+        node no executor spins: DDS keeps the latest message (depth 1) and it is taken
+        here, when drawing, raw (decoded only if drawn)."""
+        if self._ref_sub is None:
+            self._viz_node = Node("plant_viz", context=self.context, enable_rosout=False,
+                                  start_parameter_services=False)
+            self._ref_sub = self._viz_node.create_subscription(
+                MultiDOFJointTrajectory, "reference", lambda _: None, QOS_VIZ_INPUT, raw=True)
+        with self._ref_sub.handle:
+            got = self._ref_sub.handle.take_message(MultiDOFJointTrajectory, True)
+        if got is not None:
+            self._ref_raw = got[0]
+
+    def destroy_node(self):
+        if self._viz_node is not None:
+            self._viz_node.destroy_node()
+        return super().destroy_node()
 
     def _publish_status(self, message: str) -> None:
         st = DiagnosticStatus()
