@@ -278,3 +278,48 @@ def test_path_buffer_packs_the_cdr_rclpy_reads():
         assert [p.pose.position.x for p in msg.poses] == [0.1 * k for k in range(3, 7)]
         if packed:
             assert out == buf.serialized(stamp)          # zeroed padding: deterministic
+
+
+class FakeNode:
+    """Just what GraphRecorder asks a node for."""
+
+    def __init__(self, topics, qos):
+        self.topics, self.qos, self.warnings, self.subscribed = topics, qos, [], {}
+
+    def create_timer(self, period, cb):
+        return SimpleNamespace(cancel=lambda: None)
+
+    def get_topic_names_and_types(self):
+        return list(self.topics.items())
+
+    def get_publishers_info_by_topic(self, topic):
+        return [SimpleNamespace(qos_profile=self.qos, topic_type_hash="")]
+
+    def get_logger(self):
+        return SimpleNamespace(warning=self.warnings.append)
+
+    def create_subscription(self, msg_type, topic, cb, qos, raw=False):
+        self.subscribed[topic] = (msg_type, qos, raw)
+        return SimpleNamespace(get_publisher_count=lambda: 1)
+
+
+def test_topic_type_failures_are_logged_not_fatal(tmp_path):
+    from quad_sim.node_tools import QOS_LATCHED
+    from quad_sim.recorder import GraphRecorder
+    node = FakeNode({"/odd": ["no_such_msgs/msg/Thing"], "/two": ["std_msgs/msg/String",
+                                                                  "std_msgs/msg/Int32"],
+                     "/chatter": ["std_msgs/msg/String"]}, QOS_LATCHED)
+    rec = GraphRecorder(node, tmp_path / "f.mcap")
+    rec.bag.defs = bag.Definitions([str(tmp_path)])      # no .msg files to be found
+    node.topics["/late"] = ["std_msgs/msg/Int32"]
+    rec.discover()
+    assert set(rec.skipped) == {"/odd", "/two"} and set(node.subscribed) == {"/chatter", "/late"}
+    assert "/late" in rec.bag.problems[0]                # recorded without a definition
+    assert len(node.warnings) == 3
+    _, qos, raw = node.subscribed["/chatter"]
+    assert raw and qos.durability == QOS_LATCHED.durability      # latched: asked latched
+    info = rec.close()
+    assert set(info["mcap_skipped_topics"]) == {"/odd", "/two"}
+    _, summary, _ = read_all(tmp_path / "f.mcap")
+    schemas = {c.topic: summary.schemas.get(c.schema_id) for c in summary.channels.values()}
+    assert schemas["/chatter"].data and schemas["/late"].data == b""

@@ -106,7 +106,6 @@ def main(argv=None) -> int:
     node = rclpy.create_node("flight_recorder", context=ctx, namespace=a.namespace or None)
     rec = FlightRecorder(node)
     graph_rec = GraphRecorder(node, run_dir / "flight.mcap", a.namespace) if a.record else None
-    bag_ready = (lambda: True) if graph_rec is None else graph_rec.ready
     ex = make_executor(ctx)
     ex.add_node(node)
     from quad_sim.node_tools import spin as spin_until_shutdown
@@ -124,14 +123,22 @@ def main(argv=None) -> int:
     message = ""
     last_print = 0.0
     died = None
+    graph_up = None          # when the graph was connected (the recording may lag behind)
     try:
         while True:
             time.sleep(0.05)
             now = time.monotonic()
             st = dict(rec.status)
-            if not started and rec.connected() and bag_ready() and reset.service_is_ready():
-                reset.call_async(Trigger.Request())
-                started = now
+            if not started and rec.connected() and reset.service_is_ready():
+                graph_up = graph_up or now
+                lagging = graph_rec.missing() if graph_rec is not None else []
+                if lagging and now - graph_up > 10.0:
+                    say(f"fly: flight.mcap is not connected to {', '.join(lagging)} after "
+                        f"10 s; it may miss their first steps")
+                    lagging = []
+                if not lagging:
+                    reset.call_async(Trigger.Request())
+                    started = now
             elif started and t_first is None and now - started > 5.0:
                 started = False      # the request or its answer got lost: ask again
             if t_first is None and rec.last_stamp >= 0:

@@ -152,16 +152,24 @@ class GraphRecorder:
             if not self.bag.closed:
                 self.bag.write(topic, data)
 
-    def ready(self) -> bool:
-        """True once every lockstep topic is subscribed and matched: a flight started now is
-        recorded from its first tick (the other topics are latched or not per step)."""
+    def missing(self) -> list:
+        """Lockstep topics not yet subscribed and matched (a topic that cannot be recorded
+        is not waited for). Empty: a flight started now is recorded from its first tick
+        (the other topics are latched or not published per step)."""
         subs = dict(self.subs)
-        return all(t in subs and subs[t].get_publisher_count() > 0 for t in self.lockstep)
+        return [t for t in self.lockstep if t not in self.skipped
+                and not (t in subs and subs[t].get_publisher_count() > 0)]
+
+    def ready(self) -> bool:
+        return not self.missing()
 
     def complete(self, ns: int) -> bool:
-        """True once the lockstep topics (but status) have their message stamped ``ns``."""
+        """True once the recorded lockstep topics (but status) have their message stamped
+        ``ns``."""
+        subs = dict(self.subs)
         with self.lock:
-            return all(self.bag.has(t, ns) for t in self.lockstep if not t.endswith("status"))
+            return all(self.bag.has(t, ns) for t in self.lockstep
+                       if t in subs and not t.endswith("status"))
 
     def close(self) -> dict:
         """Stop recording and finish the file (call when the node no longer spins)."""
