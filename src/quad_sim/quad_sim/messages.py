@@ -14,19 +14,27 @@ Topics (relative names, so a namespace such as /quad1 applies to all of them):
   attitude_setpoint geometry_msgs/QuaternionStamped: desired attitude (phi_d, theta_d, psi_d).
   thrust            geometry_msgs/WrenchStamped in base_link: force.z = U1 (N).
   torque            geometry_msgs/WrenchStamped in base_link: torque = (U2, U3, U4) (N m).
+  path              nav_msgs/Path in ``world``: the flown path (the last poses).
+  markers           visualization_msgs/MarkerArray in ``world``: the vehicle and its
+                    reference point (geometry in quad_sim.viz).
 
 Every ``*_from_msg`` returns None for a message that must be refused (non-finite or absurd
 values) together with the reason, so the node can count it and carry on.
 """
 from __future__ import annotations
 
+from collections import deque
 import math
+import struct
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import QuaternionStamped, Transform, Twist, WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Path
 
 from quad_sim.rotation import euler_to_quat, quat_to_euler, quat_to_matrix
 from quad_sim.types import AttitudeCommand, Reference, VehicleState
@@ -235,3 +243,112 @@ def torque_from_msg(msg: WrenchStamped, bound: float = 1.0e3):
     if not _finite_bounded(tau, bound):
         return None, "torque: not finite or absurd"
     return tau, None
+
+
+# -- visualisation (RViz / Foxglove) ---------------------------------------------------
+MARKER_TYPES = {"line_list": Marker.LINE_LIST, "cylinder": Marker.CYLINDER,
+                "sphere": Marker.SPHERE}
+
+
+def pose_to_msg(position, quat, stamp: Time, frame: str = WORLD_FRAME) -> PoseStamped:
+    """geometry_msgs/PoseStamped at ``position`` with ``quat`` (w, x, y, z)."""
+    ps = PoseStamped()
+    ps.header.stamp = stamp
+    ps.header.frame_id = frame
+    p = ps.pose.position
+    p.x, p.y, p.z = (float(v) for v in position)
+    o = ps.pose.orientation
+    o.w, o.x, o.y, o.z = (float(v) for v in quat)
+    return ps
+
+
+def path_to_msg(poses, stamp: Time, msg: Path | None = None) -> Path:
+    """nav_msgs/Path in ``world`` of PoseStamped ``poses`` (oldest first)."""
+    msg = msg or Path()
+    msg.header.stamp = stamp
+    msg.header.frame_id = WORLD_FRAME
+    msg.poses = list(poses)
+    return msg
+
+
+class PathBuffer:
+    """The last ``maxlen`` poses, as a nav_msgs/Path ready to publish.
+
+    rclpy converts a Path from Python at every publish, ~3 us per pose (1.6 ms for 500
+    poses, in the plant's lockstep step). Here each pose is packed into its CDR block once,
+    when it is added, and :meth:`serialized` joins the Path header and the blocks. The
+    layout is little-endian CDR with zeroed padding: header (stamp, frame string), pose
+    count, then per PoseStamped the stamp, the frame string, padding to 8 and seven
+    float64; every block has the same layout when the blocks start 8-aligned (true for
+    ``world``). The first Path is checked against rclpy's own deserialisation and the
+    plain message is published instead if it ever differed."""
+
+    def __init__(self, maxlen: int, frame: str = WORLD_FRAME):
+        self.frame = frame
+        f = frame.encode() + b"\0"
+        n = len(f)
+        self._head = struct.Struct(f"<iII{n}s{(-(12 + n)) % 4}xI")
+        self._block = struct.Struct(f"<iII{n}s{(-(self._head.size + 12 + n)) % 8}x7d")
+        self._f = f
+        self.fast = self._head.size % 8 == 0 and self._block.size % 8 == 0
+        self._checked = False
+        self.poses: deque = deque(maxlen=maxlen)
+        self.blocks: deque = deque(maxlen=maxlen)
+
+    def resize(self, maxlen: int) -> None:
+        if maxlen != self.poses.maxlen:
+            self.poses = deque(self.poses, maxlen=maxlen)
+            self.blocks = deque(self.blocks, maxlen=maxlen)
+
+    def __len__(self) -> int:
+        return len(self.poses)
+
+    def append(self, position, quat, stamp: Time) -> None:
+        ps = pose_to_msg(position, quat, stamp, self.frame)
+        self.poses.append(ps)
+        p, o = ps.pose.position, ps.pose.orientation
+        self.blocks.append(self._block.pack(stamp.sec, stamp.nanosec, len(self._f), self._f,
+                                            p.x, p.y, p.z, o.x, o.y, o.z, o.w))
+
+    def message(self, stamp: Time) -> Path:
+        msg = path_to_msg(self.poses, stamp)
+        msg.header.frame_id = self.frame
+        return msg
+
+    def serialized(self, stamp: Time):
+        """The Path's CDR bytes (or the message itself if the packed layout is not rclpy's)."""
+        if not self.fast:
+            return self.message(stamp)
+        data = b"".join((b"\x00\x01\x00\x00", self._head.pack(
+            stamp.sec, stamp.nanosec, len(self._f), self._f, len(self.blocks)), *self.blocks))
+        if not self._checked and self.blocks:
+            # Imported here: the rest of this module is used without rclpy (quad_sim.bag).
+            from rclpy.serialization import deserialize_message
+            self._checked = True
+            self.fast = deserialize_message(data, Path) == self.message(stamp)
+            if not self.fast:
+                return self.message(stamp)
+        return data
+
+
+def markers_to_msg(specs, stamp: Time, msg: MarkerArray | None = None) -> MarkerArray:
+    """visualization_msgs/MarkerArray in ``world`` of quad_sim.viz.MarkerSpec ``specs``.
+
+    Given the previous array ``msg`` of the same markers, it is updated in place: building
+    a Marker from Python costs ~40 us (it nests a CompressedImage, a MeshFile...)."""
+    if msg is None or [(m.ns, m.id) for m in msg.markers] != [(s.ns, s.id) for s in specs]:
+        msg = MarkerArray()
+        msg.markers = [Marker() for _ in specs]
+    for m, s in zip(msg.markers, specs):
+        m.header.stamp = stamp
+        m.header.frame_id = WORLD_FRAME
+        m.ns, m.id, m.type, m.action = s.ns, s.id, MARKER_TYPES[s.kind], Marker.ADD
+        p, o = m.pose.position, m.pose.orientation
+        p.x, p.y, p.z = s.position
+        o.w, o.x, o.y, o.z = s.orientation
+        m.scale.x, m.scale.y, m.scale.z = s.scale
+        m.color.r, m.color.g, m.color.b, m.color.a = s.color
+        if len(m.points) != len(s.points) or any(
+                (q.x, q.y, q.z) != v for q, v in zip(m.points, s.points)):
+            m.points = [Point(x=x, y=y, z=z) for x, y, z in s.points]
+    return msg
