@@ -206,7 +206,8 @@ def test_path_and_markers_are_well_formed(flight):
 
 
 def lockstep_records(msgs, ns=""):
-    """(topic without the namespace, log time) -> bytes; /clock stays global."""
+    """(topic without the namespace, log time) -> bytes (a namespaced plant's clock is
+    <ns>/clock: graph.node_args remaps it)."""
     out = {}
     for t, lt, raw, _ in msgs:
         t = t[len(ns):] if ns and t.startswith(ns + "/") else t
@@ -224,9 +225,9 @@ def test_recording_is_deterministic_and_namespaced(flight, tmp_path):
     assert p.returncode == 0, p.stderr
     _, summary2, msgs2 = read_all(run2 / "flight.mcap")
     topics2 = {c.topic for c in summary2.channels.values()}
-    assert {"/quad1" + t for t in GRAPH_TOPICS - {"/clock", "/diagnostics", "/rosout",
+    assert {"/quad1" + t for t in GRAPH_TOPICS - {"/diagnostics", "/rosout",
                                                   "/parameter_events"}} <= topics2
-    assert "/clock" in topics2 and "/state" not in topics2
+    assert "/clock" not in topics2 and "/state" not in topics2
     assert not any(t in ("/quad1/path", "/quad1/markers") for t, *_ in msgs2)  # viz off
     assert lockstep_records(msgs2, "/quad1") == lockstep_records(f.msgs)
     table2, _ = bag.read_table(run2 / "flight.mcap")

@@ -37,13 +37,14 @@ SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
 SEPARATOR = "=" * 80
 
-# Topics whose stamps are on the plant's (simulated) clock, relative to the graph's namespace.
-SIM_TIME_TOPICS = ("/clock", "episode_time", "state", "ground_truth", "rotor_speeds",
+# Topics whose stamps are on the plant's (simulated) clock, relative to the graph's namespace
+# ("clock" too: /clock without a namespace, <ns>/clock in one, see graph.node_args).
+SIM_TIME_TOPICS = ("clock", "episode_time", "state", "ground_truth", "rotor_speeds",
                    "reference", "reference_path", "attitude_setpoint", "thrust", "torque",
                    "path", "markers")
 # What the plant and the controllers publish at every step: the recorder must hold these
 # before the first tick (the launcher waits for them).
-LOCKSTEP_TOPICS = ("/clock", "episode_time", "state", "rotor_speeds", "reference",
+LOCKSTEP_TOPICS = ("clock", "episode_time", "state", "rotor_speeds", "reference",
                    "attitude_setpoint", "thrust", "torque", "status")
 
 PRIMITIVES = frozenset(("bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16",
