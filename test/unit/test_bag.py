@@ -148,7 +148,7 @@ def test_writer_log_times_order_and_metadata(tmp_path):
     path = tmp_path / "t.mcap"
     w = bag.BagWriter(path, namespace="/q", window_ns=50_000_000)
     assert w.add_topic("/q/state", "nav_msgs/msg/Odometry", qos="- history: keep_last") == ""
-    w.add_topic("/clock", "rosgraph_msgs/msg/Clock")
+    w.add_topic("/q/clock", "rosgraph_msgs/msg/Clock")
     w.add_topic("/q/status", "diagnostic_msgs/msg/DiagnosticStatus")
     w.add_topic("/q/markers", "visualization_msgs/msg/MarkerArray")
     why = bag.BagWriter.add_topic(w, "/q/odd", "no_such_msgs/msg/Thing")
@@ -166,12 +166,12 @@ def test_writer_log_times_order_and_metadata(tmp_path):
     # Arrival order differs from stamp order across topics: the state of a step first.
     assert w.write("/q/status", status) == 0          # before any simulated time
     assert w.write("/q/state", odom(10 * ms)) == 10 * ms
-    assert w.write("/clock", clock(10 * ms)) == 10 * ms
-    assert w.write("/clock", clock(20 * ms)) == 20 * ms
+    assert w.write("/q/clock", clock(10 * ms)) == 10 * ms
+    assert w.write("/q/clock", clock(20 * ms)) == 20 * ms
     assert w.write("/q/state", odom(20 * ms)) == 20 * ms
     assert w.write("/q/status", status) == 20 * ms    # latest simulated time
     assert w.write("/q/markers", empty_markers) == 20 * ms   # no stamp to read
-    assert w.write("/clock", clock(200 * ms)) == 200 * ms
+    assert w.write("/q/clock", clock(200 * ms)) == 200 * ms
     assert w.write("/q/state", odom(15 * ms)) == 15 * ms     # late: after the window closed
     assert w.has("/q/state", 20 * ms) and not w.has("/q/state", 30 * ms)
     info = w.close()
@@ -180,7 +180,7 @@ def test_writer_log_times_order_and_metadata(tmp_path):
     header, summary, msgs = open_summary(path)
     assert header.profile == "ros2"
     chans = {c.topic: c for c in summary.channels.values()}
-    assert set(chans) == {"/q/state", "/clock", "/q/status", "/q/markers", "/q/odd"}
+    assert set(chans) == {"/q/state", "/q/clock", "/q/status", "/q/markers", "/q/odd"}
     assert all(c.message_encoding == "cdr" for c in chans.values())
     assert chans["/q/state"].metadata == {"offered_qos_profiles": "- history: keep_last"}
     s = summary.schemas[chans["/q/state"].schema_id]
@@ -188,9 +188,9 @@ def test_writer_log_times_order_and_metadata(tmp_path):
     assert s.data.decode() == DEFS.full_text("nav_msgs/msg/Odometry")
     # In (log time, topic) order through the window; the late one where it came.
     assert [(t, lt) for t, lt, _, _, _ in msgs] == [
-        ("/q/status", 0), ("/clock", 10 * ms), ("/q/state", 10 * ms), ("/clock", 20 * ms),
+        ("/q/status", 0), ("/q/clock", 10 * ms), ("/q/state", 10 * ms), ("/q/clock", 20 * ms),
         ("/q/markers", 20 * ms), ("/q/state", 20 * ms), ("/q/status", 20 * ms),
-        ("/q/state", 15 * ms), ("/clock", 200 * ms)]
+        ("/q/state", 15 * ms), ("/q/clock", 200 * ms)]
     assert all(pt == lt for _, lt, pt, _, _ in msgs)
     assert [seq for t, _, _, seq, _ in msgs if t == "/q/state"] == [1, 2, 3]
     assert msgs[2][4].header.frame_id == "world"

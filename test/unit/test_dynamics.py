@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from conftest import hamilton, quat_matrix_np, random_unit_quat
+from reference_math import hamilton, quat_matrix_np, random_unit_quat
 from quad_sim import dynamics as dyn
 from quad_sim.vehicle import PAPER
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from conftest import euler_from_matrix, rot_zyx, skew
+from reference_math import euler_from_matrix, rot_zyx, skew
 from quad_sim import rotation as rot
 
 PI = math.pi

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import rot_zyx
+from reference_math import rot_zyx
 from quad_sim.mixer import SPIN, Mixer
 from quad_sim.rotation import euler_to_quat
 from quad_sim.vehicle import PAPER

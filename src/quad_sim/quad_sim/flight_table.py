@@ -30,7 +30,8 @@ class FlightTable:
     def clear(self) -> None:
         with self.lock:
             self.data = {k: {} for k in KEYS}
-            self.episode_start = {}
+            self.episode_starts = set()     # time_ref of every episode seen
+            self.truth_seen = False
             self.last_stamp = -1
 
     def handler(self, topic: str):
@@ -81,7 +82,7 @@ class FlightTable:
 
     def on_episode(self, msg):
         with self.lock:
-            self.episode_start[M.stamp_ns(msg.header.stamp)] = M.stamp_ns(msg.time_ref)
+            self.episode_starts.add(M.stamp_ns(msg.time_ref))
 
     def on_status(self, msg):
         with self.lock:
@@ -90,23 +91,43 @@ class FlightTable:
             self.status_seq += 1
 
     def table(self, episode_start_ns: int | None = None) -> np.ndarray:
-        """Rows (COLUMNS) for every stamp with a state and a reference; t is episode time.
+        """Rows (COLUMNS) for every stamp with a state and a reference; t is episode time
+        (from ``episode_start_ns``, default: the latest episode's start).
 
         Uses the ground truth where the plant publishes one (sensor noise on)."""
         with self.lock:
             d = {k: dict(v) for k, v in self.data.items()}
-            starts = dict(self.episode_start)
-        truth = d["truth"]
-        states = truth if truth else d["state"]
+            starts = set(self.episode_starts)
+            truth = self.truth_seen or bool(d["truth"])
+        states = d["truth"] if truth else d["state"]
         if episode_start_ns is None:
-            episode_start_ns = max(starts.values()) if starts else min(states, default=0)
-        nan4 = (np.nan,) * 4
-        rows = []
-        for ns in sorted(states):
-            if ns < episode_start_ns or ns not in d["ref"]:
-                continue
-            rows.append((
-                (ns - episode_start_ns) * 1e-9, *states[ns], *d["ref"][ns],
-                *d["sp"].get(ns, (np.nan,) * 3), d["thrust"].get(ns, np.nan),
-                *d["torque"].get(ns, (np.nan,) * 3), *d["rotors"].get(ns, nan4)))
-        return np.array(rows, dtype=float).reshape(-1, len(COLUMNS))
+            episode_start_ns = max(starts) if starts else min(states, default=0)
+        return _rows(d, states, episode_start_ns, sorted(states))
+
+    def take_rows(self, before_ns: int | None = None) -> np.ndarray:
+        """The rows of ``table()`` for the stamps before ``before_ns`` (all if None), and
+        forget those stamps: a long flight is handed over as it goes instead of being held
+        message by message (the launcher keeps ~250 bytes per step instead of ~2 kB).
+        Nothing is taken before the first episode's start is known."""
+        with self.lock:
+            if not self.episode_starts:
+                return np.zeros((0, len(COLUMNS)))
+            start = max(self.episode_starts)
+            self.truth_seen = self.truth_seen or bool(self.data["truth"])
+            d = self.data
+            states = d["truth"] if self.truth_seen else d["state"]
+            stamps = sorted(ns for ns in states if before_ns is None or ns < before_ns)
+            rows = _rows(d, states, start, stamps)
+            for v in d.values():
+                for ns in [ns for ns in v if before_ns is None or ns < before_ns]:
+                    del v[ns]
+        return rows
+
+
+def _rows(d: dict, states: dict, episode_start_ns: int, stamps) -> np.ndarray:
+    nan3, nan4 = (np.nan,) * 3, (np.nan,) * 4
+    ref, sp, thrust, torque, rotors = d["ref"], d["sp"], d["thrust"], d["torque"], d["rotors"]
+    rows = [((ns - episode_start_ns) * 1e-9, *states[ns], *ref[ns], *sp.get(ns, nan3),
+             thrust.get(ns, np.nan), *torque.get(ns, nan3), *rotors.get(ns, nan4))
+            for ns in stamps if ns >= episode_start_ns and ns in ref]
+    return np.array(rows, dtype=float).reshape(-1, len(COLUMNS))

@@ -22,6 +22,8 @@ import sys
 import threading
 import time
 
+import numpy as np
+
 from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
                             release_domain_id, rss_mb, stop_all)
 
@@ -124,6 +126,7 @@ def main(argv=None) -> int:
     last_print = 0.0
     died = None
     rss_start = None
+    chunks, taken_ns = [], 0
     graph_up = None          # when the graph was connected (the recording may lag behind)
     try:
         while True:
@@ -146,6 +149,11 @@ def main(argv=None) -> int:
                 t_first = now
             if rss_start is None and _sim_time(st) >= RSS_WARMUP_S:
                 rss_start = _rss(procs)
+            if rec.last_stamp - taken_ns > TAKE_EVERY_NS:
+                # Hand the rows over as the flight goes (the last second stays behind:
+                # its messages may still be on their way).
+                taken_ns = rec.last_stamp - TAKE_EVERY_NS
+                chunks.append(rec.take_rows(taken_ns))
             if st.get("outcome") in FINAL:
                 status, message = st["outcome"], st.get("message", "")
                 break
@@ -180,7 +188,8 @@ def main(argv=None) -> int:
     if a.domain_id is None:
         release_domain_id(domain)
 
-    table = rec.table()
+    chunks.append(rec.take_rows())
+    table = np.concatenate(chunks)
     write_csv(run_dir / "flight.csv", table)
     wall = (t_end - t_first) if t_first else math.nan
     summary = summarize(table)
@@ -215,6 +224,7 @@ def main(argv=None) -> int:
 
 
 RSS_WARMUP_S = 10.0      # s of simulated flight before the "start" memory sample
+TAKE_EVERY_NS = 1_000_000_000     # the flight table is taken from the recorder every 1 s
 
 
 def _sim_time(status: dict) -> float:
