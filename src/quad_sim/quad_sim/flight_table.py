@@ -1,0 +1,133 @@
+"""The flight table (quad_sim.metrics.COLUMNS) from the stack's messages, without rclpy.
+
+Every message is filed under its stamp; rows join the messages of one stamp. The messages
+may be rclpy's or any object with the same fields (e.g. decoded by mcap_ros2 from a
+recording): the launcher's live recorder (quad_sim.recorder.FlightRecorder) and the MCAP
+reader (quad_sim.bag.read_table) share this code, so both give the same table.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from quad_sim import messages as M
+from quad_sim.metrics import COLUMNS
+from quad_sim.rotation import quat_to_euler
+
+KEYS = ("state", "truth", "ref", "sp", "thrust", "torque", "rotors")
+# Every lockstep topic has a message for the last step of a flight.
+LOCKSTEP_KEYS = ("state", "ref", "sp", "thrust", "torque", "rotors")
+
+
+class FlightTable:
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.status = {}
+        self.status_seq = 0
+        self.clear()
+
+    def clear(self) -> None:
+        with self.lock:
+            self.data = {k: {} for k in KEYS}
+            self.episode_starts = set()     # time_ref of every episode seen
+            self.truth_seen = False
+            self.last_stamp = -1
+
+    def handler(self, topic: str):
+        """The callback for a topic (last name component) of the stack."""
+        return {"state": lambda m: self.on_state(m, "state"),
+                "ground_truth": lambda m: self.on_state(m, "truth"),
+                "reference": self.on_reference, "attitude_setpoint": self.on_setpoint,
+                "thrust": self.on_thrust, "torque": self.on_torque,
+                "rotor_speeds": self.on_rotors, "episode_time": self.on_episode,
+                "status": self.on_status}[topic]
+
+    def complete(self, ns: int) -> bool:
+        """True once every lockstep topic's message stamped ``ns`` has arrived (the last
+        step of a flight: the state may come before its reference or commands)."""
+        with self.lock:
+            return all(ns in self.data[k] for k in LOCKSTEP_KEYS)
+
+    def _put(self, key, msg, value):
+        ns = M.stamp_ns(msg.header.stamp)
+        with self.lock:
+            self.data[key][ns] = value
+            if key == "state" and ns > self.last_stamp:
+                self.last_stamp = ns
+
+    def on_state(self, msg, key="state"):
+        st, _ = M.state_from_msg(msg)
+        if st is not None:
+            self._put(key, msg, (*st.position, *st.velocity, *st.euler(), *st.omega))
+
+    def on_reference(self, msg):
+        r, _ = M.reference_from_msg(msg)
+        if r is not None:
+            self._put("ref", msg, (*r.position, *r.velocity, r.yaw))
+
+    def on_setpoint(self, msg):
+        q = msg.quaternion
+        self._put("sp", msg, quat_to_euler(q.w, q.x, q.y, q.z))
+
+    def on_thrust(self, msg):
+        self._put("thrust", msg, msg.wrench.force.z)
+
+    def on_torque(self, msg):
+        t = msg.wrench.torque
+        self._put("torque", msg, (t.x, t.y, t.z))
+
+    def on_rotors(self, msg):
+        self._put("rotors", msg, tuple(msg.velocity))
+
+    def on_episode(self, msg):
+        with self.lock:
+            self.episode_starts.add(M.stamp_ns(msg.time_ref))
+
+    def on_status(self, msg):
+        with self.lock:
+            self.status = {kv.key: kv.value for kv in msg.values}
+            self.status["message"] = msg.message
+            self.status_seq += 1
+
+    def table(self, episode_start_ns: int | None = None) -> np.ndarray:
+        """Rows (COLUMNS) for every stamp with a state and a reference; t is episode time
+        (from ``episode_start_ns``, default: the latest episode's start).
+
+        Uses the ground truth where the plant publishes one (sensor noise on)."""
+        with self.lock:
+            d = {k: dict(v) for k, v in self.data.items()}
+            starts = set(self.episode_starts)
+            truth = self.truth_seen or bool(d["truth"])
+        states = d["truth"] if truth else d["state"]
+        if episode_start_ns is None:
+            episode_start_ns = max(starts) if starts else min(states, default=0)
+        return _rows(d, states, episode_start_ns, sorted(states))
+
+    def take_rows(self, before_ns: int | None = None) -> np.ndarray:
+        """The rows of ``table()`` for the stamps before ``before_ns`` (all if None), and
+        forget those stamps: a long flight is handed over as it goes instead of being held
+        message by message (the launcher keeps ~250 bytes per step instead of ~2 kB).
+        Nothing is taken before the first episode's start is known."""
+        with self.lock:
+            if not self.episode_starts:
+                return np.zeros((0, len(COLUMNS)))
+            start = max(self.episode_starts)
+            self.truth_seen = self.truth_seen or bool(self.data["truth"])
+            d = self.data
+            states = d["truth"] if self.truth_seen else d["state"]
+            stamps = sorted(ns for ns in states if before_ns is None or ns < before_ns)
+            rows = _rows(d, states, start, stamps)
+            for v in d.values():
+                for ns in [ns for ns in v if before_ns is None or ns < before_ns]:
+                    del v[ns]
+        return rows
+
+
+def _rows(d: dict, states: dict, episode_start_ns: int, stamps) -> np.ndarray:
+    nan3, nan4 = (np.nan,) * 3, (np.nan,) * 4
+    ref, sp, thrust, torque, rotors = d["ref"], d["sp"], d["thrust"], d["torque"], d["rotors"]
+    rows = [((ns - episode_start_ns) * 1e-9, *states[ns], *ref[ns], *sp.get(ns, nan3),
+             thrust.get(ns, np.nan), *torque.get(ns, nan3), *rotors.get(ns, nan4))
+            for ns in stamps if ns >= episode_start_ns and ns in ref]
+    return np.array(rows, dtype=float).reshape(-1, len(COLUMNS))
