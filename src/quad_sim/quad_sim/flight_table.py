@@ -33,6 +33,7 @@ class FlightTable:
             self.episode_starts = set()     # time_ref of every episode seen
             self.truth_seen = False
             self.last_stamp = -1
+            self.newest = dict.fromkeys(KEYS, -1)   # per topic: the latest stamp filed
 
     def handler(self, topic: str):
         """The callback for a topic (last name component) of the stack."""
@@ -55,6 +56,14 @@ class FlightTable:
             self.data[key][ns] = value
             if key == "state" and ns > self.last_stamp:
                 self.last_stamp = ns
+            self.newest[key] = max(self.newest[key], ns)
+
+    def settled_ns(self) -> int:
+        """Every lockstep topic has filed a message at or after this stamp. Each topic's
+        messages come in stamp order (reliable, one writer), so the rows before it will not
+        gain a message any more: they can be taken (-1 before every topic has one)."""
+        with self.lock:
+            return min(self.newest[k] for k in LOCKSTEP_KEYS)
 
     def on_state(self, msg, key="state"):
         st, _ = M.state_from_msg(msg)

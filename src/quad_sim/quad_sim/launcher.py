@@ -149,10 +149,12 @@ def main(argv=None) -> int:
                 t_first = now
             if rss_start is None and _sim_time(st) >= RSS_WARMUP_S:
                 rss_start = _rss(procs)
-            if rec.last_stamp - taken_ns > TAKE_EVERY_NS:
-                # Hand the rows over as the flight goes (the last second stays behind:
-                # its messages may still be on their way).
-                taken_ns = rec.last_stamp - TAKE_EVERY_NS
+            settled = min(rec.last_stamp - TAKE_EVERY_NS, rec.settled_ns())
+            if settled - taken_ns > TAKE_EVERY_NS:
+                # Hand the rows over as the flight goes (the last second stays behind, and
+                # so does every stamp a topic has not passed yet: a recorder lagging on one
+                # topic would otherwise hand over rows with its column missing).
+                taken_ns = settled
                 chunks.append(rec.take_rows(taken_ns))
             if st.get("outcome") in FINAL:
                 status, message = st["outcome"], st.get("message", "")
