@@ -22,7 +22,7 @@ from std_srvs.srv import Trigger
 from quad_mpc.mpc import LpvMpc, MpcConfig
 from quad_sim import wire as W
 from quad_sim.mixer import omega_d
-from quad_sim.node_tools import QOS_PUB, LockstepInputs, Param, Refusals, declare
+from quad_sim.node_tools import QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals, declare
 
 D = MpcConfig()
 PARAMS = [
@@ -66,7 +66,7 @@ class MpcNode(Node):
         self.refusals = Refusals(self)
         self.mpc = None
         declare(self, PARAMS, build, self._apply)
-        self.pub = self.create_publisher(WrenchStamped, "torque", QOS_PUB)
+        self.pub = self.create_publisher(WrenchStamped, "torque", QOS_LOCKSTEP_PUB)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.inputs = LockstepInputs(self, self.refusals, [
             ("state", Odometry, "state", W.decode_state),

@@ -29,7 +29,11 @@ QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
 # ~1 s stall at 10x real time). So a run folder or a GA episode never misses a step. The
 # history is full after 10 s of flight (~1 MiB for state), flat from then on. The
 # controllers subscribe volatile (QOS_LOCKSTEP) and get no history.
-QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+QOS_LOCKSTEP_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                              reliability=ReliabilityPolicy.RELIABLE,
+                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Other published topics (path, markers, hand-made inputs in tests): the last 50 samples.
+QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Latched status: a late joiner gets the last one.

@@ -48,7 +48,8 @@ from quad_sim import messages as M
 from quad_sim import viz
 from quad_sim import wire as W
 from quad_sim.failsafe import Failsafe
-from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, StampSync, declare
+from quad_sim.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, Param,
+                                 Refusals, StampSync, declare)
 from quad_sim.plant import Disturbances, Outcome, Plant
 from quad_sim.vehicle import PRESETS
 
@@ -142,11 +143,13 @@ class PlantNode(Node):
         self.refusals = Refusals(self)
         self.exit_code = 0
 
-        self.pub_clock = self.create_publisher(Clock, "/clock", QOS_PUB)
-        self.pub_episode = self.create_publisher(TimeReference, "episode_time", QOS_PUB)
-        self.pub_state = self.create_publisher(Odometry, "state", QOS_PUB)
-        self.pub_truth = self.create_publisher(Odometry, "ground_truth", QOS_PUB)
-        self.pub_rotors = self.create_publisher(JointState, "rotor_speeds", QOS_PUB)
+        self.pub_clock = self.create_publisher(Clock, "/clock", QOS_LOCKSTEP_PUB)
+        self.pub_episode = self.create_publisher(TimeReference, "episode_time",
+                                                 QOS_LOCKSTEP_PUB)
+        self.pub_state = self.create_publisher(Odometry, "state", QOS_LOCKSTEP_PUB)
+        self.pub_truth = self.create_publisher(Odometry, "ground_truth", QOS_LOCKSTEP_PUB)
+        self.pub_rotors = self.create_publisher(JointState, "rotor_speeds",
+                                                QOS_LOCKSTEP_PUB)
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
         self.pub_path = self.create_publisher(Path, "path", QOS_PUB)
         self.pub_markers = self.create_publisher(MarkerArray, "markers", QOS_PUB)

@@ -18,7 +18,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_sim import messages as M
 from quad_sim import wire as W
-from quad_sim.node_tools import QOS_LATCHED, QOS_LOCKSTEP, QOS_PUB, Param, Refusals, declare
+from quad_sim.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, Param, Refusals,
+                                  declare)
 from quad_trajectory.trajectories import KINDS, make_trajectory
 
 PARAMS = [
@@ -64,7 +65,7 @@ class TrajectoryNode(Node):
         self.refusals = Refusals(self)
         self.traj = None
         declare(self, PARAMS, build, self._apply)
-        self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", QOS_PUB)
+        self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", QOS_LOCKSTEP_PUB)
         self.pub_path = self.create_publisher(Path, "reference_path", QOS_LATCHED)
         # Raw in, raw out (quad_sim.wire): no message objects on the lockstep path.
         self.create_subscription(TimeReference, "episode_time", self._on_tick, QOS_LOCKSTEP,
