@@ -123,9 +123,13 @@ def bench_mpc(calls) -> dict:
     return out
 
 
-def fly_graph(duration, tmp: Path, name: str, env=None) -> dict:
+# The lockstep graph alone: no flight.mcap recording, no path/markers drawing.
+BARE = ("--no-record", "--set", "quad_sim.viz_period=0.0")
+
+
+def fly_graph(duration, tmp: Path, name: str, env=None, extra=()) -> dict:
     cmd = [sys.executable, "-m", "quad_sim.launcher", "--duration", str(duration),
-           "--runs-dir", str(tmp), "--name", name, "--no-plots", "--quiet"]
+           "--runs-dir", str(tmp), "--name", name, "--no-plots", "--quiet", *extra]
     subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1800)
     return json.loads((tmp / name / "summary.json").read_text())
 
@@ -174,9 +178,12 @@ def bench_cycle(duration, tmp) -> dict:
         walls.append(time.perf_counter() - t0)
     wall_in = min(walls)
     s = fly_graph(duration, tmp, "cycle")
+    bare = fly_graph(duration, tmp, "cycle_bare", extra=BARE)
     rtf_in = duration / wall_in
     return {"duration_s": duration, "graph_rtf": s["real_time_factor"],
             "graph_ms_per_step": 10.0 / s["real_time_factor"],
+            "graph_bare_rtf": bare["real_time_factor"],
+            "graph_bare_ms_per_step": 10.0 / bare["real_time_factor"],
             "inprocess_rtf": rtf_in, "inprocess_ms_per_step": 10.0 / rtf_in,
             "middleware_factor": rtf_in / s["real_time_factor"],
             "graph_outcome": s["exit_status"], "inprocess_outcome": log.outcome,
@@ -365,8 +372,10 @@ def markdown(r: dict) -> str:
         c = r["cycle"]
         L += ["## Control cycle at 100 Hz", "", "| | real-time factor | ms per step |",
               "|---|---|---|",
-              f"| lockstep DDS graph (5 processes) | {c['graph_rtf']:.1f} | "
-              f"{c['graph_ms_per_step']:.2f} |",
+              (f"| lockstep DDS graph (5 processes), default: recording, path/markers | "
+               f"{c['graph_rtf']:.1f} | {c['graph_ms_per_step']:.2f} |"),
+              (f"| the graph alone (--no-record, viz_period 0) | {c['graph_bare_rtf']:.1f} | "
+               f"{c['graph_bare_ms_per_step']:.2f} |"),
               f"| same objects in one process | {c['inprocess_rtf']:.1f} | "
               f"{c['inprocess_ms_per_step']:.2f} |",
               f"| middleware factor | {c['middleware_factor']:.1f}x | |", ""]
