@@ -185,3 +185,34 @@ def test_big_endian_cdr_is_read_too():
     b = b"\x00\x00\x00\x00" + body
     assert W.decode_thrust(b, 33.9) == (3_000_000_007, 12.5, None)
     assert W.decode_torque(b) == (3_000_000_007, (0.1, -0.2, 0.3), None)
+
+
+def test_flight_table_from_raw_bytes_equals_the_one_from_message_objects():
+    """The launcher's recorder files the serialized messages (raw_handler): the same table
+    as from rclpy's message objects (handler), to the bit."""
+    from quad_sim.flight_table import FlightTable
+    typed, raw = FlightTable(), FlightTable()
+    start = 5_000_000_000
+    tr = TimeReference(time_ref=M.ns_to_stamp(start), source="episode 1")
+    for k in range(30):
+        ns = start + k * 10_000_000
+        stamp = M.ns_to_stamp(ns)
+        tr.header.stamp = stamp
+        js = M.rotors_to_msg(0.0, rand(4, 400.0), stamp=stamp)
+        js.effort = list(rand(4))
+        q = QuaternionStamped()
+        q.header.stamp = stamp
+        (q.quaternion.w, q.quaternion.x, q.quaternion.y, q.quaternion.z) = rand(4, 1.0)
+        msgs = {"state": M.state_to_msg(rand_state(0.0), stamp=stamp),
+                "reference": M.reference_to_msg(Reference(0.0, rand(3), rand(3), rand(3),
+                                                          rand(1)[0]), stamp=stamp),
+                "attitude_setpoint": q,
+                "thrust": M.wrench_to_msg(0.0, force=rand(3), stamp=stamp),
+                "torque": M.wrench_to_msg(0.0, torque=rand(3), stamp=stamp),
+                "rotor_speeds": js, "episode_time": tr}
+        for topic, msg in msgs.items():
+            typed.handler(topic)(msg)
+            raw.raw_handler(topic)(serialize_message(msg))
+    a, b = typed.table(), raw.table()
+    assert a.shape == (30, a.shape[1]) and np.array_equal(a, b, equal_nan=True)
+    assert raw.raw_handler("status") is None

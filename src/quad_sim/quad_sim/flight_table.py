@@ -12,6 +12,7 @@ import threading
 import numpy as np
 
 from quad_sim import messages as M
+from quad_sim import wire as W
 from quad_sim.metrics import COLUMNS
 from quad_sim.rotation import quat_to_euler
 
@@ -51,7 +52,9 @@ class FlightTable:
             return all(ns in self.data[k] for k in LOCKSTEP_KEYS)
 
     def _put(self, key, msg, value):
-        ns = M.stamp_ns(msg.header.stamp)
+        self._put_ns(key, M.stamp_ns(msg.header.stamp), value)
+
+    def _put_ns(self, key, ns, value):
         with self.lock:
             self.data[key][ns] = value
             if key == "state" and ns > self.last_stamp:
@@ -92,6 +95,53 @@ class FlightTable:
     def on_episode(self, msg):
         with self.lock:
             self.episode_starts.add(M.stamp_ns(msg.time_ref))
+
+    # The same, from the serialized messages (raw subscriptions, quad_sim.wire): the values
+    # are the same floats; no rclpy message object is built (~40 us for an Odometry).
+    def raw_handler(self, topic: str):
+        """The raw-bytes callback for a topic (last name component), or None (status)."""
+        return {"state": lambda b: self.on_state_raw(b, "state"),
+                "ground_truth": lambda b: self.on_state_raw(b, "truth"),
+                "reference": self.on_reference_raw, "attitude_setpoint": self.on_setpoint_raw,
+                "thrust": self.on_thrust_raw, "torque": self.on_torque_raw,
+                "rotor_speeds": self.on_rotors_raw,
+                "episode_time": self.on_episode_raw}.get(topic)
+
+    def on_state_raw(self, b, key="state"):
+        ns, st, _ = W.decode_state(b)
+        if st is not None:
+            self._put_ns(key, ns, (*st.position, *st.velocity, *st.euler(), *st.omega))
+
+    def on_reference_raw(self, b):
+        ns, r, _ = W.decode_reference(b)
+        if r is not None:
+            self._put_ns("ref", ns, (*r.position, *r.velocity, r.yaw))
+
+    def on_setpoint_raw(self, b):
+        got = W.read_quaternion(b)
+        if got is not None:
+            self._put_ns("sp", got[0], quat_to_euler(*got[1]))
+
+    def on_thrust_raw(self, b):
+        got = W.read_wrench(b)
+        if got is not None:
+            self._put_ns("thrust", got[0], got[1][2])
+
+    def on_torque_raw(self, b):
+        got = W.read_wrench(b)
+        if got is not None:
+            self._put_ns("torque", got[0], got[1][3:6])
+
+    def on_rotors_raw(self, b):
+        got = W.read_joint_velocities(b)
+        if got is not None:
+            self._put_ns("rotors", got[0], got[1])
+
+    def on_episode_raw(self, b):
+        _, tick, _ = W.decode_time_reference(b)
+        if tick is not None:
+            with self.lock:
+                self.episode_starts.add(tick[1])
 
     def on_status(self, msg):
         with self.lock:

@@ -40,17 +40,21 @@ class FlightRecorder(FlightTable):
         p = prefix
         self.subs = {}
 
-        def sub(msg_type, topic, cb, qos):
-            self.subs[topic] = node.create_subscription(msg_type, topic, cb, qos)
-        sub(Odometry, p + "state", lambda m: self.on_state(m, "state"), QOS_RECORD)
-        sub(Odometry, p + "ground_truth", lambda m: self.on_state(m, "truth"), QOS_RECORD)
-        sub(MultiDOFJointTrajectory, p + "reference", self.on_reference, QOS_RECORD)
-        sub(QuaternionStamped, p + "attitude_setpoint", self.on_setpoint, QOS_RECORD)
-        sub(WrenchStamped, p + "thrust", self.on_thrust, QOS_RECORD)
-        sub(WrenchStamped, p + "torque", self.on_torque, QOS_RECORD)
-        sub(JointState, p + "rotor_speeds", self.on_rotors, QOS_RECORD)
-        sub(TimeReference, p + "episode_time", self.on_episode, QOS_RECORD)
-        sub(DiagnosticStatus, p + "status", self.on_status, QOS_LATCHED)
+        def sub(msg_type, topic, qos):
+            # Raw: the serialized bytes, read by quad_sim.wire (same values as the message
+            # objects; at 10x real time those cost the recorder more than a core).
+            cb = self.raw_handler(topic)
+            self.subs[p + topic] = node.create_subscription(
+                msg_type, p + topic, cb or self.handler(topic), qos, raw=cb is not None)
+        sub(Odometry, "state", QOS_RECORD)
+        sub(Odometry, "ground_truth", QOS_RECORD)
+        sub(MultiDOFJointTrajectory, "reference", QOS_RECORD)
+        sub(QuaternionStamped, "attitude_setpoint", QOS_RECORD)
+        sub(WrenchStamped, "thrust", QOS_RECORD)
+        sub(WrenchStamped, "torque", QOS_RECORD)
+        sub(JointState, "rotor_speeds", QOS_RECORD)
+        sub(TimeReference, "episode_time", QOS_RECORD)
+        sub(DiagnosticStatus, "status", QOS_LATCHED)
 
     def connected(self) -> bool:
         """True once every lockstep topic has a matched publisher (ground_truth is

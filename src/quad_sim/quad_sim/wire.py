@@ -507,3 +507,38 @@ def decode_time_reference(b):
     except _ERRORS:
         return None, None, "episode_time: malformed message"
     return sec * _NS + nanosec, ((sec, nanosec), ref_sec * _NS + ref_nanosec), None
+
+
+# -- raw field readers (no value checks), for recorders ----------------------------------
+def read_quaternion(b):
+    """QuaternionStamped -> (stamp_ns, (w, x, y, z)) as sent; None if not a message."""
+    try:
+        c = _codec(b)
+        stamp, _, o = _after_header(c, b)
+        qx, qy, qz, qw = c.d4(b, _a8(o))
+    except _ERRORS:
+        return None
+    return stamp, (qw, qx, qy, qz)
+
+
+def read_wrench(b):
+    """WrenchStamped -> (stamp_ns, (fx, fy, fz, tx, ty, tz)) as sent; None if not one."""
+    try:
+        return _wrench(b)
+    except _ERRORS:
+        return None
+
+
+def read_joint_velocities(b):
+    """JointState -> (stamp_ns, velocity tuple) as sent; None if not a message."""
+    try:
+        c = _codec(b)
+        stamp, _, o = _after_header(c, b)
+        n, o = _count(c, b, o)
+        for _ in range(n):
+            o = _after_string(c, b, o)
+        o = _after_f64_seq(c, b, o)[2]
+        n, at, _ = _after_f64_seq(c, b, o)
+        return stamp, struct.unpack_from(f"{c.order}{n}d", b, at)
+    except _ERRORS:
+        return None
