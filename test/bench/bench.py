@@ -177,15 +177,21 @@ def bench_cycle(duration, tmp) -> dict:
                             LpvMpc(tuned_mpc()), duration, 0.01)
         walls.append(time.perf_counter() - t0)
     wall_in = min(walls)
-    s = fly_graph(duration, tmp, "cycle")
-    bare = fly_graph(duration, tmp, "cycle_bare", extra=BARE)
+    # Median of 3 flights each, interleaved: one flight on a shared machine is noise.
+    full, bare = [], []
+    for i in range(3):
+        full.append(fly_graph(duration, tmp, f"cycle{i}"))
+        bare.append(fly_graph(duration, tmp, f"cycle_bare{i}", extra=BARE))
+    rtf = float(np.median([f["real_time_factor"] for f in full]))
+    rtf_bare = float(np.median([f["real_time_factor"] for f in bare]))
+    s = full[0]
     rtf_in = duration / wall_in
-    return {"duration_s": duration, "graph_rtf": s["real_time_factor"],
-            "graph_ms_per_step": 10.0 / s["real_time_factor"],
-            "graph_bare_rtf": bare["real_time_factor"],
-            "graph_bare_ms_per_step": 10.0 / bare["real_time_factor"],
+    return {"duration_s": duration, "graph_rtf": rtf, "graph_ms_per_step": 10.0 / rtf,
+            "graph_rtf_runs": [f["real_time_factor"] for f in full],
+            "graph_bare_rtf": rtf_bare, "graph_bare_ms_per_step": 10.0 / rtf_bare,
+            "graph_bare_rtf_runs": [f["real_time_factor"] for f in bare],
             "inprocess_rtf": rtf_in, "inprocess_ms_per_step": 10.0 / rtf_in,
-            "middleware_factor": rtf_in / s["real_time_factor"],
+            "middleware_factor": rtf_in / rtf,
             "graph_outcome": s["exit_status"], "inprocess_outcome": log.outcome,
             "stages_us": stage_breakdown(duration)}
 
@@ -370,7 +376,8 @@ def markdown(r: dict) -> str:
         L.append("")
     if "cycle" in r:
         c = r["cycle"]
-        L += ["## Control cycle at 100 Hz", "", "| | real-time factor | ms per step |",
+        L += ["## Control cycle at 100 Hz (graph: median of 3 flights)", "",
+              "| | real-time factor | ms per step |",
               "|---|---|---|",
               (f"| lockstep DDS graph (5 processes), default: recording, path/markers | "
                f"{c['graph_rtf']:.1f} | {c['graph_ms_per_step']:.2f} |"),
