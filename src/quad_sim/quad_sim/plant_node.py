@@ -37,7 +37,6 @@ from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState, TimeReference
 from std_srvs.srv import Trigger
@@ -294,8 +293,7 @@ class PlantNode(Node):
         self.pub_path.publish(self._path.serialized(stamp))
         ref = None
         if self._ref_raw is not None:
-            r, _ = M.reference_from_msg(deserialize_message(self._ref_raw,
-                                                            MultiDOFJointTrajectory))
+            _, r, _ = W.decode_reference(self._ref_raw)
             ref = r.position if r is not None else None
         p = self.plant.params
         self._markers = M.markers_to_msg(

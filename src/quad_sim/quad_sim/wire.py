@@ -462,13 +462,10 @@ def decode_reference(b):
 @_raw
 def decode_attitude(b):
     """geometry_msgs/QuaternionStamped -> (stamp_ns, (roll, pitch, yaw) | None, reason)."""
-    try:
-        c = _codec(b)
-        stamp, _, o = _after_header(c, b)
-        qx, qy, qz, qw = c.d4(b, _a8(o))
-    except _ERRORS:
+    got = read_quaternion(b)
+    if got is None:
         return None, None, "attitude_setpoint: malformed message"
-    return (stamp, *check_attitude((qw, qx, qy, qz)))
+    return (got[0], *check_attitude(got[1]))
 
 
 def _wrench(b):
