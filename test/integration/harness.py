@@ -2,6 +2,7 @@
 in the test process, waits on conditions with timeouts, SIGINT shutdown, exit codes."""
 from __future__ import annotations
 
+import os
 import threading
 import time
 from pathlib import Path
@@ -10,7 +11,7 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 
 from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
-                            release_domain_id, stop_all)
+                            release_domain_id, stop_all, use_dds_profile)
 from quad_sim.node_tools import make_executor, spin
 
 
@@ -35,6 +36,7 @@ class Graph:
         self.log_dir = log_dir
         self.procs: list = []
         self.ctx = rclpy.Context()
+        use_dds_profile(os.environ)      # the probe's participant as the nodes' (one per process)
         rclpy.init(context=self.ctx, domain_id=self.domain,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("probe", context=self.ctx)
@@ -101,4 +103,4 @@ class Graph:
         release_domain_id(self.domain)
 
     def logs(self) -> str:
-        return "\n".join(f"--- {p.name}\n{p.log_tail(15)}" for p in self.procs)
+        return "\n".join(f"--- {p.name}\n{p.log_tail(40)}" for p in self.procs)

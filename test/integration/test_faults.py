@@ -85,7 +85,7 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
                    for m in thrust + torque)
     assert bs.alive() and mpc.alive()
     codes = graph.stop()
-    assert set(codes.values()) == {0}
+    assert set(codes.values()) == {0}, codes
 
 
 def test_plant_refuses_non_finite_commands_and_holds_the_last_good_one(graph):

@@ -151,7 +151,8 @@ def test_reset_starts_a_new_episode_on_a_monotonic_clock(graph):
     p = second.pose.pose.position
     assert (p.x, p.y, p.z) == (0.0, 0.0, -1.0)              # back at the initial state
     assert M.stamp_ns(second.header.stamp) == last1 + 10_000_000
-    assert graph.stop() and all(c == 0 for c in graph.exit_codes.values())
+    codes = graph.stop()
+    assert codes and all(c == 0 for c in codes.values()), codes
 
 
 def test_a_dead_controller_ends_the_episode_with_a_clear_status(graph):
@@ -204,3 +205,19 @@ def test_a_reset_mid_flight_starts_clean_after_the_announced_tick(graph):
     got = np.array([(second[k * 10_000_000].x, second[k * 10_000_000].y,
                      second[k * 10_000_000].z) for k in range(101)])
     np.testing.assert_allclose(got, np.asarray(solo.pos), rtol=0, atol=1e-9)
+
+
+def test_a_teardown_that_hangs_still_ends_the_node_with_its_code():
+    # The watchdog run() arms when its spin loop ends: a middleware that never lets go
+    # must not keep a Ctrl-C'd node alive. It exits with the node's code and says why.
+    import subprocess
+    import sys
+    code = ("import time\n"
+            "from quad_sim.node_tools import _teardown_watchdog\n"
+            "_teardown_watchdog(3, timeout=0.3)\n"
+            "time.sleep(60)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=30)
+    assert r.returncode == 3, r.stderr
+    assert "teardown did not finish in 0.3 s" in r.stderr
+    assert "time.sleep(60)" in r.stderr or "line 4" in r.stderr   # the stacks say where

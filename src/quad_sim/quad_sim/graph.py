@@ -52,6 +52,29 @@ def config_file(package: str, name: str) -> Path:
     return path
 
 
+DDS_PROFILE_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+def dds_profile() -> str | None:
+    """quad_sim's Fast DDS profile (share/quad_sim/config/fastdds.xml: the reliability
+    protocol's timing, see the file), or None if quad_sim is not installed."""
+    try:
+        path = package_prefix("quad_sim") / "share" / "quad_sim" / "config" / "fastdds.xml"
+    except LookupError:
+        return None
+    return str(path) if path.exists() else None
+
+
+def use_dds_profile(env: dict) -> dict:
+    """Point ``env`` at quad_sim's Fast DDS profile unless it names one already."""
+    if not env.get(DDS_PROFILE_VAR) and "fastrtps" in env.get("RMW_IMPLEMENTATION",
+                                                             "rmw_fastrtps_cpp"):
+        path = dds_profile()
+        if path:
+            env[DDS_PROFILE_VAR] = path
+    return env
+
+
 def node_args(package: str, config: str | None, params: dict | None = None,
               namespace: str = "", params_files=()) -> list:
     """``--ros-args`` for one node: its package's config, extra params files, ``-p`` values
@@ -140,7 +163,7 @@ def graph_env(domain_id: int, base: dict | None = None) -> dict:
     # on two cores shared by five processes cost more than all the arithmetic.
     for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         env.setdefault(k, "1")
-    return env
+    return use_dds_profile(env)
 
 
 def _die_with_parent() -> None:
@@ -190,6 +213,13 @@ class Process:
         except subprocess.TimeoutExpired:
             return None
 
+    def dump_stacks(self) -> None:
+        """Ask a hung node for its threads' Python stacks (node_tools.run registers
+        faulthandler on SIGUSR1); they land in its log."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGUSR1)
+            self.wait(1.0)
+
     def kill(self) -> None:
         if self.alive():
             self.proc.kill()
@@ -211,6 +241,7 @@ def stop_all(procs, timeout: float = 10.0) -> dict:
     for p in procs:
         code = p.wait(max(0.1, deadline - time.monotonic()))
         if code is None:
+            p.dump_stacks()
             p.kill()
         codes[p.name] = code
     return codes

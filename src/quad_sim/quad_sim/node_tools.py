@@ -276,15 +276,27 @@ def run(node_factory, args=None) -> int:
 
     The signals only set a flag; the spin loop sees it within 0.1 s and the node is torn
     down outside the executor (shutting the context down under a running EventsExecutor
-    crashes it). A node that cannot start (bad parameters) logs the reason and returns 2.
+    crashes it), in order: executor, node, context. A node that cannot start (bad
+    parameters) logs the reason and returns 2.
+
+    The node's work is done when the spin loop ends, so the teardown runs under a watchdog:
+    if the middleware has not let go within TEARDOWN_TIMEOUT s, the threads' stacks go to
+    the log with a warning and the process exits with the node's code (a Ctrl-C always
+    ends the node; the log says where it stuck).
     """
+    import faulthandler
     import signal
     from rclpy.signals import SignalHandlerOptions
+    # SIGUSR1 prints every thread's Python stack to the log: stop_all asks for it before
+    # it SIGKILLs a node that did not exit on SIGINT, so a hang says where it hung.
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     stopping = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopping.append(True))
+    from quad_sim.graph import use_dds_profile
+    use_dds_profile(os.environ)     # e.g. under `ros2 run`; before rclpy makes a participant
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    node = executor = None
     code = 0
     try:
         try:
@@ -297,8 +309,34 @@ def run(node_factory, args=None) -> int:
         spin(executor, stop=lambda: bool(stopping))
         code = getattr(node, "exit_code", 0)
     finally:
+        _teardown_watchdog(code)
+        if executor is not None:
+            executor.remove_node(node)
+            executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+TEARDOWN_TIMEOUT = 5.0
+
+
+def _teardown_watchdog(code: int, timeout: float = TEARDOWN_TIMEOUT) -> None:
+    """Exit with ``code`` if the process is still alive ``timeout`` s from now.
+
+    A daemon thread, so a normal exit is never delayed. Python stops daemon threads when
+    the interpreter finalizes; a hang there (the middleware's destructors) is caught by
+    faulthandler's C thread instead, a little later, which dumps the stacks and exits 1."""
+    import faulthandler
+    import threading
+
+    def fire():
+        time.sleep(timeout)
+        print(f"[WARN] teardown did not finish in {timeout:g} s; the threads' stacks "
+              f"follow; exiting with {code}", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(all_threads=True)
+        os._exit(code)
+    threading.Thread(target=fire, name="teardown-watchdog", daemon=True).start()
+    faulthandler.dump_traceback_later(timeout + 2.0, exit=True)
