@@ -24,8 +24,8 @@ import time
 
 import numpy as np
 
-from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
-                            release_domain_id, rss_mb, stop_all)
+from quad_sim.graph import (DDS_PROFILE_VAR, NODES, Process, graph_env, node_args,
+                            pick_domain_id, release_domain_id, rss_mb, stop_all)
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted")
 
@@ -90,7 +90,8 @@ def main(argv=None) -> int:
     domain = a.domain_id if a.domain_id is not None else pick_domain_id()
     env = graph_env(domain)
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
-                                           "RMW_IMPLEMENTATION")})
+                                           "RMW_IMPLEMENTATION", DDS_PROFILE_VAR)
+                       if k in env})
     import rclpy
     from quad_sim.node_tools import make_executor
     from quad_sim.recorder import FlightRecorder, GraphRecorder, write_csv
@@ -106,8 +107,11 @@ def main(argv=None) -> int:
     # The launcher handles Ctrl-C itself (stop the graph, write the run folder).
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("flight_recorder", context=ctx, namespace=a.namespace or None)
-    rec = FlightRecorder(node)
-    graph_rec = GraphRecorder(node, run_dir / "flight.mcap", a.namespace) if a.record else None
+    # Recording: the MCAP recorder's subscriptions feed the flight table too (one delivery
+    # per message to this process, not two).
+    rec = FlightRecorder(node, subscribe=not a.record)
+    graph_rec = (GraphRecorder(node, run_dir / "flight.mcap", a.namespace, taps=rec.tap)
+                 if a.record else None)
     ex = make_executor(ctx)
     ex.add_node(node)
     from quad_sim.node_tools import spin as spin_until_shutdown
@@ -128,6 +132,7 @@ def main(argv=None) -> int:
     rss_start = None
     chunks, taken_ns = [], 0
     graph_up = None          # when the graph was connected (the recording may lag behind)
+    warned = False
     try:
         while True:
             time.sleep(0.05)
@@ -136,10 +141,10 @@ def main(argv=None) -> int:
             if not started and rec.connected() and reset.service_is_ready():
                 graph_up = graph_up or now
                 lagging = graph_rec.missing() if graph_rec is not None else []
-                if lagging and now - graph_up > 10.0:
-                    say(f"fly: flight.mcap is not connected to {', '.join(lagging)} after "
-                        f"10 s; it may miss their first steps")
-                    lagging = []
+                if lagging and now - graph_up > 10.0 and not warned:
+                    # The flight table comes through the same subscriptions: wait on.
+                    say(f"fly: still waiting for {', '.join(lagging)} to be recorded (10 s)")
+                    warned = True
                 if not lagging:
                     reset.call_async(Trigger.Request())
                     started = now

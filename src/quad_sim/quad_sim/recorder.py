@@ -34,11 +34,23 @@ QOS_RECORD = QoSProfile(depth=2000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class FlightRecorder(FlightTable):
-    def __init__(self, node, prefix: str = ""):
+    """``subscribe=False``: no subscriptions of its own but ``status``; whoever already
+    takes the topics raw (the launcher's GraphRecorder) hands each message to
+    ``tap(topic)``'s handler, so a recorded flight is delivered to the launcher once, not
+    twice (each delivery costs the 2-core machine two thread wake-ups)."""
+
+    TOPICS = ((Odometry, "state"), (Odometry, "ground_truth"),
+              (MultiDOFJointTrajectory, "reference"), (QuaternionStamped, "attitude_setpoint"),
+              (WrenchStamped, "thrust"), (WrenchStamped, "torque"),
+              (JointState, "rotor_speeds"), (TimeReference, "episode_time"))
+
+    def __init__(self, node, prefix: str = "", subscribe: bool = True):
         super().__init__()
         self.node = node
         p = prefix
         self.subs = {}
+        # Fully qualified name -> raw handler (the node's namespace and remappings apply).
+        self.taps = {node.resolve_topic_name(p + t): self.raw_handler(t) for _, t in self.TOPICS}
 
         def sub(msg_type, topic, qos):
             # Raw: the serialized bytes, read by quad_sim.wire (same values as the message
@@ -46,21 +58,21 @@ class FlightRecorder(FlightTable):
             cb = self.raw_handler(topic)
             self.subs[p + topic] = node.create_subscription(
                 msg_type, p + topic, cb or self.handler(topic), qos, raw=cb is not None)
-        sub(Odometry, "state", QOS_RECORD)
-        sub(Odometry, "ground_truth", QOS_RECORD)
-        sub(MultiDOFJointTrajectory, "reference", QOS_RECORD)
-        sub(QuaternionStamped, "attitude_setpoint", QOS_RECORD)
-        sub(WrenchStamped, "thrust", QOS_RECORD)
-        sub(WrenchStamped, "torque", QOS_RECORD)
-        sub(JointState, "rotor_speeds", QOS_RECORD)
-        sub(TimeReference, "episode_time", QOS_RECORD)
+        if subscribe:
+            for msg_type, topic in self.TOPICS:
+                sub(msg_type, topic, QOS_RECORD)
         sub(DiagnosticStatus, "status", QOS_LATCHED)
+
+    def tap(self, topic: str):
+        """The raw handler for a fully qualified topic name, or None if not a stack topic."""
+        return self.taps.get(topic)
 
     def connected(self) -> bool:
         """True once every lockstep topic has a matched publisher (ground_truth is
-        optional): from then on nothing of a flight is lost."""
+        optional): from then on nothing of a flight is lost. Without subscriptions of its
+        own only ``status`` is checked here (the tapped recorder says the rest)."""
         return all(s.get_publisher_count() > 0 for t, s in self.subs.items()
-                   if not t.endswith(("ground_truth", "status")))
+                   if not t.endswith("ground_truth"))
 
 
 def write_csv(path, table: np.ndarray) -> None:
@@ -106,8 +118,10 @@ def request_qos(profiles) -> QoSProfile:
 class GraphRecorder:
     """Records every topic the graph has (discovered every ``period`` s) into ``path``."""
 
-    def __init__(self, node, path, namespace: str = "", period: float = 0.1):
+    def __init__(self, node, path, namespace: str = "", period: float = 0.1, taps=None):
+        """``taps(topic)``: a callable also given each message of ``topic``, or None."""
         self.node = node
+        self.taps = taps or (lambda topic: None)
         self.namespace = namespace
         self.bag = bag.BagWriter(path, namespace)
         self.lock = threading.Lock()
@@ -148,13 +162,17 @@ class GraphRecorder:
             if why:
                 self._log(f"no message definition, recorded without: {why}")
             self.subs[topic] = self.node.create_subscription(
-                cls, topic, lambda data, t=topic: self._write(t, data),
-                request_qos(profiles), raw=True)
+                cls, topic, self._writer(topic, self.taps(topic)), request_qos(profiles),
+                raw=True)
 
-    def _write(self, topic: str, data: bytes) -> None:
-        with self.lock:
-            if not self.bag.closed:
-                self.bag.write(topic, data)
+    def _writer(self, topic: str, also):
+        def write(data: bytes) -> None:
+            with self.lock:
+                if not self.bag.closed:
+                    self.bag.write(topic, data)
+            if also is not None:
+                also(data)
+        return write
 
     def missing(self) -> list:
         """Lockstep topics not yet subscribed and matched (a topic that cannot be recorded
