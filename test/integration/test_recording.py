@@ -104,7 +104,8 @@ def test_every_message_decodes_and_is_logged_at_simulated_time(flight):
 
 def test_message_counts_follow_the_lockstep_contract(flight):
     """The plant publishes the tick of t_0 at the episode start and one per step after the
-    commands, and sends an unanswered tick again (counted in its status as resent_ticks);
+    commands, and sends an unanswered tick again (counted in its status as resent_ticks; a
+    discovery race at the start can cost one);
     every other lockstep topic answers each stamp once: one stamp per step plus t_0."""
     f = flight
     st = final_status(f.msgs)
@@ -113,8 +114,12 @@ def test_message_counts_follow_the_lockstep_contract(flight):
     start_ns = round(float(st["episode_start"]) * 1e9)
     assert steps == round(DURATION * 1e9 / PERIOD_NS)
     count = Counter(t for t, lt, _, _ in f.msgs if lt >= start_ns)
-    for topic in ("/clock", "/episode_time", "/state", "/rotor_speeds"):
+    for topic in ("/clock", "/state", "/rotor_speeds"):
         assert count[topic] == steps + 1 + resent, (topic, count[topic], resent)
+    # episode_time: t_0 and t_1 at the start, t_(k+1) with each state but the last; a
+    # re-sent tick announces its own time and the next one again (the trajectory may have
+    # missed either), so two per re-send.
+    assert count["/episode_time"] == steps + 1 + 2 * resent, (count["/episode_time"], resent)
     stamps = defaultdict(set)
     for t, lt, _, _ in f.msgs:
         if t in LOCKSTEP and lt >= start_ns:
