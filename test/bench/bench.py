@@ -15,7 +15,10 @@ Writes runs/bench-<time>/bench.json and bench.md:
   6. message conversions, before/after in the same run: rclpy message objects
      (messages.*_to_msg + serialization, deserialization + *_from_msg) against the
      serialized CDR of quad_sim.wire the nodes use, per lockstep message type;
-  7. messages per control step over the graph, counted by a raw probe on every topic.
+  7. messages per control step over the graph, counted by a raw probe on every topic;
+  8. the Fast DDS profile (share/quad_sim/config/fastdds.xml), before/after in the same run:
+     graph flights with Fast DDS's default reliability timing against the stack's profile,
+     interleaved, with the graph's CPU per step (all processes).
 Options: --quick (shorter runs), --paper (also the paper-preset study), --only N,N.
 """
 from __future__ import annotations
@@ -188,6 +191,7 @@ def bench_cycle(duration, tmp) -> dict:
     rtf_in = duration / wall_in
     return {"duration_s": duration, "graph_rtf": rtf, "graph_ms_per_step": 10.0 / rtf,
             "graph_rtf_runs": [f["real_time_factor"] for f in full],
+            "graph_cpu_ms_per_step": float(np.median([f["cpu_ms_per_step"] for f in full])),
             "graph_bare_rtf": rtf_bare, "graph_bare_ms_per_step": 10.0 / rtf_bare,
             "graph_bare_rtf_runs": [f["real_time_factor"] for f in bare],
             "inprocess_rtf": rtf_in, "inprocess_ms_per_step": 10.0 / rtf_in,
@@ -203,6 +207,31 @@ def bench_executor(duration, tmp) -> dict:
     return {"single_threaded_rtf": before["real_time_factor"],
             "events_rtf": after["real_time_factor"],
             "speedup": after["real_time_factor"] / before["real_time_factor"]}
+
+
+def bench_dds(duration, tmp, runs=3) -> dict:
+    """Graph flights as ./quad fly runs them, with an empty Fast DDS profile (its defaults)
+    and with the stack's, interleaved; medians of ``runs``. At least 60 s each: the
+    defaults cost most once the writers' 1000-sample histories are full (after 10 s)."""
+    duration = max(duration, 60.0)
+    empty = tmp / "fastdds_defaults.xml"
+    empty.write_text('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.eprosima'
+                     '.com/XMLSchemas/fastRTPS_Profiles"><profiles/></dds>\n')
+    env = dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(empty))
+    before, after = [], []
+    for i in range(runs):
+        before.append(fly_graph(duration, tmp, f"dds_defaults{i}", env))
+        after.append(fly_graph(duration, tmp, f"dds_profile{i}"))
+
+    def med(runs, key):
+        return float(np.median([f[key] for f in runs]))
+    return {"defaults_rtf": med(before, "real_time_factor"),
+            "profile_rtf": med(after, "real_time_factor"),
+            "defaults_cpu_ms_per_step": med(before, "cpu_ms_per_step"),
+            "profile_cpu_ms_per_step": med(after, "cpu_ms_per_step"),
+            "defaults_rtf_runs": [f["real_time_factor"] for f in before],
+            "profile_rtf_runs": [f["real_time_factor"] for f in after],
+            "profile_cpu_s": after[0]["cpu_s"], "defaults_cpu_s": before[0]["cpu_s"]}
 
 
 def bench_conversions(n=20000) -> dict:
@@ -380,7 +409,8 @@ def markdown(r: dict) -> str:
               "| | real-time factor | ms per step |",
               "|---|---|---|",
               (f"| lockstep DDS graph (5 processes), default: recording, path/markers | "
-               f"{c['graph_rtf']:.1f} | {c['graph_ms_per_step']:.2f} |"),
+               f"{c['graph_rtf']:.1f} | {c['graph_ms_per_step']:.2f} (CPU, all processes: "
+               f"{c['graph_cpu_ms_per_step']:.2f}) |"),
               (f"| the graph alone (--no-record, viz_period 0) | {c['graph_bare_rtf']:.1f} | "
                f"{c['graph_bare_ms_per_step']:.2f} |"),
               f"| same objects in one process | {c['inprocess_rtf']:.1f} | "
@@ -400,6 +430,16 @@ def markdown(r: dict) -> str:
               f"| rclpy SingleThreadedExecutor (before) | {e['single_threaded_rtf']:.2f} |",
               f"| rclpy EventsExecutor (after) | {e['events_rtf']:.2f} |",
               f"| speed-up | {e['speedup']:.2f}x |", ""]
+    if "dds" in r:
+        d = r["dds"]
+        L += ["## Profile-driven pass: Fast DDS reliability timing (median of 3, interleaved)",
+              "", "| Fast DDS profile | real-time factor | graph CPU ms per step |", "|---|---|---|",
+              (f"| defaults (before) | {d['defaults_rtf']:.1f} | "
+               f"{d['defaults_cpu_ms_per_step']:.2f} |"),
+              (f"| share/quad_sim/config/fastdds.xml (after) | {d['profile_rtf']:.1f} | "
+               f"{d['profile_cpu_ms_per_step']:.2f} |"), "",
+              "CPU s per process over one flight (after): " + ", ".join(
+                  f"{k} {v:.2f}" for k, v in d["profile_cpu_s"].items()), ""]
     if "conversions" in r:
         L += ["## Message conversions (us per message, same run)", "",
               ("| message | rclpy objects: build + serialize | deserialize + check "
@@ -437,7 +477,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--paper", action="store_true")
-    ap.add_argument("--only", default="1,2,3,4,5,6,7")
+    ap.add_argument("--only", default="1,2,3,4,5,6,7,8")
     ap.add_argument("--runs-dir", default="runs")
     a = ap.parse_args(argv)
     only = set(a.only.split(","))
@@ -455,6 +495,9 @@ def main(argv=None) -> int:
     if "5" in only:
         say("bench: executor")
         r["executor"] = bench_executor(dur, out)
+    if "8" in only:
+        say("bench: Fast DDS profile")
+        r["dds"] = bench_dds(dur, out)
     if "6" in only:
         say("bench: message conversions")
         r["conversions"] = bench_conversions()

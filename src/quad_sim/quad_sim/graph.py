@@ -153,6 +153,16 @@ def rss_mb(pid: int | None = None) -> float:
     return float("nan")
 
 
+def cpu_s(pid: int | None = None) -> float:
+    """User + system CPU seconds a process (default: this one, all threads) has used so
+    far; NaN once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid or os.getpid()}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (FileNotFoundError, ProcessLookupError, ValueError, IndexError):
+        return float("nan")
+
+
 def graph_env(domain_id: int, base: dict | None = None) -> dict:
     env = dict(base if base is not None else os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
@@ -202,6 +212,9 @@ class Process:
 
     def rss_mb(self) -> float:
         return rss_mb(self.proc.pid)
+
+    def cpu_s(self) -> float:
+        return cpu_s(self.proc.pid)
 
     def interrupt(self) -> None:
         if self.alive():

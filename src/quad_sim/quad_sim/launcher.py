@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from quad_sim.graph import (DDS_PROFILE_VAR, NODES, Process, graph_env, node_args,
-                            pick_domain_id, release_domain_id, rss_mb, stop_all)
+                            cpu_s, pick_domain_id, release_domain_id, rss_mb, stop_all)
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted")
 
@@ -130,6 +130,7 @@ def main(argv=None) -> int:
     last_print = 0.0
     died = None
     rss_start = None
+    cpu_first = {}
     chunks, taken_ns = [], 0
     graph_up = None          # when the graph was connected (the recording may lag behind)
     warned = False
@@ -152,6 +153,7 @@ def main(argv=None) -> int:
                 started = False      # the request or its answer got lost: ask again
             if t_first is None and rec.last_stamp >= 0:
                 t_first = now
+                cpu_first = _cpu(procs)
             if rss_start is None and _sim_time(st) >= RSS_WARMUP_S:
                 rss_start = _rss(procs)
             settled = min(rec.last_stamp - TAKE_EVERY_NS, rec.settled_ns())
@@ -188,6 +190,7 @@ def main(argv=None) -> int:
             and time.monotonic() < deadline:
         time.sleep(0.02)
     rss_end = _rss(procs)
+    cpu_end = _cpu(procs)
     codes = stop_all(procs)
     rclpy.shutdown(context=ctx)      # ends the spin thread's loop
     spin.join(timeout=5.0)
@@ -211,7 +214,13 @@ def main(argv=None) -> int:
         "overrides": overrides, **recording,
         # MiB per process after RSS_WARMUP_S of simulated flight and at the end
         "rss_mb": {k: {"start": (rss_start or {}).get(k, math.nan), "end": v}
-                   for k, v in rss_end.items()}})
+                   for k, v in rss_end.items()},
+        # CPU s per process from the first step to the end (2 cores: the graph is CPU-bound
+        # when their sum per step nears twice the wall time per step)
+        "cpu_s": {k: v - cpu_first.get(k, math.nan) for k, v in cpu_end.items()}})
+    steps = len(table) - 1
+    if steps > 0:
+        summary["cpu_ms_per_step"] = sum(summary["cpu_s"].values()) * 1e3 / steps
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     if not a.no_plots and len(table) > 1:
         from quad_sim.plots import plot_flight
@@ -237,6 +246,12 @@ TAKE_EVERY_NS = 1_000_000_000     # the flight table is taken from the recorder 
 def _sim_time(status: dict) -> float:
     """Simulated time into the episode, from the plant's status (NaN before the first)."""
     return float(status.get("sim_time", "nan")) - float(status.get("episode_start", 0.0))
+
+
+def _cpu(procs) -> dict:
+    out = {p.name: p.cpu_s() for p in procs}
+    out["launcher"] = cpu_s()
+    return out
 
 
 def _rss(procs) -> dict:
