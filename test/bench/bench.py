@@ -419,7 +419,7 @@ def markdown(r: dict) -> str:
         st = c.get("stages_us")
         if st:
             L += ["In-process step by stage (mean us, instrumented run):", "",
-                  ("| trajectory | backstepping | MPC | plant (RK4, 10 x 1 ms) | rest of loop "
+                  ("| trajectory | backstepping | MPC | plant (RK4, 4 x 2.5 ms) | rest of loop "
                    "| total |"), "|---|---|---|---|---|---|",
                   (f"| {st['trajectory']:.1f} | {st['backstepping']:.1f} | {st['mpc']:.1f} | "
                    f"{st['plant']:.1f} | {st['rest_of_loop']:.1f} | {st['total']:.1f} |"), ""]

@@ -66,8 +66,11 @@ def test_two_namespaced_vehicles_fly_at_once_without_crosstalk(graph):
     # ... and tracked it: paired with the other vehicle's messages it could not.
     err2 = np.abs(t2[:, [C["x"], C["y"], C["z"]]] - (5.0, -3.0, 4.0))[t2[:, C["t"]] >= 2.5]
     assert err2.max() < 0.01
-    # quad1 flew exactly the flight of the same objects composed in one process.
+    # quad1 flew the flight of the same objects composed in one process: to the loop's
+    # round-off floor. The messages round in the last bits (the first difference is 6e-14 N
+    # of thrust at step 55 here) and the saturated start amplifies that to ~1e-7 m; any
+    # crosstalk would cost millimetres.
     solo = fly(Plant(PAPER), Helix(), BacksteppingController(PAPER.mass, PAPER.gravity, GAINS),
                LpvMpc(tuned_mpc()), 3.0, 0.01)
     np.testing.assert_allclose(t1[:, [C["x"], C["y"], C["z"]]], np.asarray(solo.pos),
-                               rtol=0, atol=1e-9)
+                               rtol=0, atol=1e-6)

@@ -81,3 +81,13 @@ def test_reusing_the_same_objects_is_bit_identical():
     second = _fly(parts).arrays()          # fly() resets the plant and the MPC
     for k in first:
         assert np.array_equal(first[k], second[k]), k
+
+
+def test_the_flight_does_not_depend_on_the_plant_substep(log):
+    # The RK4 sub-step (quad_sim.plant.MAX_SUBSTEP) is far below anything the closed loop
+    # sees: a 10x finer one flies the same helix to the loop's round-off floor (~1e-7 m;
+    # the saturated start amplifies last-bit differences).
+    plant, traj, pos, att = _parts()
+    fine = _fly((Plant(PAPER, max_substep=plant.max_substep / 10), traj, pos, att))
+    assert fine.outcome == Outcome.FINISHED
+    assert np.abs(fine.arrays()["pos"] - log.arrays()["pos"]).max() < 1e-6

@@ -164,8 +164,50 @@ def test_constant_wind_accelerates_by_f_over_m():
 
 def test_invalid_construction_rejected():
     with pytest.raises(ValueError):
-        Plant(PAPER, max_substep=0.01)
+        Plant(PAPER, max_substep=0.02)
+    with pytest.raises(ValueError):
+        Plant(PAPER, max_substep=0.0)
     with pytest.raises(ValueError):
         Plant(PAPER, Disturbances(gust_std=-1.0))
     with pytest.raises(ValueError):
         Plant(PAPER, Disturbances(wind_force=(float("nan"), 0.0, 0.0)))
+
+
+def _tumble(h, duration=2.0):
+    """Open loop: tilted, spinning at up to 5 rad/s, varying thrust and torques."""
+    p = Plant(PAPER, max_substep=h)
+    p.reset(position=(0.0, 0.0, 5.0), euler=(0.2, -0.1, 0.3), omega=(3.0, -2.0, 5.0))
+    out = []
+    for k in range(int(round(duration / 0.01))):
+        p.step((20.0 + 3.0 * math.sin(0.05 * k), 0.05 * math.cos(0.1 * k), -0.03,
+                0.01 * math.sin(0.07 * k)), 0.01)
+        out.append(list(p.s))
+    return np.array(out)
+
+
+def test_default_substep_is_fourth_order_accurate_far_below_the_tracking_error():
+    from quad_sim.plant import MAX_SUBSTEP
+    ref = _tumble(MAX_SUBSTEP / 16)
+    err = {h: np.abs(_tumble(h)[:, 0:3] - ref[:, 0:3]).max()
+           for h in (MAX_SUBSTEP / 2, MAX_SUBSTEP)}
+    assert err[MAX_SUBSTEP] < 1e-8                          # m, after 2 s of tumbling
+    assert 10.0 < err[MAX_SUBSTEP] / err[MAX_SUBSTEP / 2] < 20.0     # h^4: 16
+
+
+def test_motor_lag_bounds_the_substep_by_its_time_constant():
+    lagged = PAPER.with_(motor_time_constant=0.005)
+    p = Plant(lagged)
+    seen = []
+    import quad_sim.plant as plant_mod
+    inner = plant_mod.rk4_steps
+
+    def spy(s, h, n, *a):
+        seen.append(h)
+        return inner(s, h, n, *a)
+    plant_mod.rk4_steps = spy
+    try:
+        p.reset(position=(0.0, 0.0, 5.0))
+        p.step(HOVER, 0.01)
+    finally:
+        plant_mod.rk4_steps = inner
+    assert max(seen) <= 0.005 / 20 + 1e-15 and len(seen) == 40

@@ -52,8 +52,11 @@ def fly(plant: Plant, trajectory, position_ctrl: BacksteppingController, attitud
     log = FlightLog()
     steps = int(round(duration / period))
     exact = plant.noise_free          # then the measured attitude is the true one
+    period_ns = int(round(period * 1e9))
     for k in range(steps + 1):
-        t = k * period
+        # Time as the graph has it: integer ns since the episode start, then seconds
+        # (k * period differs from it in the last bits, which the loop can amplify).
+        t = (k * period_ns) * 1e-9
         meas = plant.measure()
         ref = trajectory.sample(t)
         cmd = position_ctrl.update(meas, ref)

@@ -51,7 +51,7 @@ def rk4_step(s, h, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
 def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     """``n`` steps of :func:`rk4_step` with the inputs held: the same floats, bit for bit.
 
-    The plant holds its inputs over a control period and integrates it in 1 ms sub-steps,
+    The plant holds its inputs over a control period and integrates it in n sub-steps,
     so this is the hot loop of the simulation. It is :func:`derivative` inlined four times
     with every constant hoisted out of the loop and each expression kept in the order
     :func:`derivative` evaluates it, so the rounding is the same (tested). Only factors of

@@ -58,17 +58,24 @@ class Disturbances:
             raise ValueError(f"wind_force must be finite, got {self.wind_force}")
 
 
+# RK4 sub-step: 4 per 10 ms control period. Position error against a 16x finer step is
+# ~1 nm after 2 s of tumbling at 5 rad/s (h^4: 3e-11 m at 1 ms, 2e-8 m at 5 ms; tested), five
+# orders below the tracking error, and the closed loop flies the same to its round-off
+# floor (1e-7 m) from 0.25 to 5 ms; each halving of the step doubles the plant's cost.
+MAX_SUBSTEP = 0.0025
+
+
 class Plant:
     """Quadcopter plant: call :meth:`reset`, then :meth:`step` once per control period."""
 
     def __init__(self, params: VehicleParams, disturbances: Disturbances | None = None,
-                 max_substep: float = 0.001, max_distance: float = 1000.0):
+                 max_substep: float = MAX_SUBSTEP, max_distance: float = 1000.0):
         params.validate()
         self.params = params
         self.dist = disturbances or Disturbances()
         self.dist.validate()
-        if not 0.0 < max_substep <= 0.001:
-            raise ValueError(f"max_substep must be in (0, 0.001] s, got {max_substep}")
+        if not 0.0 < max_substep <= 0.01:
+            raise ValueError(f"max_substep must be in (0, 0.01] s, got {max_substep}")
         self.max_substep = max_substep
         self.max_distance = max_distance
         self.mixer = Mixer.from_params(params)
@@ -130,9 +137,11 @@ class Plant:
             raise ValueError(f"non-finite command {u_cmd}")
         p = self.params
         cmd_omega, self.saturated = self.mixer.allocate(u_cmd)
-        n = max(1, int(math.ceil(duration / self.max_substep - 1e-9)))
-        h = duration / n
         tau_m = p.motor_time_constant
+        # The rotor lag holds each sub-step's wrench: resolve it (h <= tau / 20) too.
+        h_max = min(self.max_substep, tau_m / 20.0) if tau_m > 0.0 else self.max_substep
+        n = max(1, int(math.ceil(duration / h_max - 1e-9)))
+        h = duration / n
         lag = 1.0 - math.exp(-h / tau_m) if tau_m > 0.0 else 1.0
         d = self.dist
         gust_on = d.gust_std > 0.0

@@ -82,7 +82,8 @@ PARAMS = [
     Param("omega_max", 500.0, "rad/s, rotor speed limit", 1.0, 1e4),
     Param("motor_time_constant", 0.0, "s, first-order rotor lag; 0 = off", 0.0, 1.0),
     Param("linear_drag", 0.0, "N s/m, translational drag; 0 = off", 0.0, 100.0),
-    Param("max_substep", 0.001, "s, RK4 sub-step (<= 1 ms)", 1e-5, 0.001),
+    Param("max_substep", 0.0025, "s, longest RK4 sub-step (with motor lag also <= "
+          "motor_time_constant / 20)", 1e-5, 0.01),
     Param("initial_position", [0.0, 0.0, -1.0], "m, world ENU, at each episode start"),
     Param("initial_euler", [0.0, 0.0, 0.0], "rad, (roll, pitch, yaw) at each episode start"),
     Param("wind_force", [0.0, 0.0, 0.0], "N, world, constant wind load"),
@@ -394,7 +395,8 @@ class PlantNode(Node):
         # episode_time for this time went out with the last state: the trajectory has
         # computed its reference meanwhile (lockstep order is still exact: stamps match).
         self._send_tick(episode_time=False)
-        out = self.plant.step(cmd, self.period_ns * 1e-9)
+        # ns / 1e9 is the double nearest the period (10_000_000 * 1e-9 is 0.010000000000000002)
+        out = self.plant.step(cmd, self.period_ns / 1e9)
         self.plant.t = self.t_ns * 1e-9    # integer-ns time, no float drift
         if self.plant.saturated:
             self.saturated_steps += 1
