@@ -4,11 +4,13 @@
 
   Only the reliability protocol's timing changes; every QoS the nodes ask for (reliable,
   history depth, durability) still comes from the nodes. Why: on the lockstep path each
-  step writes 8 samples to ~17 reliable readers in 6 processes. With the defaults each
-  sample written wakes the writer's event thread once per reader (NACK suppression, 0 s)
-  and carries a piggybacked HEARTBEAT that each reader answers with an ACKNACK: ~3 thread
-  wake-ups per delivery, about a fifth of the graph's CPU on 2 cores. Measured with
-  `./quad bench` (README, Benchmarks): 8.0 -> 10.3 x real time, CPU per step 2.32 -> 1.9 ms.
+  step writes 8 samples to ~17 reliable readers in 6 processes. With the defaults the
+  writer's event thread woke once per reader per sample written (NACK suppression with a
+  0 s duration: ~9 wake-ups per step in the plant, 7938/s) and the readers answered
+  piggybacked HEARTBEATs with ACKNACKs; on 2 cores that was about a fifth of the graph's
+  CPU. With this profile the plant's event thread wakes 2582 times a second, and
+  `./quad bench` (README, Benchmarks; 60 s flights, medians of 3, interleaved) gives
+  8.6 -> 10.5 x real time, CPU per step 1.97 -> 1.57 ms.
 
   Delivery is still reliable: a lost sample is repaired after the next periodic HEARTBEAT
   (100 ms here; 3 s by default), well inside the writers' 1000-sample lockstep history at
