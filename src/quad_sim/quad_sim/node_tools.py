@@ -303,7 +303,8 @@ def run(node_factory, args=None) -> int:
             node = node_factory()
         except (ValueError, TypeError) as e:
             print(f"[FATAL] cannot start: {e}", file=sys.stderr)
-            return 2
+            code = 2                 # also the watchdog's, should the teardown hang
+            return code
         executor = make_executor()
         executor.add_node(node)
         spin(executor, stop=lambda: bool(stopping))
