@@ -41,6 +41,19 @@ def ros2(env, *args, timeout: float = 60.0) -> subprocess.CompletedProcess:
     return res
 
 
+def listing(env, *args, expect=(), attempts: int = 4) -> list:
+    """The lines of a list verb once they include ``expect``. Each call is a new participant
+    that discovers the graph for ``--spin-time`` (3 s) and prints what it has seen, as
+    ros2cli does without a daemon; a late discovery answer costs one more call."""
+    for _ in range(attempts):
+        res = ros2(env, *args)
+        assert res.returncode == 0, res.stderr
+        lines = res.stdout.splitlines()
+        if set(expect) <= set(lines):
+            break
+    return lines
+
+
 def documents(text: str) -> list:
     """The YAML documents of an echo ('---' after each message)."""
     return [d for d in yaml.safe_load_all(text) if d is not None]
@@ -214,20 +227,19 @@ def test_echo_and_hz_stop_quietly_on_sigint(stack):
 
 
 def test_topic_and_service_lists(stack):
-    res = ros2(stack.env, "topic", "list", "-t")
-    assert res.returncode == 0, res.stderr
-    lines = res.stdout.splitlines()
+    topics = ("/state [nav_msgs/msg/Odometry]", "/clock [rosgraph_msgs/msg/Clock]",
+              "/reference_path [nav_msgs/msg/Path]",
+              "/status [diagnostic_msgs/msg/DiagnosticStatus]")
+    lines = listing(stack.env, "topic", "list", "-t", expect=topics)
     assert lines == sorted(lines)
-    for line in ("/state [nav_msgs/msg/Odometry]", "/clock [rosgraph_msgs/msg/Clock]",
-                 "/reference_path [nav_msgs/msg/Path]",
-                 "/status [diagnostic_msgs/msg/DiagnosticStatus]"):
+    for line in topics:
         assert line in lines
-    res = ros2(stack.env, "service", "list")
-    assert res.returncode == 0, res.stderr
-    services = res.stdout.splitlines()
+    services = listing(stack.env, "service", "list",
+                       expect=("/plant/reset", "/backstepping/set_parameters"))
     assert "/plant/reset" in services and "/backstepping/set_parameters" in services
-    res = ros2(stack.env, "service", "list", "-t")
-    assert "/plant/reset [std_srvs/srv/Trigger]" in res.stdout.splitlines()
+    typed = listing(stack.env, "service", "list", "-t",
+                    expect=("/plant/reset [std_srvs/srv/Trigger]",))
+    assert "/plant/reset [std_srvs/srv/Trigger]" in typed
 
 
 def test_param_set_get_refuse_and_dump(stack, tmp_path):
@@ -282,9 +294,8 @@ def test_run_starts_a_plant_that_node_list_shows_and_sigint_stops(stack):
     try:
         wait_for(lambda: ("plant", "/cli_run") in stack.node.get_node_names_and_namespaces(),
                  60, "the plant started by ros2 run")
-        res = ros2(stack.env, "node", "list")
-        assert res.returncode == 0, res.stderr
-        nodes = res.stdout.splitlines()
+        want = ("/cli_run/plant", "/plant", "/reference", "/backstepping")
+        nodes = listing(stack.env, "node", "list", expect=want)
         assert {"/cli_run/plant", "/plant", "/reference", "/backstepping"} <= set(nodes)
         assert nodes == sorted(nodes) and not any(n.split("/")[-1].startswith("_")
                                                   for n in nodes)
