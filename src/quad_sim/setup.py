@@ -24,6 +24,7 @@ setup(
             'plant = quad_sim.plant_node:main',
             'fly = quad_sim.launcher:main',
             'plot = quad_sim.plots:main',
+            'recover = quad_sim.recover:main',
         ],
     },
 )

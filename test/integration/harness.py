@@ -15,6 +15,13 @@ from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id
 from quad_sim.node_tools import make_executor, spin
 
 
+def double_param(name, value):
+    """An rcl_interfaces Parameter of type double."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                     double_value=value))
+
+
 def wait_for(predicate, timeout: float, what: str, poll: float = 0.02):
     """Poll ``predicate`` until it returns a truthy value; fail with ``what`` on timeout."""
     deadline = time.monotonic() + timeout

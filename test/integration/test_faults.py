@@ -5,7 +5,7 @@ import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -32,7 +32,6 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
     pub_state = n.create_publisher(Odometry, "state", QOS_PUB)
     pub_ref = n.create_publisher(MultiDOFJointTrajectory, "reference", QOS_PUB)
     pub_rot = n.create_publisher(JointState, "rotor_speeds", QOS_PUB)
-    pub_sp = n.create_publisher(QuaternionStamped, "attitude_setpoint", QOS_PUB)
     thrust, torque, diags = [], [], []
     n.create_subscription(WrenchStamped, "thrust", thrust.append, QOS_LOCKSTEP)
     n.create_subscription(WrenchStamped, "torque", torque.append, QOS_LOCKSTEP)
@@ -60,13 +59,11 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
     wait_for(lambda: answered(0), 30, "an answer to a good step")
     nan_state = M.state_to_msg(VehicleState(0.01, (math.nan, 0.0, 1.0)))
     huge_ref = M.reference_to_msg(Reference(0.01, (0.0, 0.0, 1e9)))
-    bad_quat = QuaternionStamped()
-    bad_quat.header.stamp = M.to_stamp(0.01)
-    bad_quat.quaternion.w = 3.0                     # not a unit quaternion
+    # (attitude_setpoint has its publisher, the backstepping node: a second one would be
+    # refused as foreign, see test_intruders; its bad values are refused in test_wire.)
     for _ in range(3):
         pub_state.publish(nan_state)
         pub_ref.publish(huge_ref)
-        pub_sp.publish(bad_quat)
     wait_for(lambda: refused_counts(diags, "/backstepping")
              and refused_counts(diags, "/mpc"), 20, "refusals reported on /diagnostics")
     wait_for(lambda: answered(20_000_000), 30, "an answer after the bad input")
@@ -150,8 +147,7 @@ def test_realtime_failsafe_takes_over_and_a_restarted_controller_recovers(graph)
         p = states[-1].pose.pose.position
         return math.sqrt(p.x ** 2 + p.y ** 2 + (p.z - 2.0) ** 2)
 
-    wait_for(lambda: "resumed after failsafe" in messages() and len(states) > 100, 60,
-             "controllers flying the plant")
+    wait_for(lambda: len(states) > 100, 60, "the plant flying")
     wait_for(lambda: z_err() < 0.01, 30, "hover at 2 m")
     nodes["mpc"].proc.send_signal(signal.SIGKILL)              # kill -9 mid-flight
     wait_for(lambda: any(m.startswith("failsafe: no torque") for m in messages()), 10,
@@ -169,3 +165,79 @@ def test_realtime_failsafe_takes_over_and_a_restarted_controller_recovers(graph)
     assert nodes["plant"].alive()
     codes = graph.stop()
     assert codes[nodes["plant"].name] == 0
+
+
+def _tilt(m):
+    q = m.pose.pose.orientation
+    return math.degrees(2 * math.asin(min(1.0, math.hypot(q.x, q.y))))
+
+
+def test_realtime_reset_mid_flight_starts_a_level_episode(graph):
+    """A reset in real time used to fly the new episode on the old episode's last commands
+    (87.9 deg tilt): the plant now holds level until commands for the new episode come."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from std_srvs.srv import Trigger
+    from quad_sim.node_tools import QOS_LATCHED
+    status, states = [], []
+    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
+    graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
+    graph.start_stack(plant={"mode": "realtime", "duration": 600.0})
+    wait_for(lambda: len(states) > 300, 60, "3 s of real-time flight")
+    res = graph.call(Trigger, "/plant/reset", Trigger.Request())
+    assert res.success, res.message
+    n0 = len(states)
+    wait_for(lambda: len(states) > n0 + 400, 30, "4 s of the new episode")
+    after = states[n0:]
+    assert max(_tilt(m) for m in after) <= 35.0 + 1e-6
+    st = {kv.key: kv.value for kv in status[-1].values}
+    assert st["outcome"] == "running" and st["episode"] == "2", st
+    assert set(graph.stop().values()) == {0}
+
+
+def test_realtime_flood_on_the_command_topics_levels_the_vehicle_then_control_resumes(graph):
+    """A foreign node flooding thrust and torque with NaN and Inf: every message on a topic
+    with two publishers is refused, so the onboard failsafe flies (level, no tumble) and
+    control resumes once the flood stops."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from quad_sim import wire as W
+    from quad_sim.node_tools import QOS_LATCHED
+    status, states = [], []
+    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
+    graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
+    graph.start_stack(plant={"mode": "realtime", "duration": 600.0,
+                             "initial_position": "[0.0, 0.0, 2.0]"},
+                      reference={"trajectory": "hover", "position": "[0.0, 0.0, 2.0]"})
+    wait_for(lambda: len(states) > 200, 60, "2 s of real-time hover")
+    pub_t = graph.node.create_publisher(WrenchStamped, "thrust", QOS_PUB)
+    pub_q = graph.node.create_publisher(WrenchStamped, "torque", QOS_PUB)
+    bad_t = W.encode_wrench(0, force=(0.0, 0.0, math.nan))
+    bad_q = W.encode_wrench(0, torque=(math.inf, 0.0, 0.0))
+    n0 = len(states)
+    t_end = time.monotonic() + 3.0
+    sent = 0
+    while time.monotonic() < t_end:                   # ~ thousands per second
+        pub_t.publish(bad_t)
+        pub_q.publish(bad_q)
+        sent += 2
+    n1 = len(states)
+    graph.node.destroy_publisher(pub_t)
+    graph.node.destroy_publisher(pub_q)
+    messages = [m.message for m in status]
+    assert any(m.startswith("failsafe") for m in messages), messages[-5:]
+    assert max(_tilt(m) for m in states[n0:n1]) < 10.0
+    wait_for(lambda: "resumed after failsafe" in [m.message for m in status], 30,
+             "normal control after the flood")
+    k = len(states)
+    wait_for(lambda: len(states) > k + 200, 30, "2 s of control again")
+    p = states[-1].pose.pose.position
+    assert abs(p.z - 2.0) < 0.5 and all(_tilt(m) < 10.0 for m in states[k:])
+    assert sent > 1000
+    assert set(graph.stop().values()) == {0}
+
+
+def test_mpc_sizes_too_slow_for_the_control_rate_are_warned_about_with_the_step_time(graph):
+    mpc = graph.start("quad_mpc", "controller", {"horizon": 200, "control_horizon": 200})
+    wait_for(lambda: "cannot keep the control rate" in mpc.log_tail(), 120,
+             "the MPC's warning")
+    assert "ms here, more than the 10 ms sample time" in mpc.log_tail()
+    assert set(graph.stop().values()) == {0}

@@ -15,7 +15,7 @@ from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from harness import wait_for
+from harness import double_param, wait_for
 from quad_sim import messages as M
 from quad_sim.node_tools import QOS_LATCHED
 
@@ -43,11 +43,6 @@ def status_of(box):
 
 def call(graph, srv_type, name, request):
     return graph.call(srv_type, name, request)
-
-
-def double_param(name, value):
-    return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                     double_value=value))
 
 
 def test_lockstep_messages_frames_and_clean_shutdown(graph):

@@ -22,8 +22,8 @@ from rcl_interfaces.srv import DescribeParameters, SetParameters
 from harness import wait_for
 from quad_sim import bag
 from quad_sim.recorder import read_csv, write_csv
-from test_fly import fly
-from test_graph import double_param
+from flights import fly
+from harness import double_param
 
 DURATION = 3.0
 PERIOD_NS = 10_000_000
@@ -295,6 +295,9 @@ class FakeNode:
     def create_timer(self, period, cb):
         return SimpleNamespace(cancel=lambda: None)
 
+    def create_publisher(self, msg_type, topic, qos):
+        return SimpleNamespace(publish=lambda msg: None, topic_name=topic)
+
     def get_topic_names_and_types(self):
         return list(self.topics.items())
 
@@ -304,7 +307,7 @@ class FakeNode:
     def get_logger(self):
         return SimpleNamespace(warning=self.warnings.append)
 
-    def create_subscription(self, msg_type, topic, cb, qos, raw=False):
+    def create_subscription(self, msg_type, topic, cb, qos, raw=False, event_callbacks=None):
         self.subscribed[topic] = (msg_type, qos, raw)
         return SimpleNamespace(get_publisher_count=lambda: 1)
 

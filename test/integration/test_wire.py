@@ -202,7 +202,10 @@ def test_flight_table_from_raw_bytes_equals_the_one_from_message_objects():
         js.effort = list(rand(4))
         q = QuaternionStamped()
         q.header.stamp = stamp
-        (q.quaternion.w, q.quaternion.x, q.quaternion.y, q.quaternion.z) = rand(4, 1.0)
+        qv = rand(4, 1.0)
+        n = math.sqrt(sum(v * v for v in qv))
+        (q.quaternion.w, q.quaternion.x, q.quaternion.y, q.quaternion.z) = \
+            (v / n for v in qv)
         msgs = {"state": M.state_to_msg(rand_state(0.0), stamp=stamp),
                 "reference": M.reference_to_msg(Reference(0.0, rand(3), rand(3), rand(3),
                                                           rand(1)[0]), stamp=stamp),

@@ -18,7 +18,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_backstepping.backstepping import (PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
 from quad_sim import wire as W
-from quad_sim.node_tools import QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals, declare
+from quad_sim.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals,
+                                 ReplayCache, declare)
 
 GAIN_DOC = {1: "z position", 2: "z velocity", 3: "x position", 4: "x velocity",
             5: "y position", 6: "y velocity"}
@@ -48,13 +49,15 @@ class BacksteppingNode(Node):
         self.refusals = Refusals(self)
         self.ctrl = None
         declare(self, PARAMS, build, self._apply)
-        self.pub_att = self.create_publisher(QuaternionStamped, "attitude_setpoint",
-                                             QOS_LOCKSTEP_PUB)
-        self.pub_thrust = self.create_publisher(WrenchStamped, "thrust", QOS_LOCKSTEP_PUB)
+        self.replay = ReplayCache(self)
+        self.pub_att = self.replay.add(self.create_publisher(
+            QuaternionStamped, "attitude_setpoint", QOS_LOCKSTEP_PUB))
+        self.pub_thrust = self.replay.add(self.create_publisher(WrenchStamped, "thrust",
+                                                                QOS_LOCKSTEP_PUB))
         self.inputs = LockstepInputs(self, self.refusals, [
             ("state", Odometry, "state", W.decode_state),
             ("reference", MultiDOFJointTrajectory, "reference", W.decode_reference),
-        ], self._on_pair)
+        ], self._on_pair, self.replay)
 
     def _apply(self, values: dict) -> None:
         self.ctrl = build(values)

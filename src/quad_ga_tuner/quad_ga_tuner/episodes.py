@@ -163,7 +163,26 @@ class Worker:
                         self.timeout, "episode end")
         final_ns = int(round(float(st["sim_time"]) * 1e9))
         start_ns = int(round(float(st["episode_start"]) * 1e9))
-        self._wait(lambda: self.rec.complete(final_ns), 10.0, "last step recorded")
+        period_ns = int(round(float(st.get("control_period", "0.01")) * 1e9))
+        # Every step up to the last: a step this recorder refused or lost (a second
+        # publisher on a topic, e.g. a killed node not yet dropped from discovery) is asked
+        # for again from the publishers' replay caches.
+        last = [0.0]
+        gaps = [{}]
+
+        def whole():
+            if self.rec.complete(final_ns) and not self.rec.missing(start_ns, final_ns,
+                                                                     period_ns):
+                return True
+            if time.monotonic() - last[0] > 0.25:
+                last[0] = time.monotonic()
+                gaps[0] = self.rec.repair(start_ns, final_ns, period_ns)
+            return False
+        try:
+            self._wait(whole, 10.0, "every step recorded")
+        except EpisodeError as e:
+            what = {k: f"{len(v)} from t={v[0] * 1e-9:.2f} s" for k, v in gaps[0].items()}
+            raise EpisodeError(f"{e}: missing {what}") from None
         table = self.rec.table(start_ns)
         out = score(table, st["outcome"], self.duration, int(st.get("saturated_steps", 0)),
                     self.spec)

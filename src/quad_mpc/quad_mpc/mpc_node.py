@@ -22,7 +22,8 @@ from std_srvs.srv import Trigger
 from quad_mpc.mpc import LpvMpc, MpcConfig
 from quad_sim import wire as W
 from quad_sim.mixer import omega_d
-from quad_sim.node_tools import QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals, declare
+from quad_sim.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals,
+                                 ReplayCache, declare)
 
 D = MpcConfig()
 PARAMS = [
@@ -60,19 +61,34 @@ def build(v: dict) -> MpcConfig:
     return cfg
 
 
+def step_time_ms(cfg, steps: int = 5) -> float:
+    """Median wall time (ms) of one MPC step near hover with ``cfg``."""
+    import statistics
+    import time
+    m = LpvMpc(cfg)
+    out = []
+    for k in range(steps):
+        t0 = time.perf_counter()
+        m.update((0.01 * k, -0.01 * k, 0.0), (0.0, 0.0, 0.0), (0.05, 0.05, 0.0), 0.0)
+        out.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(out)
+
+
 class MpcNode(Node):
     def __init__(self):
         super().__init__("mpc")
         self.refusals = Refusals(self)
         self.mpc = None
         declare(self, PARAMS, build, self._apply)
-        self.pub = self.create_publisher(WrenchStamped, "torque", QOS_LOCKSTEP_PUB)
+        self.replay = ReplayCache(self)
+        self.pub = self.replay.add(self.create_publisher(WrenchStamped, "torque",
+                                                         QOS_LOCKSTEP_PUB))
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.inputs = LockstepInputs(self, self.refusals, [
             ("state", Odometry, "state", W.decode_state),
             ("setpoint", QuaternionStamped, "attitude_setpoint", W.decode_attitude),
             ("rotors", JointState, "rotor_speeds", W.decode_rotors),
-        ], self._on_inputs)
+        ], self._on_inputs, self.replay)
         self._failures_reported = 0
 
     def _apply(self, values: dict) -> None:
@@ -81,6 +97,20 @@ class MpcNode(Node):
             self.mpc = LpvMpc(cfg)
         else:
             self.mpc.configure(cfg)
+        self._check_step_time(cfg)
+
+    def _check_step_time(self, cfg) -> None:
+        """Warn when one MPC step takes longer than its sample time: the attitude loop then
+        cannot run at the control rate (real time misses deadlines; lockstep crawls).
+        Timed on a separate instance, so the flying one's warm start is untouched."""
+        ms = step_time_ms(cfg)
+        self.step_ms = ms
+        if ms > 1e3 * cfg.ts:
+            self.get_logger().warning(
+                f"horizon {cfg.horizon} / control_horizon {cfg.control_horizon}: one MPC "
+                f"step takes {ms:.1f} ms here, more than the {cfg.ts * 1e3:g} ms sample "
+                f"time: the attitude loop cannot keep the control rate (real time misses "
+                f"deadlines, lockstep runs {ms / (1e3 * cfg.ts):.1f}x slower than real time)")
 
     def _on_reset(self, request, response):
         self.mpc.reset()

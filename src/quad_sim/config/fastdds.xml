@@ -22,6 +22,21 @@
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
+    <participant profile_name="quad_stack_participant" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <!-- A process that died without saying goodbye (kill -9) is dropped from
+                 discovery after 3 s (20 s by default). Until then its writers still count
+                 as publishers of their topics, and the nodes refuse a topic with two
+                 (node_tools.SourceGuard), so a restarted node is taken 3 s after its
+                 predecessor died. Announcements every 0.5 s keep live ones alive. -->
+            <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
+            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
     <data_writer profile_name="quad_stack_writer" is_default_profile="true">
       <qos>
         <!-- HEARTBEATs only periodically, not with every sample -->

@@ -215,6 +215,7 @@ class Channel:
     stamp_offset: object = None       # log time from the message's stamp when not None
     count: int = 0
     last_ns: int = -1
+    stamps: int = 0                   # distinct stamps, each later than the one before
     qos: str = ""
     meta: dict = field(default_factory=dict)
 
@@ -294,7 +295,9 @@ class BagWriter:
         ch = self.channels[topic]
         t = self.log_time(ch, data)
         ch.count += 1
-        ch.last_ns = max(ch.last_ns, t)
+        if t > ch.last_ns:
+            ch.stamps += 1
+            ch.last_ns = t
         self._seq += 1
         if t < self.flushed_ns:
             self.late += 1
@@ -320,6 +323,11 @@ class BagWriter:
     def has(self, topic: str, ns: int) -> bool:
         ch = self.channels.get(topic)
         return ch is not None and ch.last_ns >= ns
+
+    def flush(self) -> None:
+        """Hand what is buffered to the operating system (the chunk being filled and the
+        reorder window stay behind until they are complete)."""
+        self._file.flush()
 
     def counts(self) -> dict:
         return {t: c.count for t, c in self.channels.items()}
@@ -368,8 +376,21 @@ def read_table(path, namespace: str | None = None):
             prefix = resolve("x", namespace)[:-1]
         ft = FlightTable()
         handlers = {prefix + name: ft.handler(name) for name in TABLE_TOPICS}
-        for _, channel, _, msg in reader.iter_decoded_messages(topics=list(handlers)):
-            handlers[channel.topic](msg)
+        factory = DecoderFactory()
+        decoders: dict = {}
+        ft.bad_records = 0
+        for schema, channel, message in reader.iter_messages(topics=list(handlers)):
+            # A record that does not decode (bytes that are not its type) is counted and
+            # skipped: one bad record never costs the rest of the recording.
+            try:
+                dec = decoders.get(channel.id)
+                if dec is None:
+                    dec = decoders[channel.id] = factory.decoder_for(
+                        channel.message_encoding, schema)
+                msg = dec(message.data)
+                handlers[channel.topic](msg)
+            except Exception:      # noqa: BLE001 (whatever a bad record raises)
+                ft.bad_records += 1
     return ft.table(), ft
 
 

@@ -7,6 +7,7 @@ reader (quad_sim.bag.read_table) share this code, so both give the same table.
 """
 from __future__ import annotations
 
+import math
 import threading
 
 import numpy as np
@@ -35,6 +36,7 @@ class FlightTable:
             self.truth_seen = False
             self.last_stamp = -1
             self.newest = dict.fromkeys(KEYS, -1)   # per topic: the latest stamp filed
+            self.conflicts = 0
 
     def handler(self, topic: str):
         """The callback for a topic (last name component) of the stack."""
@@ -51,12 +53,27 @@ class FlightTable:
         with self.lock:
             return all(ns in self.data[k] for k in LOCKSTEP_KEYS)
 
+    def missing(self, start_ns: int, end_ns: int, period_ns: int) -> dict:
+        """Per lockstep key, the steps start..end (inclusive) that have no message yet."""
+        steps = range(start_ns, end_ns + 1, period_ns)
+        with self.lock:
+            return {k: [ns for ns in steps if ns not in self.data[k]] for k in LOCKSTEP_KEYS
+                    if any(ns not in self.data[k] for ns in steps)}
+
     def _put(self, key, msg, value):
         self._put_ns(key, M.stamp_ns(msg.header.stamp), value)
 
     def _put_ns(self, key, ns, value):
+        """File a value; the first one for a stamp stays (a re-sent tick repeats the same
+        message; a different value for a filed stamp is counted in ``conflicts``)."""
         with self.lock:
-            self.data[key][ns] = value
+            d = self.data[key]
+            old = d.get(ns)
+            if old is not None:
+                if old != value:
+                    self.conflicts += 1
+                return
+            d[ns] = value
             if key == "state" and ns > self.last_stamp:
                 self.last_stamp = ns
             self.newest[key] = max(self.newest[key], ns)
@@ -78,19 +95,27 @@ class FlightTable:
         if r is not None:
             self._put("ref", msg, (*r.position, *r.velocity, r.yaw))
 
+    # The same checks as the raw handlers below: a message the raw path leaves out is left
+    # out here too.
     def on_setpoint(self, msg):
         q = msg.quaternion
-        self._put("sp", msg, quat_to_euler(q.w, q.x, q.y, q.z))
+        if W.check_attitude((q.w, q.x, q.y, q.z))[0] is not None:
+            self._put("sp", msg, quat_to_euler(q.w, q.x, q.y, q.z))
 
     def on_thrust(self, msg):
-        self._put("thrust", msg, msg.wrench.force.z)
+        f, t = msg.wrench.force, msg.wrench.torque
+        if all(map(math.isfinite, (f.x, f.y, f.z, t.x, t.y, t.z))):
+            self._put("thrust", msg, f.z)
 
     def on_torque(self, msg):
-        t = msg.wrench.torque
-        self._put("torque", msg, (t.x, t.y, t.z))
+        f, t = msg.wrench.force, msg.wrench.torque
+        if all(map(math.isfinite, (f.x, f.y, f.z, t.x, t.y, t.z))):
+            self._put("torque", msg, (t.x, t.y, t.z))
 
     def on_rotors(self, msg):
-        self._put("rotors", msg, tuple(msg.velocity))
+        v = tuple(msg.velocity)
+        if len(v) == 4 and all(map(math.isfinite, v)):
+            self._put("rotors", msg, v)
 
     def on_episode(self, msg):
         with self.lock:
@@ -107,41 +132,57 @@ class FlightTable:
                 "rotor_speeds": self.on_rotors_raw,
                 "episode_time": self.on_episode_raw}.get(topic)
 
+    # Each returns whether the bytes were a valid message of the topic (False: not filed;
+    # a recorder leaves it out of the recording too).
     def on_state_raw(self, b, key="state"):
         ns, st, _ = W.decode_state(b)
-        if st is not None:
-            self._put_ns(key, ns, (*st.position, *st.velocity, *st.euler(), *st.omega))
+        if st is None:
+            return False
+        self._put_ns(key, ns, (*st.position, *st.velocity, *st.euler(), *st.omega))
+        return True
 
     def on_reference_raw(self, b):
         ns, r, _ = W.decode_reference(b)
-        if r is not None:
-            self._put_ns("ref", ns, (*r.position, *r.velocity, r.yaw))
+        if r is None:
+            return False
+        self._put_ns("ref", ns, (*r.position, *r.velocity, r.yaw))
+        return True
 
     def on_setpoint_raw(self, b):
         got = W.read_quaternion(b)
-        if got is not None:
-            self._put_ns("sp", got[0], quat_to_euler(*got[1]))
+        if got is None or W.check_attitude(got[1])[0] is None:
+            return False
+        self._put_ns("sp", got[0], quat_to_euler(*got[1]))     # as sent, not normalised
+        return True
 
     def on_thrust_raw(self, b):
         got = W.read_wrench(b)
-        if got is not None:
-            self._put_ns("thrust", got[0], got[1][2])
+        if got is None or not all(map(math.isfinite, got[1])):
+            return False
+        self._put_ns("thrust", got[0], got[1][2])
+        return True
 
     def on_torque_raw(self, b):
         got = W.read_wrench(b)
-        if got is not None:
-            self._put_ns("torque", got[0], got[1][3:6])
+        if got is None or not all(map(math.isfinite, got[1])):
+            return False
+        self._put_ns("torque", got[0], got[1][3:6])
+        return True
 
     def on_rotors_raw(self, b):
         got = W.read_joint_velocities(b)
-        if got is not None:
-            self._put_ns("rotors", got[0], got[1])
+        if got is None or len(got[1]) != 4 or not all(map(math.isfinite, got[1])):
+            return False
+        self._put_ns("rotors", got[0], got[1])
+        return True
 
     def on_episode_raw(self, b):
         _, tick, _ = W.decode_time_reference(b)
-        if tick is not None:
-            with self.lock:
-                self.episode_starts.add(tick[1])
+        if tick is None:
+            return False
+        with self.lock:
+            self.episode_starts.add(tick[1])
+        return True
 
     def on_status(self, msg):
         with self.lock:

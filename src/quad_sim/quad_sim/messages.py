@@ -184,10 +184,14 @@ def wrench_to_msg(t: float, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
 
 
 def thrust_from_msg(msg: WrenchStamped, max_thrust: float):
+    if msg.header.frame_id != BODY_FRAME:
+        return None, f"thrust: frame_id is not {BODY_FRAME}"
     return wire.check_thrust(msg.wrench.force.z, max_thrust)
 
 
 def torque_from_msg(msg: WrenchStamped, bound: float = 1.0e3):
+    if msg.header.frame_id != BODY_FRAME:
+        return None, f"torque: frame_id is not {BODY_FRAME}"
     t = msg.wrench.torque
     return wire.check_torque((t.x, t.y, t.z), bound)
 

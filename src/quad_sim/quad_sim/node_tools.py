@@ -142,6 +142,171 @@ class StampSync:
         self.last_fired = -1
 
 
+class SourceGuard:
+    """Accepts a topic's messages only while the graph's own publisher is its only one.
+
+    Every lockstep topic has exactly one publisher in a graph (the plant, the trajectory or
+    a controller). rclpy 7.1 hands a callback no publisher GID per message, so a message is
+    attributed by the subscription's matched-publisher events instead: the EventsExecutor
+    runs a subscription's events and messages in the order they happened, so a second
+    publisher's "matched" event comes before its first message, and its "unmatched" event
+    after its last. While a topic has more (or fewer) than one publisher, every message on
+    it is refused ("foreign publisher"): neither the intruder's nor the graph's own
+    messages are taken, so the flight holds instead of flying someone else's values (the
+    lockstep plant re-sends its tick until the topic is clean again; see plant_node).
+
+    This is not authentication: a node that replaces the graph's publisher (the genuine
+    one gone, the other alone) is taken like a restarted one. SROS2 is what authenticates
+    (docs/faults.md)."""
+
+    def __init__(self, node, topic: str, refusals=None):
+        self.node = node
+        self.topic = topic
+        self.refusals = refusals
+        self.publishers = None        # matched publishers, from the events (None: not yet)
+        self.in_graph = None          # publishers the graph knows, at the latest event
+        self._graph_checked = 0.0
+        self.refused = 0
+        self.sub = None
+
+    def event_callbacks(self):
+        from rclpy.event_handler import SubscriptionEventCallbacks
+        return SubscriptionEventCallbacks(matched=self._on_matched)
+
+    def attach(self, sub) -> None:
+        self.sub = sub
+        self.in_graph = self._graph_count()
+
+    def _graph_count(self):
+        try:
+            return self.node.count_publishers(self.sub.topic_name if self.sub else self.topic)
+        except Exception:            # noqa: BLE001 (a graph query must not end a callback)
+            return None
+
+    def _on_matched(self, info) -> None:
+        before = self.publishers
+        self.publishers = info.current_count
+        # A new subscription on a topic that already has two publishers may match one of
+        # them first: the graph's own count says there are two.
+        self.in_graph = self._graph_count()
+        if max(self.publishers, self.in_graph or 0) > 1 and (before or 0) <= 1:
+            self.node.get_logger().warning(
+                f"{self.sub.topic_name if self.sub else self.topic}: {self.publishers} "
+                f"publishers ({', '.join(self.publisher_nodes()) or 'names not known yet'}); "
+                f"refusing its messages until only the graph's own is left")
+        elif self.publishers == 1 and (before or 0) > 1:
+            self.node.get_logger().info(
+                f"{self.sub.topic_name if self.sub else self.topic}: one publisher again; "
+                f"its messages are taken")
+
+    def publisher_nodes(self) -> list:
+        name = self.sub.topic_name if self.sub is not None else self.topic
+        try:
+            infos = self.node.get_publishers_info_by_topic(name)
+        except Exception:            # noqa: BLE001 (a graph query must not end a callback)
+            return []
+        return [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
+
+    def ok(self) -> bool:
+        """True when a message handled now comes from the topic's only publisher.
+
+        Both counts must say one: the events' (in order with the messages, so a message
+        of a publisher that has left since is still refused) and the middleware's current
+        one (a new publisher's first message can be handed over a few microseconds before
+        its "matched" event is queued; its count is updated by then)."""
+        live = self.sub.get_publisher_count() if self.sub is not None else 1
+        n = live if self.publishers is None else self.publishers
+        if n == 1 and live == 1:
+            if self.in_graph in (None, 1):
+                return True
+            # The graph's count may lag the events (a publisher that has left): look
+            # again, at most every 10 ms.
+            now = time.monotonic()
+            if now - self._graph_checked > 0.01:
+                self._graph_checked = now
+                self.in_graph = self._graph_count()
+                if self.in_graph in (None, 1):
+                    return True
+        self.refused += 1
+        if self.refusals is not None:
+            self.refusals.refuse(f"{self.topic}: foreign publisher ({n} publishers)")
+        return False
+
+
+def guarded_subscription(node, msg_type, topic, callback, qos, refusals=None, raw=False):
+    """A subscription whose callback only sees messages from the topic's only publisher
+    (SourceGuard); returns (subscription, guard)."""
+    guard = SourceGuard(node, topic, refusals)
+
+    def cb(msg):
+        if guard.ok():
+            callback(msg)
+    sub = node.create_subscription(msg_type, topic, cb, qos, raw=raw,
+                                   event_callbacks=guard.event_callbacks())
+    guard.attach(sub)
+    return sub, guard
+
+
+def replay_topic(name: str) -> str:
+    """Where a publisher re-sends old messages of fully qualified ``name`` for recorders:
+    ``/ns/state`` -> ``/ns/replay/state``, ``/clock`` -> ``/replay/clock``."""
+    head, _, tail = name.rpartition("/")
+    return f"{head}/replay/{tail}"
+
+
+REPLAY_REQUEST_TOPIC = "record_replay"
+
+
+class ReplayCache:
+    """The last ``depth`` messages a node published on each of its lockstep topics, by
+    stamp, sent again on ``replay/<topic>`` when a recorder asks on ``record_replay``
+    (std_msgs/String ``"<fully qualified topic> <from ns> <to ns>"``).
+
+    A recorder that lost or refused a step (a loaded machine, a foreign publisher on the
+    topic) gets the graph's own bytes back, identical, on a topic of their own: the nodes'
+    inputs never see a replay. The plant never runs more than ``record_window`` steps
+    ahead of the recorder, fewer than ``depth``, so every step can still be replayed."""
+
+    def __init__(self, node, depth: int = 1000):
+        from std_msgs.msg import String
+        self.node = node
+        self.depth = depth
+        self.cache: dict = {}          # fully qualified topic -> {stamp: bytes}, oldest first
+        self.replay_pubs: dict = {}
+        self.replayed = 0
+        node.create_subscription(String, REPLAY_REQUEST_TOPIC, self._on_request, QOS_LOCKSTEP)
+
+    def add(self, pub):
+        """Keep what ``pub`` publishes through :meth:`publish`; returns ``pub``."""
+        name = pub.topic_name
+        self.cache[name] = {}
+        self.replay_pubs[name] = self.node.create_publisher(pub.msg_type, replay_topic(name),
+                                                            QOS_LOCKSTEP_PUB)
+        return pub
+
+    def publish(self, pub, stamp: int, data: bytes) -> None:
+        pub.publish(data)
+        c = self.cache[pub.topic_name]
+        c[stamp] = data
+        if len(c) > self.depth:
+            del c[next(iter(c))]
+
+    def _on_request(self, msg) -> None:
+        try:
+            topic, lo, hi = msg.data.split()
+            lo, hi = int(lo), int(hi)
+        except ValueError:
+            return
+        c = self.cache.get(topic)
+        if c is None:
+            return
+        pub = self.replay_pubs[topic]
+        for stamp, data in list(c.items()):
+            if lo <= stamp <= hi:
+                pub.publish(data)
+                self.replayed += 1
+
+
 class LockstepInputs:
     """A controller's inputs: subscriptions whose messages are converted, paired by stamp
     and handed to ``on_inputs(stamp_ns, values)``.
@@ -154,15 +319,17 @@ class LockstepInputs:
     (it may have been lost while the graph was still connecting).
     """
 
-    def __init__(self, node, refusals, inputs, on_inputs):
+    def __init__(self, node, refusals, inputs, on_inputs, replay: ReplayCache | None = None):
         self.refusals = refusals
+        self.replay = replay
         self.sync = StampSync([i[0] for i in inputs], on_inputs)
         self.last = ()
+        self.guards = {}
         for key, msg_type, topic, convert in inputs:
             raw = getattr(convert, "raw", False)
-            node.create_subscription(msg_type, topic,
-                                     lambda msg, k=key, c=convert, r=raw: self._on(k, c, msg, r),
-                                     QOS_LOCKSTEP, raw=raw)
+            _, self.guards[key] = guarded_subscription(
+                node, msg_type, topic, lambda msg, k=key, c=convert, r=raw: self._on(k, c, msg, r),
+                QOS_LOCKSTEP, refusals, raw=raw)
 
     def _on(self, key, convert, msg, raw=False) -> None:
         if raw:
@@ -183,10 +350,16 @@ class LockstepInputs:
                 self.refusals.refuse(f"{key}: stale or out-of-order stamp")
 
     def publish(self, *pairs) -> None:
-        """Publish the answer to the current stamp: (publisher, message or bytes) pairs."""
+        """Publish the answer to the current stamp: (publisher, bytes) pairs (kept for
+        replays when the node has a ReplayCache)."""
         self.last = pairs
-        for pub, out in pairs:
-            pub.publish(out)
+        if self.replay is not None:
+            stamp = self.sync.last_fired
+            for pub, out in pairs:
+                self.replay.publish(pub, stamp, out)
+        else:
+            for pub, out in pairs:
+                pub.publish(out)
 
     def reset(self) -> None:
         self.sync.reset()
@@ -295,19 +468,25 @@ def run(node_factory, args=None) -> int:
         signal.signal(sig, lambda *_: stopping.append(True))
     from quad_sim.graph import use_dds_profile
     use_dds_profile(os.environ)     # e.g. under `ros2 run`; before rclpy makes a participant
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as e:       # noqa: BLE001 (rcl's errors: bad --ros-args, security, ...)
+        print(f"[FATAL] cannot start: {_first_line(e)}", file=sys.stderr)
+        return 2
     node = executor = None
     code = 0
     try:
         try:
             node = node_factory()
-        except (ValueError, TypeError) as e:
-            print(f"[FATAL] cannot start: {e}", file=sys.stderr)
+        except Exception as e:   # noqa: BLE001 (bad parameters; rcl: e.g. SROS2 Enforce)
+            if not isinstance(e, (ValueError, TypeError)) and type(e).__name__ != "RCLError":
+                raise                # a bug: its traceback belongs in the log
+            print(f"[FATAL] cannot start: {_first_line(e)}", file=sys.stderr)
             code = 2                 # also the watchdog's, should the teardown hang
             return code
         executor = make_executor()
         executor.add_node(node)
-        spin(executor, stop=lambda: bool(stopping))
+        spin(executor, stop=lambda: bool(stopping) or getattr(node, "done", False))
         code = getattr(node, "exit_code", 0)
     finally:
         _teardown_watchdog(code)
@@ -319,6 +498,11 @@ def run(node_factory, args=None) -> int:
         if rclpy.ok():
             rclpy.shutdown()
     return code
+
+
+def _first_line(e: Exception) -> str:
+    text = str(e).strip() or type(e).__name__
+    return text.splitlines()[0]
 
 
 TEARDOWN_TIMEOUT = 5.0

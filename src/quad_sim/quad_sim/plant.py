@@ -31,6 +31,7 @@ class Outcome:
     TUMBLED = "tumbled"                # tilt beyond 90 degrees: upside down
     COMMAND_TIMEOUT = "command_timeout"  # lockstep: a controller did not answer in time
     ABORTED = "aborted"                # stopped by the user (Ctrl-C) or a reset
+    RECORD_TIMEOUT = "record_timeout"  # lockstep: the recorder stopped acknowledging steps
 
 
 @dataclass

@@ -10,7 +10,16 @@ If the commands do not arrive the tick is sent again every ``resend_period`` s (
 discovery races at start); after ``command_timeout`` s the episode ends with status
 ``command_timeout``: it never hangs.
 
-Real-time mode: a wall-clock timer steps the plant with the latest commands. When thrust
+The record is part of the lockstep: with ``record_window`` > 0 the plant never runs more
+than that many steps ahead of the recorder's acknowledgement on ``record_ack``, and every
+lockstep message it publishes is kept (node_tools.ReplayCache) so that a recorder can ask
+for a step it missed. Only the graph's own publishers drive a flight: a topic with a second
+publisher is refused by every node (node_tools.SourceGuard); while the plant sees one on any
+lockstep topic, and ``foreign_grace`` s after, it does not step (and does not time out),
+then sends the step again so that every node gets it from the graph's own publishers.
+
+Real-time mode: a wall-clock timer steps the plant with the latest commands, each a step
+of the episode at most ``command_window`` s old (deadline figures in ``status``). When thrust
 or torque has not come for ``failsafe_timeout`` s (a controller died or hangs), the onboard
 failsafe (quad_sim.failsafe) levels the vehicle, holds altitude 1 s, then descends at
 0.5 m/s; normal control resumes as soon as both commands flow again. The status says so.
@@ -31,6 +40,7 @@ from __future__ import annotations
 import math
 import time
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
@@ -46,9 +56,11 @@ from visualization_msgs.msg import MarkerArray
 from quad_sim import messages as M
 from quad_sim import viz
 from quad_sim import wire as W
+from quad_sim.deadlines import Deadlines
 from quad_sim.failsafe import Failsafe
 from quad_sim.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, Param,
-                                 Refusals, StampSync, declare)
+                                 Refusals, ReplayCache, StampSync, declare,
+                                 guarded_subscription)
 from quad_sim.plant import Disturbances, Outcome, Plant
 from quad_sim.vehicle import PRESETS
 
@@ -73,6 +85,18 @@ PARAMS = [
     Param("failsafe_timeout", 0.5, "s (wall), real-time mode: controller silence after which "
           "the onboard failsafe levels the vehicle, holds 1 s, then descends at 0.5 m/s",
           0.01, 60.0),
+    Param("record_window", 0, "steps the plant may run ahead of the recorder's "
+          "acknowledgement on record_ack (the launcher's recorder: every step reaches the "
+          "run folder however loaded the machine); 0 = no recorder to wait for", 0, 900,
+          read_only=True),
+    Param("record_timeout", 60.0, "s (wall) to wait for the recorder before the episode ends "
+          "as record_timeout", 0.1, 3600.0),
+    Param("command_window", 0.25, "s, real-time mode: a command is taken only when its "
+          "stamp is within this window before the plant's time (the state it answers)",
+          0.001, 10.0),
+    Param("foreign_grace", 0.5, "s (wall), lockstep: after the last foreign publisher has "
+          "gone, the flight stays held this long (every participant drops it from "
+          "discovery at its own moment), then the step is sent again", 0.0, 60.0),
     Param("min_subscribers", 2, "subscribers of state to wait for before the first tick "
           "(the two controllers; the launcher adds its recorder)", 0, 100, read_only=True),
     Param("vehicle", "paper", "vehicle preset: paper (Table 1) or realistic (d = 6e-7)"),
@@ -143,13 +167,15 @@ class PlantNode(Node):
         self.refusals = Refusals(self)
         self.exit_code = 0
 
-        self.pub_clock = self.create_publisher(Clock, "/clock", QOS_LOCKSTEP_PUB)
-        self.pub_episode = self.create_publisher(TimeReference, "episode_time",
-                                                 QOS_LOCKSTEP_PUB)
-        self.pub_state = self.create_publisher(Odometry, "state", QOS_LOCKSTEP_PUB)
-        self.pub_truth = self.create_publisher(Odometry, "ground_truth", QOS_LOCKSTEP_PUB)
-        self.pub_rotors = self.create_publisher(JointState, "rotor_speeds",
-                                                QOS_LOCKSTEP_PUB)
+        # Every lockstep message is kept for a recorder's replay requests (ReplayCache).
+        self.replay = ReplayCache(self)
+        lockstep_pub = lambda t, n: self.replay.add(  # noqa: E731
+            self.create_publisher(t, n, QOS_LOCKSTEP_PUB))
+        self.pub_clock = lockstep_pub(Clock, "/clock")
+        self.pub_episode = lockstep_pub(TimeReference, "episode_time")
+        self.pub_state = lockstep_pub(Odometry, "state")
+        self.pub_truth = lockstep_pub(Odometry, "ground_truth")
+        self.pub_rotors = lockstep_pub(JointState, "rotor_speeds")
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
         self.pub_path = self.create_publisher(Path, "path", QOS_PUB)
         self.pub_markers = self.create_publisher(MarkerArray, "markers", QOS_PUB)
@@ -161,11 +187,28 @@ class PlantNode(Node):
         self._markers = None
         # Lockstep traffic as serialized bytes both ways (quad_sim.wire): same messages on
         # the wire, no message objects built per step.
-        self.create_subscription(WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP,
-                                 raw=True)
-        self.create_subscription(WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP,
-                                 raw=True)
+        # Only the controllers' own publishers are taken (node_tools.SourceGuard).
+        self.input_guards = {}
+        _, self.input_guards["thrust"] = guarded_subscription(
+            self, WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP, self.refusals, raw=True)
+        _, self.input_guards["torque"] = guarded_subscription(
+            self, WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP, self.refusals, raw=True)
+        # The recorder's acknowledgements (record_window > 0): the stamp up to which it
+        # holds every lockstep message of the episode.
+        self.record_window_ns = self.values["record_window"] * self.period_ns
+        self.acked_ns = -1
+        self._held = None              # (stamp, commands) waiting for the recorder
+        self._held_since = None
+        if self.record_window_ns:
+            self.ack_sub, self.input_guards["record_ack"] = guarded_subscription(
+                self, Time, "record_ack", self._on_ack, QOS_LOCKSTEP, self.refusals)
         self.create_service(Trigger, "~/reset", self._on_reset)
+        # Publishers of the graph's lockstep topics other than the graph's own (checked by
+        # the watchdog): while there are any, the flight is held, not timed out.
+        self.foreign = {}
+        self.foreign_seen = {}         # every foreign publisher seen: topic -> node names
+        self.foreign_held_s = 0.0
+        self.deadlines = Deadlines()
         self.sync = StampSync(("thrust", "torque"), self._on_commands)
 
         self.t_ns = 0                  # current simulated time
@@ -183,6 +226,7 @@ class PlantNode(Node):
         self.failsafe = None
         self.failsafe_since = None
         self.failsafe_steps = 0
+        self.waiting_steps = 0
         self.wall_started = time.monotonic()
         if self.lockstep:
             self._wait_since = time.monotonic()
@@ -217,6 +261,17 @@ class PlantNode(Node):
         self.sync.reset()
         self.sync.last_fired = self.t_ns - 1
         self.last_cmd = None
+        self.latest = {"thrust": None, "torque": None}
+        self.fresh = dict.fromkeys(self.latest, time.monotonic())   # grace at the start
+        self.failsafe_since = None
+        self.failsafe_steps = 0
+        self.waiting_steps = 0
+        self.deadlines = Deadlines()
+        self._held = None
+        self._held_since = None
+        self.foreign_held_s = 0.0
+        self._last_watchdog = time.monotonic()
+        self._state_cache = None
         self._path = M.PathBuffer(v["path_length"])
         self._viz_next_ns = self.t_ns
         self._publish_status("running")
@@ -255,22 +310,33 @@ class PlantNode(Node):
         """/clock for t_k, and episode_time for it unless it was announced with t_(k-1)."""
         if episode_time or self._announced_ns != self.t_ns:
             self._announce(self.t_ns)
-        self.pub_clock.publish(W.encode_clock(self.t_ns))
+        self.replay.publish(self.pub_clock, self.t_ns, W.encode_clock(self.t_ns))
 
     def _announce(self, t_ns: int) -> None:
-        self.pub_episode.publish(W.encode_time_reference(
+        self.replay.publish(self.pub_episode, t_ns, W.encode_time_reference(
             t_ns, self.episode_start_ns, f"episode {self.episode}"))
         self._announced_ns = max(self._announced_ns, t_ns)
 
     def _send_state(self) -> None:
-        meas = self.plant.measure()
-        self.pub_state.publish(W.encode_state(self.t_ns, meas))
-        if self.plant.dist.position_noise or self.plant.dist.velocity_noise \
-                or self.plant.dist.attitude_noise or self.plant.dist.rate_noise:
-            self.pub_truth.publish(W.encode_state(self.t_ns, self.plant.state()))
-        omega = self.plant.omega
-        b = self.plant.params.thrust_factor
-        self.pub_rotors.publish(W.encode_rotors(self.t_ns, omega, [b * w * w for w in omega]))
+        # Encoded once per step: a re-sent tick sends the same bytes (a second measure()
+        # would draw new sensor noise and make the flight depend on the re-sends).
+        if self._state_cache is None or self._state_cache[0] != self.t_ns:
+            meas = self.plant.measure()
+            truth = None
+            if self.plant.dist.position_noise or self.plant.dist.velocity_noise \
+                    or self.plant.dist.attitude_noise or self.plant.dist.rate_noise:
+                truth = W.encode_state(self.t_ns, self.plant.state())
+            omega = self.plant.omega
+            b = self.plant.params.thrust_factor
+            self._state_cache = (self.t_ns, W.encode_state(self.t_ns, meas), truth,
+                                 W.encode_rotors(self.t_ns, omega, [b * w * w for w in omega]))
+        _, state, truth, rotors = self._state_cache
+        self.replay.publish(self.pub_state, self.t_ns, state)
+        if truth is not None:
+            self.replay.publish(self.pub_truth, self.t_ns, truth)
+        self.replay.publish(self.pub_rotors, self.t_ns, rotors)
+        if not self.lockstep:
+            self.deadlines.sent(self.t_ns, time.monotonic())
         nxt = self.t_ns + self.period_ns
         dur = self.values["duration"]
         if self.running and not (dur > 0.0 and nxt - self.episode_start_ns > round(dur * 1e9)):
@@ -335,7 +401,19 @@ class PlantNode(Node):
                 "steps": self.steps, "saturated_steps": self.saturated_steps,
                 "refused_inputs": self.refusals.total,
                 "failsafe": int(self.failsafe_since is not None),
-                "failsafe_steps": self.failsafe_steps, "resent_ticks": self.resent_ticks}
+                "failsafe_steps": self.failsafe_steps, "resent_ticks": self.resent_ticks,
+                "mode": self.values["mode"], "control_period": f"{self.period_ns * 1e-9:.9f}",
+                "foreign_held_s": f"{self.foreign_held_s:.3f}",
+                "foreign_publishers": "; ".join(f"{t}: {', '.join(n)}"
+                                                for t, n in self.foreign.items()),
+                "foreign_publishers_seen": "; ".join(
+                    f"{self.resolve_topic_name(t)}: {', '.join(sorted(n))}"
+                    for t, n in sorted(self.foreign_seen.items())),
+                "refused": "; ".join(f"{k}: {v}" for k, v in self.refusals.counts.items())}
+        if not self.lockstep:
+            vals["waiting_steps"] = self.waiting_steps
+            vals.update({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in
+                         self.deadlines.figures(self.steps + 1 if self.episode else 0).items()})
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         self.pub_status.publish(st)
 
@@ -348,8 +426,7 @@ class PlantNode(Node):
         if self.lockstep:
             self._offer("thrust", stamp, u1)
         elif u1 is not None:
-            self.latest["thrust"] = u1
-            self.fresh["thrust"] = time.monotonic()
+            self._take_realtime("thrust", stamp, u1)
 
     def _on_torque(self, data: bytes) -> None:
         stamp, tau, why = W.decode_torque(data)
@@ -358,8 +435,48 @@ class PlantNode(Node):
         if self.lockstep:
             self._offer("torque", stamp, tau)
         elif tau is not None:
-            self.latest["torque"] = tau
-            self.fresh["torque"] = time.monotonic()
+            self._take_realtime("torque", stamp, tau)
+
+    def _take_realtime(self, key, stamp, value) -> None:
+        """Real time: a command answers a state the plant sent in this episode, at most
+        ``command_window`` s ago; it must not be older than the one already held."""
+        if not self.running:
+            return
+        if stamp > self.t_ns:
+            self.refusals.refuse(f"{key}: stamp from the future")
+            return
+        if (stamp < self.episode_start_ns or (stamp - self.episode_start_ns) % self.period_ns
+                or self.t_ns - stamp > self.values["command_window"] * 1e9):
+            self.refusals.refuse(f"{key}: stamp outside the command window")
+            return
+        held = self.latest[key]
+        if held is not None and stamp < held[0]:
+            self.refusals.refuse(f"{key}: out-of-order stamp")
+            return
+        self.latest[key] = (stamp, value)
+        self.fresh[key] = time.monotonic()
+        other = self.latest["torque" if key == "thrust" else "thrust"]
+        if other is not None and other[0] == stamp:
+            self.deadlines.answered(stamp, time.monotonic())
+
+    def _on_ack(self, msg) -> None:
+        ns = msg.sec * 1_000_000_000 + msg.nanosec
+        if ns > self.acked_ns:
+            self.acked_ns = ns
+        if self._held is not None and self._record_allows():
+            stamp, cmds = self._held
+            self._held = None
+            self._held_since = None
+            self._on_commands(stamp, cmds)
+
+    def _record_allows(self) -> bool:
+        """May the plant step from t_k to t_(k+1)? Only while the recorder holds every step
+        up to t_(k+1) - record_window: the DDS writers keep 1000 samples, more than the
+        window, so whatever the recorder still misses can be repaired from them."""
+        if not self.record_window_ns:
+            return True
+        acked = max(self.acked_ns, self.episode_start_ns - self.period_ns)
+        return self.t_ns + self.period_ns - acked <= self.record_window_ns
 
     def _offer(self, key, stamp, value) -> None:
         if not self.running or stamp is None:     # None: not even a message (refused)
@@ -374,6 +491,17 @@ class PlantNode(Node):
         self.sync.add(key, stamp, value)
 
     def _on_commands(self, stamp: int, cmds: dict) -> None:
+        if self._holding(time.monotonic()):
+            # Someone else publishes on a lockstep topic (or did a moment ago): another
+            # node may have refused this step's messages. Do not step; the step is sent
+            # again once the graph is clean, and answered again (same bytes) for everyone.
+            self.sync.last_fired = stamp - 1
+            self._resend_after_hold = True
+            return
+        if not self._record_allows():
+            self._held = (stamp, cmds)           # stepped when the recorder catches up
+            self._held_since = time.monotonic()
+            return
         u1, tau = cmds["thrust"], cmds["torque"]
         if u1 is None or tau is None:
             # Refused (counted above): hold the previous command for this step.
@@ -412,20 +540,44 @@ class PlantNode(Node):
 
     def _watchdog(self) -> None:
         now = time.monotonic()
+        self._check_foreign(now)
         if self.episode == 0:
             if not self.values["autostart"]:
+                if now - self.wall_started > self.values["startup_timeout"]:
+                    self._give_up("nobody started an episode (~/reset) within "
+                                  "startup_timeout")
                 return
             if self.count_publishers("thrust") and self.count_publishers("torque") \
                     and self.count_subscribers("episode_time") \
-                    and self.count_subscribers("state") >= self.values["min_subscribers"]:
+                    and self.count_subscribers("state") >= self.values["min_subscribers"] \
+                    and not self.foreign:
                 self._start_episode()
                 self._wait_since = now
             elif now - self.wall_started > self.values["startup_timeout"]:
-                self.episode = 1
-                self._end_episode(Outcome.COMMAND_TIMEOUT,
-                                  "controllers did not appear within startup_timeout")
+                self._give_up("controllers did not appear within startup_timeout")
             return
         if not self.running:
+            return
+        if self._holding(now):
+            # Someone else publishes on a lockstep topic: the nodes refuse that topic's
+            # messages. Hold (and keep re-sending) rather than time out; the flight goes on
+            # unchanged once only the graph is left.
+            self.foreign_held_s += now - self._last_watchdog
+            self._wait_since = now
+            if self._held_since is not None:
+                self._held_since = now
+        elif self._resend_after_hold:
+            self._resend_after_hold = False
+            self.resent_ticks += 1
+            self._send_tick()
+            self._send_state()
+        self._last_watchdog = now
+        if self._held is not None:
+            if now - self._held_since > self.values["record_timeout"]:
+                self._end_episode(Outcome.RECORD_TIMEOUT,
+                                  f"the recorder acknowledged nothing after "
+                                  f"t={self.acked_ns * 1e-9:.3f} s within "
+                                  f"{self.values['record_timeout']} s")
             return
         waited = now - self._wait_since
         # The first step of an episode may also wait for discovery to finish.
@@ -442,11 +594,72 @@ class PlantNode(Node):
             self._send_tick()
             self._send_state()
 
+    _last_watchdog = 0.0
+    _resend_after_hold = False
+    _foreign_gone_at = -math.inf
+
+    def _holding(self, now: float) -> bool:
+        return bool(self.foreign) or now - self._foreign_gone_at < self.values["foreign_grace"]
+    # The lockstep topics the plant watches for publishers other than the graph's own.
+    WATCHED = ("thrust", "torque", "state", "reference", "attitude_setpoint",
+               "rotor_speeds", "episode_time", "/clock")
+
+    def _check_foreign(self, now: float) -> None:
+        """Which lockstep topics have more than one publisher (every 0.1 s)."""
+        if now - getattr(self, "_foreign_checked", 0.0) < 0.1:
+            return
+        self._foreign_checked = now
+        found = {}
+        for t in self.WATCHED + (("record_ack",) if self.record_window_ns else ()):
+            if self.count_publishers(t) > 1:
+                infos = self.get_publishers_info_by_topic(self.resolve_topic_name(t))
+                found[t] = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                                  for i in infos)
+        for t, n in found.items():
+            self.foreign_seen.setdefault(t, set()).update(n)
+        if found != self.foreign:
+            self.foreign = found
+            if found:
+                what = "; ".join(f"{self.resolve_topic_name(t)} from {', '.join(n)}"
+                                 for t, n in found.items())
+                msg = f"held: foreign publishers on {what}"
+                self.get_logger().warning(msg + " (their messages are refused)")
+                self.foreign_events += 1
+            else:
+                self._foreign_gone_at = now
+                msg = "running" if self.running else (self.outcome or "waiting")
+                self.get_logger().info("no foreign publishers left")
+            self._publish_status(msg)
+
+    foreign_events = 0
+    foreign_seen: dict = {}
+
+    def _give_up(self, why: str) -> None:
+        """No episode can start: say so and end the node (exit code 3)."""
+        self.episode = 1
+        self._end_episode(Outcome.COMMAND_TIMEOUT, why)
+        self.get_logger().error(f"{why} ({self.values['startup_timeout']} s); exiting")
+        self.exit_code = 3
+        self.done = True
+
+    done = False
+    _last_rt_tick = None
+
     # -- real-time mode ------------------------------------------------------------------
     def _realtime_step(self) -> None:
         if not self.running:
             return
         now = time.monotonic()
+        self.deadlines.tick(now)
+        # A loop that was itself held up (descheduled on a loaded machine) has not yet
+        # handled the commands that came meanwhile: its own stall is not the controllers'
+        # silence.
+        period = self.period_ns * 1e-9
+        gap = now - self._last_rt_tick if self._last_rt_tick is not None else period
+        self._last_rt_tick = now
+        if gap > 2.0 * period:
+            for k in self.fresh:
+                self.fresh[k] += gap - period
         silent = [k for k, t in self.fresh.items()
                   if now - t > self.values["failsafe_timeout"]]
         if silent:
@@ -458,12 +671,18 @@ class PlantNode(Node):
                 self._publish_status(msg)
             cmd = self.failsafe.command(self.plant.state(), now - self.failsafe_since)
             self.failsafe_steps += 1
+        elif self.latest["thrust"] is None or self.latest["torque"] is None:
+            # A new episode before its first commands: hold level, like the failsafe's hold.
+            cmd = self.failsafe.command(self.plant.state(), 0.0)
+            self.waiting_steps += 1
         else:
             if self.failsafe_since is not None:
                 self.failsafe_since = None
                 self.get_logger().info("controllers are back: normal control resumed")
                 self._publish_status("resumed after failsafe")
-            cmd = (self.latest["thrust"], *self.latest["torque"])
+            thrust, torque = self.latest["thrust"], self.latest["torque"]
+            self.deadlines.applied(min(thrust[0], torque[0]), self.t_ns)
+            cmd = (thrust[1], *torque[1])
         self._advance(cmd)
         if self.running:
             self._send_state()

@@ -73,11 +73,27 @@ def plot_flight(data: np.ndarray, out_dir: Path, title: str = "") -> list:
     return files
 
 
+def _recover_if_killed(run: Path) -> None:
+    """A run folder whose launcher was killed is recovered first (quad_sim.recover)."""
+    import json
+
+    from quad_sim.recover import launcher_gone, mcap_readable, recover
+    try:
+        summary = json.loads((run / "summary.json").read_text())
+    except (OSError, ValueError):
+        summary = {}
+    mcap = run / "flight.mcap"
+    if launcher_gone(summary) or (summary.get("exit_status") not in (None, "running")
+                                  and mcap.exists() and not mcap_readable(mcap)):
+        recover(run, say=lambda m: print(m, file=sys.stderr))
+
+
 def load(src: Path) -> np.ndarray:
     """The flight table of a run folder (its flight.csv, else its flight.mcap) or of an .mcap
     recording; FileNotFoundError / ValueError with the reason."""
     src = Path(src)
     if src.is_dir():
+        _recover_if_killed(src)
         if (src / "flight.csv").exists():
             from quad_sim.recorder import read_csv
             return read_csv(src / "flight.csv")

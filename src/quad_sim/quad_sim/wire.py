@@ -474,21 +474,37 @@ def _wrench(b):
     return stamp, c.d6(b, _a8(o))
 
 
+# A command's header as the controllers write it: frame_id base_link (length with its NUL).
+_BODY_FRAME_CDR = struct.pack("<I", len(BODY_FRAME) + 1) + BODY_FRAME.encode() + b"\0"
+_BODY_FRAME_CDR_BE = struct.pack(">I", len(BODY_FRAME) + 1) + BODY_FRAME.encode() + b"\0"
+
+
+def _body_frame(b) -> bool:
+    """The header's frame_id is base_link (a command in any other frame is refused)."""
+    want = _BODY_FRAME_CDR if b[1:2] == b"\x01" else _BODY_FRAME_CDR_BE
+    return b[12:12 + len(want)] == want
+
+
 def decode_thrust(b, max_thrust: float):
-    """WrenchStamped on ``thrust`` -> (stamp_ns, U1 | None, reason | None)."""
+    """WrenchStamped on ``thrust`` (frame base_link) -> (stamp_ns, U1 | None, reason)."""
     try:
         stamp, v = _wrench(b)
     except _ERRORS:
         return None, None, "thrust: malformed message"
+    if not _body_frame(b):
+        return stamp, None, f"thrust: frame_id is not {BODY_FRAME}"
     return (stamp, *check_thrust(v[2], max_thrust))
 
 
 def decode_torque(b):
-    """WrenchStamped on ``torque`` -> (stamp_ns, (U2, U3, U4) | None, reason | None)."""
+    """WrenchStamped on ``torque`` (frame base_link) -> (stamp_ns, (U2, U3, U4) | None,
+    reason)."""
     try:
         stamp, v = _wrench(b)
     except _ERRORS:
         return None, None, "torque: malformed message"
+    if not _body_frame(b):
+        return stamp, None, f"torque: frame_id is not {BODY_FRAME}"
     return (stamp, *check_torque(v[3:6]))
 
 

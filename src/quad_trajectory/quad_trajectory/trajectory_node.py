@@ -19,7 +19,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_sim import messages as M
 from quad_sim import wire as W
 from quad_sim.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, Param, Refusals,
-                                  declare)
+                                  ReplayCache, declare, guarded_subscription)
 from quad_trajectory.trajectories import KINDS, make_trajectory
 
 PARAMS = [
@@ -65,11 +65,13 @@ class TrajectoryNode(Node):
         self.refusals = Refusals(self)
         self.traj = None
         declare(self, PARAMS, build, self._apply)
-        self.pub = self.create_publisher(MultiDOFJointTrajectory, "reference", QOS_LOCKSTEP_PUB)
+        self.replay = ReplayCache(self)
+        self.pub = self.replay.add(self.create_publisher(MultiDOFJointTrajectory, "reference",
+                                                         QOS_LOCKSTEP_PUB))
         self.pub_path = self.create_publisher(Path, "reference_path", QOS_LATCHED)
         # Raw in, raw out (quad_sim.wire): no message objects on the lockstep path.
-        self.create_subscription(TimeReference, "episode_time", self._on_tick, QOS_LOCKSTEP,
-                                 raw=True)
+        guarded_subscription(self, TimeReference, "episode_time", self._on_tick, QOS_LOCKSTEP,
+                             self.refusals, raw=True)
 
     def _apply(self, values: dict) -> None:
         self.traj = build(values)
@@ -106,7 +108,8 @@ class TrajectoryNode(Node):
             return
         ref = self.traj.sample(max(0.0, tau))
         ref.t = t
-        self.pub.publish(W.encode_reference(sec, nanosec, ref))   # the tick's own stamp
+        # The tick's own stamp; kept for a recorder's replay requests.
+        self.replay.publish(self.pub, stamp_ns, W.encode_reference(sec, nanosec, ref))
         if not self._path_published:
             t0 = start_ns // 1_000_000_000 + (start_ns % 1_000_000_000) * 1e-9  # from_stamp
             self._publish_path(t0, M.ns_to_stamp(stamp_ns))

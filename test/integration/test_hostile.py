@@ -1,0 +1,297 @@
+"""The stack attacked from outside, as a careless or hostile user would: CPU hogs beside
+it, a foreign node publishing on its topics, kill -9 of the launcher, two launches at once,
+garbage on the command line. Every case starts real processes and reads real files."""
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from flights import fly, fly_at_once
+from harness import wait_for
+from quad_sim.graph import graph_env, pick_domain_id, release_domain_id
+from quad_sim.recorder import read_csv
+
+TOOLS = Path(__file__).parent / "tools"
+
+
+def processes_in_domain(domain: int) -> list:
+    """Pids of this project's node processes running with ROS_DOMAIN_ID=domain."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / "environ").read_bytes().split(b"\0")
+            cmd = (d / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in env and b"/lib/quad_" in cmd:
+            out.append(int(d.name))
+    return out
+
+
+@contextmanager
+def cpu_hogs(n: int = 2):
+    """``n`` CPU-bound processes beside the test, for as long as the block runs."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+
+
+@pytest.fixture(scope="module")
+def clean_60s(tmp_path_factory):
+    """The reference: a 60 s lockstep flight on a machine with nothing else to do."""
+    tmp = tmp_path_factory.mktemp("clean")
+    p, run, s = fly(tmp, "clean", "--duration", "60", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    assert s["record"]["complete"] and s["samples"] == 6001
+    return run
+
+
+def test_a_lockstep_record_under_two_cpu_hogs_is_complete_and_identical(tmp_path, clean_60s):
+    with cpu_hogs(2):
+        p, run, s = fly(tmp_path, "loaded", "--duration", "60", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
+    assert s["record"]["rows"] == 6001
+    assert all(n == 6001 for n in s["record"]["mcap_stamps"].values()), s["record"]
+    assert (run / "flight.csv").read_bytes() == (clean_60s / "flight.csv").read_bytes()
+
+
+def _fly_with_intruder(tmp_path, name, *intruder_args):
+    """A 60 s flight with a foreign node publishing on its topics for 2 s once it flies."""
+    domain = pick_domain_id()
+    try:
+        env = graph_env(domain)
+        launcher = subprocess.Popen(
+            [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path), "--name",
+             name, "--quiet", "--duration", "60", "--no-plots", "--domain-id", str(domain)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        csv = tmp_path / name / "flight.csv"
+        wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 10, 120,
+                 "the flight to be under way")
+        intruder = subprocess.run(
+            [sys.executable, str(TOOLS / "intruder.py"), "--seconds", "2", *intruder_args],
+            env=env, capture_output=True, text=True, timeout=120)
+        out, err = launcher.communicate(timeout=300)
+    finally:
+        release_domain_id(domain)
+    assert intruder.returncode == 0, intruder.stderr
+    assert "sent" in intruder.stdout
+    run = tmp_path / name
+    return launcher.returncode, err, run, json.loads((run / "summary.json").read_text())
+
+
+@pytest.mark.parametrize("stamps", ["current", "future"])
+def test_a_foreign_publisher_changes_nothing_and_is_reported(tmp_path, clean_60s, stamps):
+    args = ["--future", "10000"] if stamps == "future" else []
+    code, err, run, s = _fly_with_intruder(tmp_path, f"intruded_{stamps}", *args)
+    assert code == 0, err
+    assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
+    # The flight is the one the graph flies alone, to the byte; the summary's time is the
+    # plant's, not the intruder's stamps.
+    assert (run / "flight.csv").read_bytes() == (clean_60s / "flight.csv").read_bytes()
+    assert s["sim_time_s"] == pytest.approx(60.0) and s["steps"] == 6000
+    # ... and the intrusion is reported: who published where, how long the flight was
+    # held, how many messages were refused (by the plant and by the recorder).
+    seen = s["record"]["foreign_publishers_seen"]
+    for topic in ("/state", "/reference", "/thrust", "/torque"):
+        assert f"{topic}:" in seen and "/intruder" in seen, seen
+    assert s["held_for_foreign_publishers_s"] > 0.5
+    assert "foreign publisher" in s["plant_refused"]
+    assert set(s["mcap_refused_foreign"]) >= {"/state", "/reference", "/thrust", "/torque"}
+    # None of its messages is in the recording.
+    with open(run / "flight.mcap", "rb") as f:
+        reader = make_reader(f)
+        xs = [m for _, ch, m in reader.iter_messages(topics=["/thrust"])]
+    from quad_sim import wire as W
+    assert all(abs(W.read_wrench(m.data)[1][2] - 30.0) > 1e-9 for m in xs)
+
+
+def test_a_killed_launcher_leaves_a_run_that_recover_and_plot_read(tmp_path):
+    domain = pick_domain_id()
+    rng = random.Random(os.getpid())
+    try:
+        env = graph_env(domain)
+        p = subprocess.Popen(
+            [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path), "--name",
+             "killed", "--quiet", "--duration", "200", "--no-plots", "--domain-id",
+             str(domain)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+        run = tmp_path / "killed"
+        wait_for(lambda: (run / "flight.csv").exists()
+                 and (run / "flight.csv").stat().st_size > 20_000, 120, "a few steps flown")
+        time.sleep(rng.uniform(0.0, 3.0))            # a random moment of the flight
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+        # The nodes follow their launcher (PR_SET_PDEATHSIG), so nothing flies on.
+        wait_for(lambda: not processes_in_domain(domain), 20, "the nodes to exit")
+    finally:
+        release_domain_id(domain)
+    assert json.loads((run / "summary.json").read_text())["exit_status"] == "running"
+    rows_before = len(read_csv(run / "flight.csv"))
+    plot = subprocess.run([sys.executable, "-m", "quad_sim.plots", str(run)],
+                          capture_output=True, text=True, timeout=300)
+    assert plot.returncode == 0, plot.stderr
+    assert "recover:" in plot.stderr                 # it recovered the folder first
+    assert list(run.glob("*.png")), plot.stdout
+    s = json.loads((run / "summary.json").read_text())
+    assert s["exit_status"] == "killed" and s["record"]["complete"] is False
+    with open(run / "flight.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()      # readable by the mcap library now
+    assert summary is not None and summary.statistics.message_count > 1000
+    table = read_csv(run / "flight.csv")
+    assert len(table) >= rows_before > 0
+    k = np.rint(table[:, 0] / 0.01)
+    assert np.array_equal(k, np.arange(len(table)))  # every step up to the last, no holes
+    again = subprocess.run([sys.executable, "-m", "quad_sim.recover", str(run)],
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0 and len(read_csv(run / "flight.csv")) == len(table)
+
+
+def test_two_launches_in_the_same_instant_get_a_run_folder_each(tmp_path):
+    procs = [subprocess.Popen([sys.executable, "-m", "quad_sim.launcher", "--runs-dir",
+                               str(tmp_path), "--quiet", "--duration", "2", "--no-plots"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1] for o in outs]
+    dirs = [Path(o[0].strip().splitlines()[-1]) for o in outs]
+    assert dirs[0] != dirs[1] and sorted(tmp_path.iterdir()) == sorted(dirs)
+    for d in dirs:
+        s = json.loads((d / "summary.json").read_text())
+        assert s["exit_status"] == "finished" and s["samples"] == 201
+
+
+def _gains(tmp_path, text):
+    f = tmp_path / "gains.yaml"
+    f.write_text(text)
+    return str(f)
+
+
+BAD_COMMAND_LINES = {
+    "set_not_a_number": (["--set", "quad_backstepping.k1=abc"], "k1: expected double"),
+    "set_negative_gain": (["--set", "quad_backstepping.k1=-3"], "k1"),
+    "set_unknown_parameter": (["--set", "quad_backstepping.k9=1.0"], "no parameter 'k9'"),
+    "set_unknown_package": (["--set", "quad_nothing.k1=1.0"], "no node package"),
+    "set_without_value": (["--set", "quad_backstepping.k1"], "PACKAGE.PARAM=VALUE"),
+    "negative_duration": (["--duration", "-1"], "positive"),
+    "gains_negative": (["--gains", "@k1: -3.0"], "k1"),
+    "gains_missing": (["--gains", "/nonexistent/gains.yaml"], "does not exist"),
+    "gains_without_ros_parameters": (["--gains", "@k1: 20.0"], "ros__parameters"),
+    "bad_namespace": (["--namespace", "bad name"], "not a valid ROS 2 namespace"),
+    "domain_out_of_range": (["--domain-id", "999"], "ROS_DOMAIN_ID is 0..232"),
+    "no_such_config": (["--config", "nosuch"], "no config 'nosuch'"),
+    "mpc_horizon_refused": (["--set", "quad_mpc.control_horizon=300"], "control_horizon"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_COMMAND_LINES))
+def test_a_bad_command_line_gets_one_line_exit_2_and_no_run_folder(tmp_path, case):
+    args, expect = BAD_COMMAND_LINES[case]
+    args = list(args)
+    if args[0] == "--gains" and args[1].startswith("@"):
+        body = args[1][1:]
+        text = (f"/**:\n  ros__parameters:\n    {body}\n" if case == "gains_negative"
+                else f"/**:\n  {body}\n")
+        args[1] = _gains(tmp_path, text)
+    runs = tmp_path / "runs"
+    p = subprocess.run([sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(runs),
+                        *args], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert "Traceback" not in p.stderr
+    assert expect in p.stderr, p.stderr
+    assert len(lines) <= 3, p.stderr                # argparse: usage + one error line
+    assert not runs.exists() or not any(runs.iterdir())
+
+
+def test_an_unwritable_runs_dir_is_one_line_and_exit_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    p = subprocess.run([sys.executable, "-m", "quad_sim.launcher", "--runs-dir",
+                        str(blocker / "runs"), "--duration", "1"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "cannot write the run folder" in p.stderr, p.stderr
+
+
+def test_an_existing_run_name_is_refused_and_left_alone(tmp_path):
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "taken" / "flight.csv").mkdir()      # even a flight.csv that is a folder
+    p = subprocess.run([sys.executable, "-m", "quad_sim.launcher", "--runs-dir",
+                        str(tmp_path), "--name", "taken", "--duration", "1"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "exists already" in p.stderr and "Traceback" not in p.stderr
+    assert (tmp_path / "taken" / "flight.csv").is_dir()
+
+
+def test_a_plant_left_alone_exits_after_startup_timeout(tmp_path):
+    domain = pick_domain_id()
+    try:
+        from quad_sim.graph import Process
+        p = Process("quad_sim", "plant", ["-p", "startup_timeout:=1.0"], graph_env(domain),
+                    tmp_path)
+        code = p.wait(30)
+    finally:
+        release_domain_id(domain)
+    assert code == 3, p.log_tail()
+    assert "controllers did not appear within startup_timeout" in p.log_tail()
+    assert "Traceback" not in p.log_tail()
+
+
+def test_a_realtime_helix_under_two_cpu_hogs_tracks_and_reports_its_deadlines(tmp_path):
+    with cpu_hogs(2):
+        p, run, s = fly(tmp_path, "rt", "--mode", "realtime", "--duration", "40", "--no-plots")
+    assert p.returncode == 0, p.stderr
+    assert s["exit_status"] == "finished"
+    assert s["wall_time_s"] >= 39.0                  # paced by the wall clock
+    assert max(s["max_abs_err_x"], s["max_abs_err_y"], s["max_abs_err_z"]) < 0.05
+    assert s["max_tilt_deg"] <= 35.0 + 1e-6          # the controller's tilt limit holds
+    d = s["deadlines"]
+    for k in ("command_latency_ms_p50", "command_latency_ms_p99", "command_latency_ms_max",
+              "late_steps", "missed_states", "max_loop_gap_ms"):
+        assert d[k] is not None and d[k] >= 0, d
+    assert d["command_latency_ms_p50"] <= d["command_latency_ms_p99"] <= \
+        d["command_latency_ms_max"]
+    assert s["failsafe_steps"] == 0
+    print(f"real time under two CPU hogs: {d}")
+
+
+def test_sros2_enforce_fails_closed_on_the_wheels(tmp_path):
+    """The PyPI wheels' Fast DDS has no security plugins, so with ROS_SECURITY_STRATEGY
+    Enforce a node refuses to start (one line, exit 2) rather than talk unauthenticated.
+    SROS2 itself needs a ROS install (docs/faults.md)."""
+    keys = tmp_path / "keystore" / "enclaves" / "plant"
+    keys.mkdir(parents=True)
+    for f in ("identity_ca.cert.pem", "cert.pem", "key.pem", "permissions_ca.cert.pem",
+              "governance.p7s", "permissions.p7s"):
+        (keys / f).write_text("placeholder\n")
+    domain = pick_domain_id()
+    try:
+        env = graph_env(domain)
+        env.update(ROS_SECURITY_ENABLE="true", ROS_SECURITY_STRATEGY="Enforce",
+                   ROS_SECURITY_KEYSTORE=str(tmp_path / "keystore"),
+                   ROS_SECURITY_ENCLAVE_OVERRIDE="/plant")
+        from quad_sim.graph import find_executable
+        p = subprocess.run([str(find_executable("quad_sim", "plant"))], env=env,
+                           capture_output=True, text=True, timeout=60)
+    finally:
+        release_domain_id(domain)
+    assert p.returncode == 2, p.stderr
+    assert "cannot start" in p.stderr and "security libraries" in p.stderr
+    assert "Traceback" not in p.stderr

@@ -1,0 +1,71 @@
+"""A foreign node in a flying graph's domain: it listens to ``state`` and publishes
+well-formed, plausible ``state``, ``reference``, ``thrust`` and ``torque`` messages at the
+current and the next step's stamps for ``--seconds`` s, then exits (exit 0).
+
+    python intruder.py --seconds 2 [--topics state,reference,thrust,torque] [--future S]
+
+``--future S`` stamps its messages S seconds ahead of the flight instead."""
+from __future__ import annotations
+
+import argparse
+import time
+
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from quad_sim import wire as W
+from quad_sim.node_tools import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
+from quad_sim.types import Reference, VehicleState
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=2.0)
+    ap.add_argument("--topics", default="state,reference,thrust,torque")
+    ap.add_argument("--future", type=float, default=0.0)
+    ap.add_argument("--name", default="intruder")
+    a = ap.parse_args()
+    rclpy.init()
+    node = rclpy.create_node(a.name)
+    topics = a.topics.split(",")
+    types = {"state": Odometry, "reference": MultiDOFJointTrajectory,
+             "thrust": WrenchStamped, "torque": WrenchStamped}
+    pubs = {t: node.create_publisher(types[t], t, QOS_LOCKSTEP_PUB) for t in topics}
+    latest = [None]
+    node.create_subscription(Odometry, "state", lambda b: latest.__setitem__(
+        0, W.decode_state(b)[0]), QOS_LOCKSTEP, raw=True)
+    t_end = None
+    sent = 0
+    from rclpy.executors import ExternalShutdownException
+    while rclpy.ok():
+        try:
+            rclpy.spin_once(node, timeout_sec=0.002)
+        except (ExternalShutdownException, KeyboardInterrupt):
+            break
+        if latest[0] is None:
+            continue
+        t_end = t_end or time.monotonic() + a.seconds
+        if time.monotonic() > t_end:
+            break
+        for k in (0, 1):
+            ns = latest[0] + k * 10_000_000 + int(a.future * 1e9)
+            t = ns * 1e-9
+            out = {"state": lambda: W.encode_state(ns, VehicleState(t, (5.0, -3.0, 1.0))),
+                   "reference": lambda: W.encode_reference(
+                       ns // 1_000_000_000, ns % 1_000_000_000,
+                       Reference(t, (-4.0, 4.0, 6.0))),
+                   "thrust": lambda: W.encode_wrench(ns, force=(0.0, 0.0, 30.0)),
+                   "torque": lambda: W.encode_wrench(ns, torque=(0.2, -0.2, 0.1))}
+            for tp in topics:
+                pubs[tp].publish(out[tp]())
+                sent += 1
+    print(f"intruder: sent {sent} messages")
+    node.destroy_node()
+    rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
