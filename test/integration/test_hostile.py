@@ -97,9 +97,9 @@ def _fly_with_intruder(tmp_path, name, *intruder_args):
     return launcher.returncode, err, run, json.loads((run / "summary.json").read_text())
 
 
-@pytest.mark.parametrize("stamps", ["current", "future"])
+@pytest.mark.parametrize("stamps", ["current", "future", "garbage"])
 def test_a_foreign_publisher_changes_nothing_and_is_reported(tmp_path, clean_60s, stamps):
-    args = ["--future", "10000"] if stamps == "future" else []
+    args = {"current": [], "future": ["--future", "10000"], "garbage": ["--garbage"]}[stamps]
     code, err, run, s = _fly_with_intruder(tmp_path, f"intruded_{stamps}", *args)
     assert code == 0, err
     assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
@@ -120,7 +120,18 @@ def test_a_foreign_publisher_changes_nothing_and_is_reported(tmp_path, clean_60s
         reader = make_reader(f)
         xs = [m for _, ch, m in reader.iter_messages(topics=["/thrust"])]
     from quad_sim import wire as W
+    assert len({m.log_time for m in xs}) == 6001      # (a re-sent step may repeat one)
     assert all(abs(W.read_wrench(m.data)[1][2] - 30.0) > 1e-9 for m in xs)
+    # Every reader of the project reads the recording: the table rebuilt from flight.mcap
+    # alone is flight.csv.
+    plot = subprocess.run([sys.executable, "-m", "quad_sim.plots", str(run / "flight.mcap"),
+                           "--out", str(tmp_path / "fig")], capture_output=True, text=True,
+                          timeout=300)
+    assert plot.returncode == 0, plot.stderr
+    from quad_sim.bag import read_table
+    from quad_sim.recorder import write_csv
+    write_csv(tmp_path / "rebuilt.csv", read_table(run / "flight.mcap")[0])
+    assert (tmp_path / "rebuilt.csv").read_bytes() == (run / "flight.csv").read_bytes()
 
 
 def test_a_killed_launcher_leaves_a_run_that_recover_and_plot_read(tmp_path):
@@ -295,3 +306,44 @@ def test_sros2_enforce_fails_closed_on_the_wheels(tmp_path):
     assert p.returncode == 2, p.stderr
     assert "cannot start" in p.stderr and "security libraries" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_refused_parameter_sets_during_a_flight_cost_no_step(tmp_path):
+    """A dozen refused `ros2 param set` calls mid-flight used to cost thousands of rows."""
+    import rclpy
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.signals import SignalHandlerOptions
+    from harness import double_param
+    domain = pick_domain_id()
+    ctx = rclpy.Context()
+    try:
+        env = graph_env(domain)
+        p = subprocess.Popen(
+            [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path), "--name",
+             "params", "--quiet", "--duration", "60", "--no-plots", "--domain-id",
+             str(domain)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        csv = tmp_path / "params" / "flight.csv"
+        wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 10, 120, "flying")
+        rclpy.init(context=ctx, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("careless_user", context=ctx)
+        from rclpy.executors import SingleThreadedExecutor
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        cli = node.create_client(SetParameters, "/backstepping/set_parameters")
+        assert cli.wait_for_service(timeout_sec=30)
+        refused = 0
+        for _ in range(12):
+            fut = cli.call_async(SetParameters.Request(parameters=[double_param("k1", -1.0)]))
+            ex.spin_until_future_complete(fut, timeout_sec=10)
+            if fut.done() and not fut.result().results[0].successful:
+                refused += 1
+        out, err = p.communicate(timeout=300)
+    finally:
+        if ctx.ok():
+            rclpy.shutdown(context=ctx)
+        release_domain_id(domain)
+    assert refused == 12
+    assert p.returncode == 0, err
+    s = json.loads((tmp_path / "params" / "summary.json").read_text())
+    assert s["exit_status"] == "finished" and s["record"]["complete"] and s["samples"] == 6001

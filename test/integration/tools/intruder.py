@@ -26,6 +26,8 @@ def main() -> int:
     ap.add_argument("--topics", default="state,reference,thrust,torque")
     ap.add_argument("--future", type=float, default=0.0)
     ap.add_argument("--name", default="intruder")
+    ap.add_argument("--garbage", action="store_true",
+                    help="malformed bytes instead: truncated, random, odd encapsulation")
     a = ap.parse_args()
     rclpy.init()
     node = rclpy.create_node(a.name)
@@ -38,6 +40,8 @@ def main() -> int:
         0, W.decode_state(b)[0]), QOS_LOCKSTEP, raw=True)
     t_end = None
     sent = 0
+    import random
+    rng = random.Random(7)
     from rclpy.executors import ExternalShutdownException
     while rclpy.ok():
         try:
@@ -59,7 +63,12 @@ def main() -> int:
                    "thrust": lambda: W.encode_wrench(ns, force=(0.0, 0.0, 30.0)),
                    "torque": lambda: W.encode_wrench(ns, torque=(0.2, -0.2, 0.1))}
             for tp in topics:
-                pubs[tp].publish(out[tp]())
+                data = out[tp]()
+                if a.garbage:
+                    data = [data[: len(data) // 2], bytes(rng.randrange(256) for _ in
+                                                          range(len(data))),
+                            b"\x00\x07\x00\x00" + data[4:]][sent % 3]
+                pubs[tp].publish(data)
                 sent += 1
     print(f"intruder: sent {sent} messages")
     node.destroy_node()
