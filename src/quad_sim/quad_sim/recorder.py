@@ -10,6 +10,10 @@ discovers the graph's topics, subscribes to each with rclpy's raw subscriptions 
 bytes, never decoded) and a QoS adapted to the publishers' offers, as ``ros2 bag record``
 does: transient local when every publisher is (so latched topics are captured), reliable
 when every publisher is.
+
+Both take a lockstep topic only from the graph's own publisher (node_tools.SourceGuard)
+and only as a valid message, and ask for the steps they miss again (record_replay,
+node_tools.ReplayCache). RecordAck tells the plant how far the record is complete.
 """
 from __future__ import annotations
 
@@ -87,9 +91,10 @@ class FlightRecorder(FlightTable):
         missing now."""
         from std_msgs.msg import String
         gaps = self.missing(start_ns, end_ns, period_ns)
-        for key, stamps in gaps.items():
+        req = getattr(self, "_req", None)        # (a tapped recorder has none of its own)
+        for key, stamps in (gaps.items() if req is not None else ()):
             topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
-            self._req.publish(String(data=f"{topic} {stamps[0]} {stamps[-1]}"))
+            req.publish(String(data=f"{topic} {stamps[0]} {stamps[-1]}"))
         return gaps
 
     def refused(self) -> dict:
