@@ -83,7 +83,7 @@ def _fly_with_intruder(tmp_path, name, *intruder_args):
              name, "--quiet", "--duration", "60", "--no-plots", "--domain-id", str(domain)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         csv = tmp_path / name / "flight.csv"
-        wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 10, 120,
+        wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
                  "the flight to be under way")
         intruder = subprocess.run(
             [sys.executable, str(TOOLS / "intruder.py"), "--seconds", "2", *intruder_args],

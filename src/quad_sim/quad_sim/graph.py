@@ -190,7 +190,7 @@ class Process:
     """One node process with its log file."""
 
     def __init__(self, package: str, executable: str, ros_args: list, env: dict,
-                 log_dir: Path | None = None, name: str | None = None):
+                 log_dir: Path | None = None, name: str | None = None, nice: int = 0):
         self.name = name or f"{package}/{executable}"
         cmd = [str(find_executable(package, executable)), "--ros-args", *ros_args]
         self.cmd = cmd
@@ -203,9 +203,18 @@ class Process:
         # PDEATHSIG fires when the *thread* that forked exits: only tie the child to the
         # main thread (a worker thread that restarts a graph would kill it on return).
         main = threading.current_thread() is threading.main_thread()
+
+        def preexec():
+            if main:
+                _die_with_parent()
+            if nice:
+                try:
+                    os.nice(nice)    # a real-time loop first (root or CAP_SYS_NICE only)
+                except OSError:
+                    pass
         self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True,
-                                     preexec_fn=_die_with_parent if main else None)
+                                     preexec_fn=preexec if (main or nice) else None)
 
     def alive(self) -> bool:
         return self.proc.poll() is None

@@ -32,6 +32,7 @@ from quad_sim.graph import (DDS_PROFILE_VAR, NODES, Process, graph_env, node_arg
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted",
          "record_timeout")
 RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder (lockstep)
+REALTIME_NICE = -10      # scheduling priority of the nodes in real-time mode
 ACK_PERIOD = 0.02        # s (wall) between the recorder's acknowledgements
 
 
@@ -183,7 +184,10 @@ def main(argv=None) -> int:
     spin.start()
 
     say(f"fly: config {a.config}, ROS_DOMAIN_ID={domain}, run folder {run_dir}")
-    procs = [Process(pkg, exe, args, env, run_dir / "logs") for pkg, exe, args in specs]
+    # Real time: the nodes are the vehicle's loop and run before other work on the machine
+    # (nice -10 where the user may raise priority; as they are, elsewhere).
+    procs = [Process(pkg, exe, args, env, run_dir / "logs", nice=0 if lockstep else REALTIME_NICE)
+             for pkg, exe, args in specs]
     t_start = time.monotonic()
     t_first = None
     from std_srvs.srv import Trigger

@@ -578,6 +578,13 @@ class PlantNode(Node):
                                   f"the recorder acknowledged nothing after "
                                   f"t={self.acked_ns * 1e-9:.3f} s within "
                                   f"{self.values['record_timeout']} s")
+            elif now - self._last_send > self.values["resend_period"]:
+                # The recorder may have refused this step's messages (a foreign publisher
+                # on its topics): send it again so it sees where the flight is and asks for
+                # the steps it lacks.
+                self.resent_ticks += 1
+                self._send_tick()
+                self._send_state()
             return
         waited = now - self._wait_since
         # The first step of an episode may also wait for discovery to finish.

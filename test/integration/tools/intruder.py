@@ -26,6 +26,8 @@ def main() -> int:
     ap.add_argument("--topics", default="state,reference,thrust,torque")
     ap.add_argument("--future", type=float, default=0.0)
     ap.add_argument("--name", default="intruder")
+    ap.add_argument("--max-wait", type=float, default=60.0,
+                    help="s to wait for the flight's state before giving up (exit 3)")
     ap.add_argument("--garbage", action="store_true",
                     help="malformed bytes instead: truncated, random, odd encapsulation")
     a = ap.parse_args()
@@ -39,6 +41,7 @@ def main() -> int:
     node.create_subscription(Odometry, "state", lambda b: latest.__setitem__(
         0, W.decode_state(b)[0]), QOS_LOCKSTEP, raw=True)
     t_end = None
+    started = time.monotonic()
     sent = 0
     import random
     rng = random.Random(7)
@@ -49,6 +52,9 @@ def main() -> int:
         except (ExternalShutdownException, KeyboardInterrupt):
             break
         if latest[0] is None:
+            if time.monotonic() - started > a.max_wait:
+                print(f"intruder: no state within {a.max_wait} s")
+                return 3
             continue
         t_end = t_end or time.monotonic() + a.seconds
         if time.monotonic() > t_end:
