@@ -568,9 +568,7 @@ class PlantNode(Node):
                 self._held_since = now
         elif self._resend_after_hold:
             self._resend_after_hold = False
-            self.resent_ticks += 1
-            self._send_tick()
-            self._send_state()
+            self._resend()
         self._last_watchdog = now
         if self._held is not None:
             if now - self._held_since > self.values["record_timeout"]:
@@ -582,9 +580,7 @@ class PlantNode(Node):
                 # The recorder may have refused this step's messages (a foreign publisher
                 # on its topics): send it again so it sees where the flight is and asks for
                 # the steps it lacks.
-                self.resent_ticks += 1
-                self._send_tick()
-                self._send_state()
+                self._resend()
             return
         waited = now - self._wait_since
         # The first step of an episode may also wait for discovery to finish.
@@ -597,9 +593,13 @@ class PlantNode(Node):
                               f"no {' and '.join(missing)} for t={self.t_ns * 1e-9:.3f} s "
                               f"within {limit} s")
         elif now - self._last_send > self.values["resend_period"]:
-            self.resent_ticks += 1
-            self._send_tick()
-            self._send_state()
+            self._resend()
+
+    def _resend(self) -> None:
+        """Send the current step again (same bytes): an answer, or a record, is missing."""
+        self.resent_ticks += 1
+        self._send_tick()
+        self._send_state()
 
     _last_watchdog = 0.0
     _resend_after_hold = False
