@@ -494,10 +494,31 @@ def run(node_factory, args=None) -> int:
             executor.remove_node(node)
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+            _release(node)
+        # The endpoints are gone (their peers were told); what is left is the participant,
+        # whose destruction can hang in the middleware while holding the GIL, where no
+        # watchdog thread can run (seen in CI: destroy_when_not_in_use). Peers drop it at
+        # its lease (3 s). So the process ends here, with the node's code.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
+
+
+def _release(node) -> None:
+    """Destroy every publisher, subscription, client, service and timer of ``node`` and
+    of its helper nodes (``helper_nodes``), as rclpy's destroy_node does first."""
+    for n in [node, *getattr(node, "helper_nodes", lambda: [])()]:
+        for p in list(n.publishers):
+            n.destroy_publisher(p)
+        for sub in list(n.subscriptions):
+            n.destroy_subscription(sub)
+        for c in list(n.clients):
+            n.destroy_client(c)
+        for srv in list(n.services):
+            n.destroy_service(srv)
+        for t in list(n.timers):
+            n.destroy_timer(t)
 
 
 def _first_line(e: Exception) -> str:

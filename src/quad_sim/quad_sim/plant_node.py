@@ -383,6 +383,9 @@ class PlantNode(Node):
         if got is not None:
             self._ref_raw = got[0]
 
+    def helper_nodes(self) -> list:
+        return [self._viz_node] if self._viz_node is not None else []
+
     def destroy_node(self):
         if self._viz_node is not None:
             self._viz_node.destroy_node()
