@@ -7,19 +7,14 @@
   <maintainer email="dev@example.com">Quad control team</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>quad_sim</exec_depend>
-  <exec_depend>quad_trajectory</exec_depend>
   <exec_depend>quad_backstepping</exec_depend>
-  <exec_depend>quad_mpc</exec_depend>
+  <exec_depend>quad_bringup</exec_depend>
+  <exec_depend>quad_core</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-
+  <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

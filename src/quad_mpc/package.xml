@@ -7,18 +7,15 @@
   <maintainer email="dev@example.com">Quad control team</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>quad_sim</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>quad_core</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-osqp-pip</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <!-- osqp: rosdep has no key for it (neither python3-osqp nor python3-osqp-pip in
-       ros/rosdistro rosdep/python.yaml), so it is not declared here; install it with
-       `pip install osqp==1.1.3` (the pin in requirements.lock). -->
-
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -3,27 +3,26 @@
 <package format="3">
   <name>quad_sim</name>
   <version>0.1.0</version>
-  <description>Quadcopter plant (Newton-Euler rigid body, rotors, mixing) that owns simulated time, the flight launcher and the shared message conversions.</description>
+  <description>Quadcopter plant (Newton-Euler rigid body, rotors, mixing) that owns simulated time, and the one-process composition of the stack.</description>
   <maintainer email="dev@example.com">Quad control team</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rclpy</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>quad_backstepping</exec_depend>
+  <exec_depend>quad_core</exec_depend>
+  <exec_depend>quad_mpc</exec_depend>
+  <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -11,20 +11,18 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml') + ['config/fastdds.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
+    extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='Quad control team',
     maintainer_email='dev@example.com',
-    description='Quadcopter plant (Newton-Euler rigid body, rotors, mixing) that owns simulated time, the flight launcher and the shared message conversions.',
+    description='Quadcopter plant (Newton-Euler rigid body, rotors, mixing) that owns simulated time, and the one-process composition of the stack.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'plant = quad_sim.plant_node:main',
-            'fly = quad_sim.launcher:main',
-            'plot = quad_sim.plots:main',
-            'recover = quad_sim.recover:main',
         ],
     },
 )

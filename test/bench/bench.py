@@ -14,7 +14,7 @@ Writes runs/bench-<time>/bench.json and bench.md:
      SingleThreadedExecutor against the EventsExecutor the nodes use;
   6. message conversions, before/after in the same run: rclpy message objects
      (messages.*_to_msg + serialization, deserialization + *_from_msg) against the
-     serialized CDR of quad_sim.wire the nodes use, per lockstep message type;
+     serialized CDR of quad_core.wire the nodes use, per lockstep message type;
   7. messages per control step over the graph, counted by a raw probe on every topic;
   8. the Fast DDS profile (share/quad_sim/config/fastdds.xml), before/after in the same run:
      graph flights with Fast DDS's default reliability timing against the stack's profile,
@@ -39,7 +39,7 @@ ROOT = HERE.parent.parent
 sys.path.insert(0, str(HERE.parent / "integration"))
 
 from quad_backstepping.backstepping import BacksteppingController  # noqa: E402
-from quad_ga_tuner.inprocess import fly as fly_inprocess  # noqa: E402
+from quad_sim.inprocess import fly as fly_inprocess  # noqa: E402
 from quad_mpc.mpc import LpvMpc, MpcConfig  # noqa: E402
 from quad_sim.plant import Plant  # noqa: E402
 from quad_sim.vehicle import PAPER  # noqa: E402
@@ -131,7 +131,7 @@ BARE = ("--no-record", "--set", "quad_sim.viz_period=0.0")
 
 
 def fly_graph(duration, tmp: Path, name: str, env=None, extra=()) -> dict:
-    cmd = [sys.executable, "-m", "quad_sim.launcher", "--duration", str(duration),
+    cmd = [sys.executable, "-m", "quad_bringup.launcher", "--duration", str(duration),
            "--runs-dir", str(tmp), "--name", name, "--no-plots", "--quiet", *extra]
     subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1800)
     return json.loads((tmp / name / "summary.json").read_text())
@@ -235,16 +235,16 @@ def bench_dds(duration, tmp, runs=3) -> dict:
 
 
 def bench_conversions(n=20000) -> dict:
-    """us per message: rclpy message objects (before) against quad_sim.wire (after)."""
+    """us per message: rclpy message objects (before) against quad_core.wire (after)."""
     from geometry_msgs.msg import QuaternionStamped, WrenchStamped
     from nav_msgs.msg import Odometry
-    from quad_sim.types import AttitudeCommand, Reference, VehicleState
+    from quad_core.types import AttitudeCommand, Reference, VehicleState
     from rclpy.serialization import deserialize_message, serialize_message
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-    from quad_sim import messages as M
-    from quad_sim import wire as W
+    from quad_core import messages as M
+    from quad_core import wire as W
 
     def per_call(f):
         f()
@@ -298,7 +298,7 @@ def bench_messages(duration, tmp) -> dict:
     from geometry_msgs.msg import QuaternionStamped, WrenchStamped
     from harness import Graph, wait_for
     from nav_msgs.msg import Odometry
-    from quad_sim.node_tools import QOS_LATCHED, QOS_PUB
+    from quad_core.node_tools import QOS_LATCHED, QOS_PUB
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState, TimeReference
     from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -335,7 +335,7 @@ def bench_messages(duration, tmp) -> dict:
 def bench_scale(duration, counts, tmp) -> dict:
     from diagnostic_msgs.msg import DiagnosticStatus
     from harness import Graph, wait_for
-    from quad_sim.node_tools import QOS_LATCHED
+    from quad_core.node_tools import QOS_LATCHED
     from std_srvs.srv import Trigger
     out = {}
     for n in counts:
@@ -443,7 +443,7 @@ def markdown(r: dict) -> str:
     if "conversions" in r:
         L += ["## Message conversions (us per message, same run)", "",
               ("| message | rclpy objects: build + serialize | deserialize + check "
-               "| quad_sim.wire: encode | decode + check |"), "|---|---|---|---|---|"]
+               "| quad_core.wire: encode | decode + check |"), "|---|---|---|---|---|"]
         for k, v in r["conversions"].items():
             L.append(f"| {k} | {v['typed_encode_us']:.1f} | {v['typed_decode_us']:.1f} | "
                      f"{v['wire_encode_us']:.1f} | {v['wire_decode_us']:.1f} |")

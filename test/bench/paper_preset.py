@@ -1,7 +1,7 @@
 """What the study's printed configuration (Table 1, Ts = 0.1 s) does, and the smallest
 changes that make it meet the paper's bounds (0.1 m in x and y, 0.15 m in z after 5 s).
 
-In-process (quad_ga_tuner.inprocess: the same objects the nodes run, no DDS), full 200 s
+In-process (quad_sim.inprocess: the same objects the nodes run, no DDS), full 200 s
 paper_helix from (0, 0, -1). Prints a markdown table; run with ``./quad bench --paper``.
 """
 from __future__ import annotations
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from quad_backstepping.backstepping import PAPER_GAINS, BacksteppingController
-from quad_ga_tuner.inprocess import fly
+from quad_sim.inprocess import fly
 from quad_mpc.mpc import LpvMpc, MpcConfig
 from quad_sim.plant import Plant
 from quad_sim.vehicle import PAPER

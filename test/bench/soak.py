@@ -22,7 +22,7 @@ def main(argv=None) -> int:
     ap.add_argument("--runs-dir", default="runs")
     a = ap.parse_args(argv)
     name = dt.datetime.now().strftime("soak-%Y%m%d-%H%M%S")
-    cmd = [sys.executable, "-m", "quad_sim.launcher", "--duration", str(a.duration),
+    cmd = [sys.executable, "-m", "quad_bringup.launcher", "--duration", str(a.duration),
            "--no-plots", "--runs-dir", a.runs_dir, "--name", name]
     rc = subprocess.call(cmd)
     s = json.loads((Path(a.runs_dir) / name / "summary.json").read_text())

@@ -8,7 +8,7 @@ import sys
 
 
 def _cmd(tmp_path, name, *args):
-    return [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path),
+    return [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path),
             "--name", name, "--quiet", *args]
 
 

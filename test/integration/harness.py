@@ -10,9 +10,9 @@ from pathlib import Path
 import rclpy
 from rclpy.signals import SignalHandlerOptions
 
-from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
+from quad_bringup.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
                             release_domain_id, stop_all, use_dds_profile)
-from quad_sim.node_tools import make_executor, spin
+from quad_core.node_tools import make_executor, spin
 
 
 def double_param(name, value):

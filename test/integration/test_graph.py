@@ -16,8 +16,8 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from harness import double_param, wait_for
-from quad_sim import messages as M
-from quad_sim.node_tools import QOS_LATCHED
+from quad_core import messages as M
+from quad_core.node_tools import QOS_LATCHED
 
 
 # An observer that must see every message: as deep as the recorder's (the graph does not wait
@@ -170,7 +170,7 @@ def test_a_reset_mid_flight_starts_clean_after_the_announced_tick(graph):
     starts the next episode after that tick, so no controller pairs the new episode's
     state with the old episode's reference: the second flight is the in-process one."""
     from quad_backstepping.backstepping import BacksteppingController
-    from quad_ga_tuner.inprocess import fly
+    from quad_sim.inprocess import fly
     from quad_mpc.mpc import LpvMpc
     from quad_sim.plant import Plant
     from quad_sim.vehicle import PAPER
@@ -208,7 +208,7 @@ def test_a_teardown_that_hangs_still_ends_the_node_with_its_code():
     import subprocess
     import sys
     code = ("import time\n"
-            "from quad_sim.node_tools import _teardown_watchdog\n"
+            "from quad_core.node_tools import _teardown_watchdog\n"
             "_teardown_watchdog(3, timeout=0.3)\n"
             "time.sleep(60)\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

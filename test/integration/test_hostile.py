@@ -19,8 +19,8 @@ from mcap.reader import make_reader
 
 from flights import fly, fly_at_once
 from harness import wait_for
-from quad_sim.graph import graph_env, pick_domain_id, release_domain_id
-from quad_sim.recorder import read_csv
+from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
+from quad_bringup.recorder import read_csv
 
 TOOLS = Path(__file__).parent / "tools"
 
@@ -79,7 +79,7 @@ def _fly_with_intruder(tmp_path, name, *intruder_args):
     try:
         env = graph_env(domain)
         launcher = subprocess.Popen(
-            [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path), "--name",
+            [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
              name, "--quiet", "--duration", "60", "--no-plots", "--domain-id", str(domain)],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         csv = tmp_path / name / "flight.csv"
@@ -119,17 +119,17 @@ def test_a_foreign_publisher_changes_nothing_and_is_reported(tmp_path, clean_60s
     with open(run / "flight.mcap", "rb") as f:
         reader = make_reader(f)
         xs = [m for _, ch, m in reader.iter_messages(topics=["/thrust"])]
-    from quad_sim import wire as W
+    from quad_core import wire as W
     assert len({m.log_time for m in xs}) == 6001      # (a re-sent step may repeat one)
     assert all(abs(W.read_wrench(m.data)[1][2] - 30.0) > 1e-9 for m in xs)
     # Every reader of the project reads the recording: the table rebuilt from flight.mcap
     # alone is flight.csv.
-    plot = subprocess.run([sys.executable, "-m", "quad_sim.plots", str(run / "flight.mcap"),
+    plot = subprocess.run([sys.executable, "-m", "quad_bringup.plots", str(run / "flight.mcap"),
                            "--out", str(tmp_path / "fig")], capture_output=True, text=True,
                           timeout=300)
     assert plot.returncode == 0, plot.stderr
-    from quad_sim.bag import read_table
-    from quad_sim.recorder import write_csv
+    from quad_bringup.bag import read_table
+    from quad_bringup.recorder import write_csv
     write_csv(tmp_path / "rebuilt.csv", read_table(run / "flight.mcap")[0])
     assert (tmp_path / "rebuilt.csv").read_bytes() == (run / "flight.csv").read_bytes()
 
@@ -140,7 +140,7 @@ def test_a_killed_launcher_leaves_a_run_that_recover_and_plot_read(tmp_path):
     try:
         env = graph_env(domain)
         p = subprocess.Popen(
-            [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path), "--name",
+            [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
              "killed", "--quiet", "--duration", "200", "--no-plots", "--domain-id",
              str(domain)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         run = tmp_path / "killed"
@@ -155,7 +155,7 @@ def test_a_killed_launcher_leaves_a_run_that_recover_and_plot_read(tmp_path):
         release_domain_id(domain)
     assert json.loads((run / "summary.json").read_text())["exit_status"] == "running"
     rows_before = len(read_csv(run / "flight.csv"))
-    plot = subprocess.run([sys.executable, "-m", "quad_sim.plots", str(run)],
+    plot = subprocess.run([sys.executable, "-m", "quad_bringup.plots", str(run)],
                           capture_output=True, text=True, timeout=300)
     assert plot.returncode == 0, plot.stderr
     assert "recover:" in plot.stderr                 # it recovered the folder first
@@ -171,13 +171,13 @@ def test_a_killed_launcher_leaves_a_run_that_recover_and_plot_read(tmp_path):
     assert len(table) >= rows_before > 0
     k = np.rint(table[:, 0] / 0.01)
     assert np.array_equal(k, np.arange(len(table)))  # every step up to the last, no holes
-    again = subprocess.run([sys.executable, "-m", "quad_sim.recover", str(run)],
+    again = subprocess.run([sys.executable, "-m", "quad_bringup.recover", str(run)],
                            capture_output=True, text=True, timeout=120)
     assert again.returncode == 0 and len(read_csv(run / "flight.csv")) == len(table)
 
 
 def test_two_launches_in_the_same_instant_get_a_run_folder_each(tmp_path):
-    procs = [subprocess.Popen([sys.executable, "-m", "quad_sim.launcher", "--runs-dir",
+    procs = [subprocess.Popen([sys.executable, "-m", "quad_bringup.launcher", "--runs-dir",
                                str(tmp_path), "--quiet", "--duration", "2", "--no-plots"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
@@ -223,7 +223,7 @@ def test_a_bad_command_line_gets_one_line_exit_2_and_no_run_folder(tmp_path, cas
                 else f"/**:\n  {body}\n")
         args[1] = _gains(tmp_path, text)
     runs = tmp_path / "runs"
-    p = subprocess.run([sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(runs),
+    p = subprocess.run([sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(runs),
                         *args], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, (p.returncode, p.stderr)
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
@@ -236,7 +236,7 @@ def test_a_bad_command_line_gets_one_line_exit_2_and_no_run_folder(tmp_path, cas
 def test_an_unwritable_runs_dir_is_one_line_and_exit_2(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    p = subprocess.run([sys.executable, "-m", "quad_sim.launcher", "--runs-dir",
+    p = subprocess.run([sys.executable, "-m", "quad_bringup.launcher", "--runs-dir",
                         str(blocker / "runs"), "--duration", "1"], capture_output=True,
                        text=True, timeout=120)
     assert p.returncode == 2 and "Traceback" not in p.stderr
@@ -246,7 +246,7 @@ def test_an_unwritable_runs_dir_is_one_line_and_exit_2(tmp_path):
 def test_an_existing_run_name_is_refused_and_left_alone(tmp_path):
     (tmp_path / "taken").mkdir()
     (tmp_path / "taken" / "flight.csv").mkdir()      # even a flight.csv that is a folder
-    p = subprocess.run([sys.executable, "-m", "quad_sim.launcher", "--runs-dir",
+    p = subprocess.run([sys.executable, "-m", "quad_bringup.launcher", "--runs-dir",
                         str(tmp_path), "--name", "taken", "--duration", "1"],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and "exists already" in p.stderr and "Traceback" not in p.stderr
@@ -256,7 +256,7 @@ def test_an_existing_run_name_is_refused_and_left_alone(tmp_path):
 def test_a_plant_left_alone_exits_after_startup_timeout(tmp_path):
     domain = pick_domain_id()
     try:
-        from quad_sim.graph import Process
+        from quad_bringup.graph import Process
         p = Process("quad_sim", "plant", ["-p", "startup_timeout:=1.0"], graph_env(domain),
                     tmp_path)
         code = p.wait(30)
@@ -300,7 +300,7 @@ def test_sros2_enforce_fails_closed_on_the_wheels(tmp_path):
         env.update(ROS_SECURITY_ENABLE="true", ROS_SECURITY_STRATEGY="Enforce",
                    ROS_SECURITY_KEYSTORE=str(tmp_path / "keystore"),
                    ROS_SECURITY_ENCLAVE_OVERRIDE="/plant")
-        from quad_sim.graph import find_executable
+        from quad_bringup.graph import find_executable
         p = subprocess.run([str(find_executable("quad_sim", "plant"))], env=env,
                            capture_output=True, text=True, timeout=60)
     finally:
@@ -321,7 +321,7 @@ def test_refused_parameter_sets_during_a_flight_cost_no_step(tmp_path):
     try:
         env = graph_env(domain)
         p = subprocess.Popen(
-            [sys.executable, "-m", "quad_sim.launcher", "--runs-dir", str(tmp_path), "--name",
+            [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
              "params", "--quiet", "--duration", "60", "--no-plots", "--domain-id",
              str(domain)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         csv = tmp_path / "params" / "flight.csv"

@@ -7,15 +7,15 @@ from std_srvs.srv import Trigger
 
 from harness import wait_for
 from quad_backstepping.backstepping import BacksteppingController
-from quad_ga_tuner.inprocess import fly
+from quad_sim.inprocess import fly
 from quad_mpc.mpc import LpvMpc
 from quad_sim.plant import Plant
 from quad_sim.vehicle import PAPER
 from quad_trajectory.trajectories import Helix
 from stack_config import tuned_gains, tuned_mpc
-from quad_sim.metrics import COLUMNS
-from quad_sim.node_tools import QOS_LATCHED
-from quad_sim.recorder import FlightRecorder
+from quad_bringup.metrics import COLUMNS
+from quad_core.node_tools import QOS_LATCHED
+from quad_bringup.recorder import FlightRecorder
 
 C = {c: i for i, c in enumerate(COLUMNS)}
 GAINS = tuned_gains()

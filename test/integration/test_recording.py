@@ -20,8 +20,8 @@ from mcap_ros2.decoder import DecoderFactory
 from rcl_interfaces.srv import DescribeParameters, SetParameters
 
 from harness import wait_for
-from quad_sim import bag
-from quad_sim.recorder import read_csv, write_csv
+from quad_bringup import bag
+from quad_bringup.recorder import read_csv, write_csv
 from flights import fly
 from harness import double_param
 
@@ -158,13 +158,13 @@ def test_the_table_rebuilt_from_the_mcap_is_flight_csv(flight, tmp_path):
 
 def test_plot_draws_the_figures_from_the_mcap(flight, tmp_path):
     f = flight
-    p = subprocess.run([sys.executable, "-m", "quad_sim.plots", str(f.run / "flight.mcap"),
+    p = subprocess.run([sys.executable, "-m", "quad_bringup.plots", str(f.run / "flight.mcap"),
                         "--out", str(tmp_path)], capture_output=True, text=True, timeout=300, check=False)
     assert p.returncode == 0, p.stderr
     for fig in ("fig4_path3d", "fig5a_position", "fig5b_attitude", "fig6a_velocity",
                 "fig6b_inputs", "fig7a_position_error", "fig7b_attitude_error"):
         assert (tmp_path / f"{fig}.png").stat().st_size > 10_000
-    bad = subprocess.run([sys.executable, "-m", "quad_sim.plots", str(tmp_path / "none.mcap")],
+    bad = subprocess.run([sys.executable, "-m", "quad_bringup.plots", str(tmp_path / "none.mcap")],
                          capture_output=True, text=True, timeout=60, check=False)
     assert bad.returncode == 2 and "neither" in bad.stderr
 
@@ -265,12 +265,12 @@ def test_viz_parameters_are_declared_and_validated(graph):
 
 
 def test_path_buffer_packs_the_cdr_rclpy_reads():
-    """The plant publishes the path pre-packed (quad_sim.messages.PathBuffer): the bytes
+    """The plant publishes the path pre-packed (quad_core.messages.PathBuffer): the bytes
     must be the Path rclpy deserialises, for the frame it uses and others."""
     from nav_msgs.msg import Path
     from rclpy.serialization import deserialize_message
 
-    from quad_sim import messages as M
+    from quad_core import messages as M
     for frame, packed in (("world", True), ("map", False), ("odom_frame_2", True)):
         buf = M.PathBuffer(4, frame)
         for k in range(7):
@@ -313,8 +313,8 @@ class FakeNode:
 
 
 def test_topic_type_failures_are_logged_not_fatal(tmp_path):
-    from quad_sim.node_tools import QOS_LATCHED
-    from quad_sim.recorder import GraphRecorder
+    from quad_core.node_tools import QOS_LATCHED
+    from quad_bringup.recorder import GraphRecorder
     node = FakeNode({"/odd": ["no_such_msgs/msg/Thing"], "/two": ["std_msgs/msg/String",
                                                                   "std_msgs/msg/Int32"],
                      "/chatter": ["std_msgs/msg/String"]}, QOS_LATCHED)

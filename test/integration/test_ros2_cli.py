@@ -18,7 +18,7 @@ import pytest
 import rclpy
 import yaml
 from harness import Graph, wait_for
-from quad_sim.graph import pick_domain_id, release_domain_id
+from quad_bringup.graph import pick_domain_id, release_domain_id
 from rclpy.signals import SignalHandlerOptions
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -118,7 +118,7 @@ def test_help_says_what_it_is(tmp_path):
         res = ros2(None, *args)
         assert res.returncode == 0, res.stderr
         out = res.stdout
-        assert "wheel-only subset of ros2cli shipped by quad_sim" in out
+        assert "wheel-only subset of ros2cli (package quad_ros2cli)" in out
         assert "ros2cli takes precedence" in out
         for verb in ("run", "topic", "param", "node", "service", "echo", "hz", "dump"):
             assert verb in out
@@ -322,8 +322,8 @@ def test_param_set_k1_changes_the_next_flight(graph):
     """`ros2 param set /backstepping k1 20.0` between two lockstep episodes changes the
     flight; a refused `k1 -1.0` changes nothing (bit-identical episode)."""
     import numpy as np
-    from quad_sim.metrics import IDX
-    from quad_sim.recorder import FlightRecorder
+    from quad_bringup.metrics import IDX
+    from quad_bringup.recorder import FlightRecorder
     from std_srvs.srv import Trigger
 
     rec = FlightRecorder(graph.node)

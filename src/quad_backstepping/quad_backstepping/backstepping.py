@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from quad_sim.types import AttitudeCommand, Reference, VehicleState
+from quad_core.types import AttitudeCommand, Reference, VehicleState
 
 PAPER_GAINS = (13.24, 12.54, 14.02, 13.30, 16.43, 15.98)  # k1..k6, Table 1
 

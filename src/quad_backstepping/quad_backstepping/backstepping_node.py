@@ -17,8 +17,8 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_backstepping.backstepping import (PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
-from quad_sim import wire as W
-from quad_sim.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals,
+from quad_core import wire as W
+from quad_core.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals,
                                  ReplayCache, declare)
 
 GAIN_DOC = {1: "z position", 2: "z velocity", 3: "x position", 4: "x velocity",
@@ -64,7 +64,7 @@ class BacksteppingNode(Node):
 
     def _on_pair(self, stamp: int, m: dict) -> None:
         cmd = self.ctrl.update(m["state"], m["reference"])
-        # Serialized directly (quad_sim.wire): the messages of messages.attitude_to_msg and
+        # Serialized directly (quad_core.wire): the messages of messages.attitude_to_msg and
         # wrench_to_msg, without building them.
         att = W.encode_attitude(stamp, cmd.roll, cmd.pitch, cmd.yaw)
         thr = W.encode_wrench(stamp, force=(0.0, 0.0, cmd.thrust))
@@ -72,7 +72,7 @@ class BacksteppingNode(Node):
 
 
 def main(args=None):
-    from quad_sim.node_tools import run
+    from quad_core.node_tools import run
     raise SystemExit(run(BacksteppingNode, args))
 
 

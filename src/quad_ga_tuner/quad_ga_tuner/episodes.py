@@ -26,10 +26,10 @@ from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from quad_ga_tuner.fitness import FitnessSpec, score
-from quad_sim.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
+from quad_bringup.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
                             release_domain_id, stop_all)
-from quad_sim.node_tools import make_executor, spin
-from quad_sim.recorder import FlightRecorder
+from quad_core.node_tools import make_executor, spin
+from quad_bringup.recorder import FlightRecorder
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted")
 

@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from quad_sim.metrics import IDX, tilt
+from quad_bringup.metrics import IDX, tilt
 
 
 @dataclass

@@ -48,7 +48,7 @@ from scipy import sparse
 from scipy.linalg.lapack import dposv
 
 from quad_mpc import lpv
-from quad_sim.rotation import wrap_angle
+from quad_core.rotation import wrap_angle
 
 NX, NU = lpv.NX, lpv.NU
 

@@ -8,7 +8,8 @@ scheduling variable Omega_d). Output with the same stamp: ``torque``
 All of MpcConfig are parameters; a change rebuilds the QP (the new problem is checked
 first: Nu > Np, negative weights, ... are refused with the reason). ``~/reset``
 (std_srvs/Trigger) forgets the warm start, for reproducible episodes. A solver failure is
-answered with the fallback of quad_mpc.mpc, counted in /diagnostics, never a crash.
+answered with the fallback of quad_mpc.mpc and counted in /diagnostics as a fault (not as
+refused input), never a crash.
 """
 from __future__ import annotations
 
@@ -20,9 +21,9 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from quad_mpc.mpc import LpvMpc, MpcConfig
-from quad_sim import wire as W
-from quad_sim.mixer import omega_d
-from quad_sim.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals,
+from quad_core import wire as W
+from quad_core.contract import omega_d
+from quad_core.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals,
                                  ReplayCache, declare)
 
 D = MpcConfig()
@@ -125,12 +126,12 @@ class MpcNode(Node):
                               omega_d(m["rotors"]))
         if res.status != "solved" and self.mpc.failures > self._failures_reported:
             self._failures_reported = self.mpc.failures
-            self.refusals.refuse(f"OSQP did not solve: {res.status}")
+            self.refusals.fault(f"OSQP did not solve: {res.status}")
         self.inputs.publish((self.pub, W.encode_wrench(stamp, torque=res.torque)))
 
 
 def main(args=None):
-    from quad_sim.node_tools import run
+    from quad_core.node_tools import run
     raise SystemExit(run(MpcNode, args))
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from quad_sim.types import VehicleState
+from quad_core.types import VehicleState
 
 
 @dataclass

@@ -98,8 +98,3 @@ def _mul(m, v) -> tuple:
     """4x4 (row tuples) times a 4-vector, each row summed left to right."""
     v0, v1, v2, v3 = v
     return tuple(r[0] * v0 + r[1] * v1 + r[2] * v2 + r[3] * v3 for r in m)
-
-
-def omega_d(omega) -> float:
-    """Residual rotor speed Omega_d = Omega4 + Omega2 - Omega3 - Omega1 (rad/s), eq. (11)."""
-    return omega[3] + omega[1] - omega[2] - omega[0]

@@ -15,9 +15,10 @@ import math
 import random
 
 from quad_sim.dynamics import rk4_steps
-from quad_sim.mixer import Mixer, omega_d
-from quad_sim.rotation import euler_to_quat
-from quad_sim.types import VehicleState
+from quad_core.contract import omega_d
+from quad_sim.mixer import Mixer
+from quad_core.rotation import euler_to_quat
+from quad_core.types import VehicleState
 from quad_sim.vehicle import VehicleParams
 
 

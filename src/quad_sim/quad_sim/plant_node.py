@@ -45,6 +45,7 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -53,12 +54,12 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from quad_sim import messages as M
+from quad_core import messages as M
 from quad_sim import viz
-from quad_sim import wire as W
+from quad_core import wire as W
 from quad_sim.deadlines import Deadlines
 from quad_sim.failsafe import Failsafe
-from quad_sim.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, Param,
+from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, Param,
                                  Refusals, ReplayCache, StampSync, declare,
                                  guarded_subscription)
 from quad_sim.plant import Disturbances, Outcome, Plant
@@ -185,7 +186,7 @@ class PlantNode(Node):
         self._viz_node = None
         self._ref_raw = None
         self._markers = None
-        # Lockstep traffic as serialized bytes both ways (quad_sim.wire): same messages on
+        # Lockstep traffic as serialized bytes both ways (quad_core.wire): same messages on
         # the wire, no message objects built per step.
         # Only the controllers' own publishers are taken (node_tools.SourceGuard).
         self.input_guards = {}
@@ -371,23 +372,27 @@ class PlantNode(Node):
     def _take_reference(self) -> None:
         """The latest reference, for its marker. A callback per step would cost the plant
         ~0.1 ms of Python in the lockstep loop, so the subscription belongs to a helper
-        node no executor spins: DDS keeps the latest message (depth 1) and it is taken
-        here, when drawing, raw (decoded only if drawn)."""
+        node with an executor of its own that only runs here, when drawing: DDS keeps the
+        latest message (depth 1), taken raw (decoded only if drawn)."""
         if self._ref_sub is None:
             self._viz_node = Node("plant_viz", context=self.context, enable_rosout=False,
                                   start_parameter_services=False)
             self._ref_sub = self._viz_node.create_subscription(
-                MultiDOFJointTrajectory, "reference", lambda _: None, QOS_VIZ_INPUT, raw=True)
-        with self._ref_sub.handle:
-            got = self._ref_sub.handle.take_message(MultiDOFJointTrajectory, True)
-        if got is not None:
-            self._ref_raw = got[0]
+                MultiDOFJointTrajectory, "reference", self._on_viz_reference, QOS_VIZ_INPUT,
+                raw=True)
+            self._viz_executor = SingleThreadedExecutor(context=self.context)
+            self._viz_executor.add_node(self._viz_node)
+        self._viz_executor.spin_once(timeout_sec=0.0)
+
+    def _on_viz_reference(self, raw: bytes) -> None:
+        self._ref_raw = raw
 
     def helper_nodes(self) -> list:
         return [self._viz_node] if self._viz_node is not None else []
 
     def destroy_node(self):
         if self._viz_node is not None:
+            self._viz_executor.shutdown(timeout_sec=0.0)
             self._viz_node.destroy_node()
         return super().destroy_node()
 
@@ -699,7 +704,7 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    from quad_sim.node_tools import run
+    from quad_core.node_tools import run
     raise SystemExit(run(PlantNode, args))
 
 

@@ -1,7 +1,7 @@
 """Geometry of the RViz/Foxglove view of the vehicle, without ROS.
 
 The plant publishes ``markers`` (visualization_msgs/MarkerArray, frame ``world``) built from
-these specs by quad_sim.messages: the arms as one LINE_LIST from the centre of mass to each
+these specs by quad_core.messages: the arms as one LINE_LIST from the centre of mass to each
 rotor, each rotor as a flat CYLINDER (disc) at its place on the frame, and the reference
 point as a SPHERE. Rotor places come from the vehicle parameters and the mixer's layout
 (quad_sim.mixer: M1 at +x, M2 at -y, M3 at -x, M4 at +y for the plus frame, every rotor
@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 from quad_sim.mixer import PLUS_ANGLES, SPIN
-from quad_sim.rotation import quat_to_matrix
+from quad_core.rotation import quat_to_matrix
 
 ARM_WIDTH = 0.02            # m, line width of the arms
 ROTOR_RADIUS = 0.45         # x arm length: discs of neighbouring rotors never overlap

@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 import math
 
-from quad_sim.types import Reference
+from quad_core.types import Reference
 
 
 def _check_finite(obj) -> None:

@@ -2,7 +2,7 @@
 
 On each ``episode_time`` tick (sensor_msgs/TimeReference from the plant) it samples the
 trajectory at t - episode_start and publishes ``reference``
-(trajectory_msgs/MultiDOFJointTrajectory, see quad_sim.messages) with the tick's stamp.
+(trajectory_msgs/MultiDOFJointTrajectory, see quad_core.messages) with the tick's stamp.
 A repeated tick gets the same answer again (the plant re-sends unanswered ticks).
 All numbers of the trajectory are parameters; a change applies from the next tick.
 """
@@ -16,9 +16,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_sim import messages as M
-from quad_sim import wire as W
-from quad_sim.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, Param, Refusals,
+from quad_core import messages as M
+from quad_core import wire as W
+from quad_core.contract import WORLD_FRAME
+from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, Param, Refusals,
                                   ReplayCache, declare, guarded_subscription)
 from quad_trajectory.trajectories import KINDS, make_trajectory
 
@@ -69,7 +70,7 @@ class TrajectoryNode(Node):
         self.pub = self.replay.add(self.create_publisher(MultiDOFJointTrajectory, "reference",
                                                          QOS_LOCKSTEP_PUB))
         self.pub_path = self.create_publisher(Path, "reference_path", QOS_LATCHED)
-        # Raw in, raw out (quad_sim.wire): no message objects on the lockstep path.
+        # Raw in, raw out (quad_core.wire): no message objects on the lockstep path.
         guarded_subscription(self, TimeReference, "episode_time", self._on_tick, QOS_LOCKSTEP,
                              self.refusals, raw=True)
 
@@ -81,11 +82,11 @@ class TrajectoryNode(Node):
         """The reference as a nav_msgs/Path over its first 200 s, for RViz/Foxglove."""
         path = Path()
         path.header.stamp = stamp
-        path.header.frame_id = M.WORLD_FRAME
+        path.header.frame_id = WORLD_FRAME
         for i in range(401):
             r = self.traj.sample(i * 0.5)
             ps = PoseStamped()
-            ps.header.frame_id = M.WORLD_FRAME
+            ps.header.frame_id = WORLD_FRAME
             ps.header.stamp = M.to_stamp(t0 + i * 0.5)
             ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = r.position
             ps.pose.orientation.w = 1.0
@@ -116,7 +117,7 @@ class TrajectoryNode(Node):
 
 
 def main(args=None):
-    from quad_sim.node_tools import run
+    from quad_core.node_tools import run
     raise SystemExit(run(TrajectoryNode, args))
 
 

@@ -15,9 +15,9 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-from quad_sim import wire as W
-from quad_sim.node_tools import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
-from quad_sim.types import Reference, VehicleState
+from quad_core import wire as W
+from quad_core.node_tools import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
+from quad_core.types import Reference, VehicleState
 
 
 def main() -> int:

@@ -1,0 +1,404 @@
+"""MCAP recordings of a flight, without ROS: message definitions, writer and reader.
+
+``flight.mcap`` follows the ros2 profile of MCAP, as ``ros2 bag record -s mcap`` writes it,
+so Foxglove, PlotJuggler and ``ros2 bag info|play`` open it:
+
+* one channel per topic (fully qualified name), message encoding ``cdr``: the raw bytes
+  that crossed DDS, never decoded and re-encoded; channel metadata ``offered_qos_profiles``
+  (the publishers' QoS, rosbag2's YAML) and ``topic_type_hash`` when the graph gives one;
+* one schema per type (``nav_msgs/msg/Odometry``), encoding ``ros2msg``: the type's .msg
+  file followed by every type it depends on, each after a line of 80 ``=`` and a line
+  ``MSG: pkg/Type``, depth first, dependencies in sorted order: what rosbag2's
+  LocalMessageDefinitionSource builds. The .msg files are looked up under
+  ``<prefix>/share/<pkg>/msg/`` for every prefix of AMENT_PREFIX_PATH and the Python
+  environment's own prefix (where the ROS wheels install them).
+
+Log time is simulated time, so a lockstep recording plays back at the flight's pace
+whatever the machine's load was and two flights of one configuration record the same
+times: a message of a topic stamped on the plant's clock (``SIM_TIME_TOPICS``: the lockstep
+topics, the paths, the markers) is logged at its own stamp (``header.stamp``; ``clock`` of
+/clock); any other message (status, /rosout, /parameter_events, /diagnostics, whose stamps
+are wall time or absent) at the latest simulated time recorded before it arrived. Messages
+are written in (log time, topic, arrival) order through a reorder window of
+``window_ns`` simulated time; publish time equals log time.
+"""
+from __future__ import annotations
+
+import heapq
+import os
+import re
+import struct
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from quad_bringup import flight_table
+from quad_core.contract import STEPPED, TOPICS
+
+PROFILE = "ros2"
+SCHEMA_ENCODING = "ros2msg"
+MESSAGE_ENCODING = "cdr"
+SEPARATOR = "=" * 80
+
+# Topics whose stamps are on the plant's (simulated) clock, relative to the graph's namespace
+# ("clock" too: /clock without a namespace, <ns>/clock in one, see graph.node_args).
+SIM_TIME_TOPICS = tuple(t.name for t in TOPICS if t.sim_time)
+# What the plant and the controllers publish at every step: the recorder must hold these
+# before the first tick (the launcher waits for them).
+LOCKSTEP_TOPICS = STEPPED + ("status",)
+
+PRIMITIVES = frozenset(("bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16",
+                        "uint16", "int32", "uint32", "int64", "uint64", "string", "wstring"))
+# A field line's type ("geometry_msgs/Pose" in "geometry_msgs/Pose[] poses"), as rosbag2 reads it.
+_FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
+_TIME_TYPES = ("std_msgs/Header", "builtin_interfaces/Time")
+
+
+def resolve(topic: str, namespace: str = "") -> str:
+    """Fully qualified name of a relative topic in ``namespace`` (absolute names stay)."""
+    if topic.startswith("/"):
+        return topic
+    ns = "/" + namespace.strip("/") if namespace.strip("/") else ""
+    return f"{ns}/{topic}"
+
+
+# -- message definitions ---------------------------------------------------------------
+def search_prefixes() -> list:
+    """Install prefixes holding ``share/<pkg>/msg``: AMENT_PREFIX_PATH, then the Python
+    environment (the ROS 2 wheels install their interfaces under ``sys.prefix/share``)."""
+    out = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    for p in (sys.prefix, sys.base_prefix):
+        if p not in out:
+            out.append(p)
+    return out
+
+
+def split_type(type_name: str) -> tuple:
+    """``pkg/msg/Type`` or ``pkg/Type`` -> (pkg, "msg", Type); ValueError otherwise."""
+    parts = type_name.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", p) for p in parts):
+        raise ValueError(f"not a ROS 2 type name: {type_name!r}")
+    return tuple(parts)
+
+
+def short_type(type_name: str) -> str:
+    """``pkg/msg/Type`` -> ``pkg/Type`` (the form .msg files use for fields)."""
+    pkg, _, name = split_type(type_name)
+    return f"{pkg}/{name}"
+
+
+class Definitions:
+    """Looks up and caches .msg texts and full ``ros2msg`` definitions."""
+
+    def __init__(self, prefixes=None):
+        self.prefixes = list(prefixes) if prefixes is not None else search_prefixes()
+        self._text: dict = {}
+
+    def msg_text(self, type_name: str) -> str:
+        """Text of the type's .msg file (LookupError naming where it looked)."""
+        key = short_type(type_name)
+        if key not in self._text:
+            pkg, ns, name = split_type(type_name)
+            for p in self.prefixes:
+                f = Path(p) / "share" / pkg / ns / f"{name}.msg"
+                if f.is_file():
+                    self._text[key] = f.read_text()
+                    break
+            else:
+                raise LookupError(f"no {pkg}/{ns}/{name}.msg under share/ of "
+                                  f"{', '.join(self.prefixes) or 'no prefix'}")
+        return self._text[key]
+
+    @staticmethod
+    def dependencies(text: str, package: str) -> list:
+        """Complex field types of a .msg text as ``pkg/Type``, sorted (rosbag2's order)."""
+        deps = set()
+        for m in _FIELD_TYPE.finditer(text):
+            t = m.group(1)
+            if t in PRIMITIVES:
+                continue
+            deps.add(t if "/" in t else f"{package}/{t}")
+        return sorted(deps)
+
+    def full_text(self, type_name: str) -> str:
+        """The concatenated ``ros2msg`` definition of ``type_name`` (LookupError if a .msg
+        of it or of a dependency is missing)."""
+        seen: set = set()
+
+        def append(t: str, depth: int) -> str:
+            if depth <= 0:
+                raise LookupError(f"definition of {type_name} nests too deep")
+            text = self.msg_text(t)
+            out = text
+            for dep in self.dependencies(text, split_type(t)[0]):
+                if dep not in seen:
+                    seen.add(dep)
+                    out += f"\n{SEPARATOR}\nMSG: {dep}\n" + append(dep, depth - 1)
+            return out
+        return append(type_name, 50)
+
+    def stamp_offset(self, type_name: str, depth: int = 10):
+        """Byte offset (after the 4-byte CDR encapsulation) of the first stamp of a message
+        whose first field is, or starts with, a std_msgs/Header or builtin_interfaces/Time;
+        ``(offset, needs_nonempty_sequence)``; None when it has none there."""
+        if depth <= 0:
+            return None
+        pkg = split_type(type_name)[0]
+        for line in self.msg_text(type_name).splitlines():
+            parts = line.split("#", 1)[0].split()
+            if len(parts) < 2 or "=" in parts[1] or (len(parts) > 2 and parts[2][0] == "="):
+                continue                          # blank, comment or constant
+            t = parts[0]
+            base, bracket, dims = t.partition("[")
+            unbounded = bool(bracket) and (dims == "]" or dims.startswith("<="))
+            if base in PRIMITIVES:
+                return None
+            base = base if "/" in base else f"{pkg}/{base}"
+            if base in _TIME_TYPES and not bracket:
+                return (0, False)
+            inner = self.stamp_offset(base, depth - 1)
+            if inner is None:
+                return None
+            if unbounded:
+                if inner[1]:
+                    return None                   # a sequence in a sequence: not at a fixed place
+                return (4 + inner[0], True)       # uint32 length, then the first element
+            return inner
+        return None
+
+
+# -- QoS -------------------------------------------------------------------------------
+def qos_yaml(profiles) -> str:
+    """rosbag2's ``offered_qos_profiles`` YAML (metadata version 9: policies as strings)
+    of a list of dicts with keys history, depth, reliability, durability, liveliness
+    (strings such as "keep_last", "reliable", "transient_local", "automatic"), deadline,
+    lifespan, liveliness_lease_duration (int ns) and avoid_ros_namespace_conventions."""
+    def dur(ns):
+        ns = int(ns)
+        return f"\n    sec: {ns // 1_000_000_000}\n    nsec: {ns % 1_000_000_000}"
+    out = []
+    for p in profiles:
+        out.append(
+            f"- history: {p['history']}\n  depth: {int(p['depth'])}\n"
+            f"  reliability: {p['reliability']}\n  durability: {p['durability']}\n"
+            f"  deadline:{dur(p['deadline'])}\n  lifespan:{dur(p['lifespan'])}\n"
+            f"  liveliness: {p['liveliness']}\n"
+            f"  liveliness_lease_duration:{dur(p['liveliness_lease_duration'])}\n"
+            f"  avoid_ros_namespace_conventions: "
+            f"{'true' if p.get('avoid_ros_namespace_conventions') else 'false'}")
+    return "\n".join(out)
+
+
+# -- writing ---------------------------------------------------------------------------
+def read_stamp(data: bytes, offset) -> int | None:
+    """Stamp (ns) at ``offset`` (from :meth:`Definitions.stamp_offset`) of a CDR message."""
+    if offset is None or len(data) < 4:
+        return None
+    off, needs_element = offset
+    little = data[1] & 1        # encapsulation kind: CDR_LE = 1, CDR_BE = 0 (and PL_CDR*)
+    fmt = "<" if little else ">"
+    if needs_element and (len(data) < 8 or struct.unpack_from(fmt + "I", data, 4)[0] == 0):
+        return None
+    if len(data) < 4 + off + 8:
+        return None
+    sec, nsec = struct.unpack_from(fmt + "iI", data, 4 + off)
+    return sec * 1_000_000_000 + nsec
+
+
+@dataclass
+class Channel:
+    id: int
+    topic: str
+    type_name: str
+    stamp_offset: object = None       # log time from the message's stamp when not None
+    count: int = 0
+    last_ns: int = -1
+    stamps: int = 0                   # distinct stamps, each later than the one before
+    qos: str = ""
+    meta: dict = field(default_factory=dict)
+
+
+class BagWriter:
+    """Writes raw CDR messages into an MCAP file with the ros2 profile.
+
+    ``add_topic`` registers a topic (schema from the installed .msg files), ``write`` files
+    one message; both are called from one thread at a time. ``close`` writes the summary.
+    """
+
+    def __init__(self, path, namespace: str = "", window_ns: int = 1_000_000_000,
+                 definitions: Definitions | None = None, compression: str = "zstd",
+                 chunk_size: int = 1 << 20):
+        from mcap.writer import CompressionType, Writer
+        self.path = Path(path)
+        self.defs = definitions or Definitions()
+        self.sim_topics = {resolve(t, namespace) for t in SIM_TIME_TOPICS}
+        self.window_ns = window_ns
+        self._file = open(self.path, "wb")  # noqa: SIM115 (open until close())
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}[compression]
+        self._w = Writer(self._file, chunk_size=chunk_size, compression=comp)
+        try:
+            import mcap
+            lib = f"quad_sim mcap/{mcap.__version__}"
+        except AttributeError:
+            lib = "quad_sim mcap"
+        self._w.start(profile=PROFILE, library=lib)
+        self.schemas: dict = {}
+        self.channels: dict = {}
+        self.problems: list = []
+        self.latest_ns = 0          # latest simulated time seen (log time of unstamped topics)
+        self.high_ns = 0            # highest log time filed
+        self.flushed_ns = -1        # log time of the last message written out
+        self.late = 0               # messages that came after the window had closed on them
+        self._heap: list = []
+        self._seq = 0
+        self.closed = False
+
+    def add_topic(self, topic: str, type_name: str, qos: str = "", type_hash: str = "") -> str:
+        """Register ``topic``; returns "" or, when its definition cannot be found, the reason
+        (the topic is then recorded with an empty definition, as rosbag2 does)."""
+        why = ""
+        if type_name not in self.schemas:
+            try:
+                text, encoding = self.defs.full_text(type_name), SCHEMA_ENCODING
+            except (LookupError, ValueError, OSError) as e:
+                text, encoding, why = "", "", f"{topic}: {e}"
+                self.problems.append(why)
+            self.schemas[type_name] = self._w.register_schema(type_name, encoding,
+                                                              text.encode())
+        meta = {"offered_qos_profiles": qos}
+        if type_hash:
+            meta["topic_type_hash"] = type_hash
+        cid = self._w.register_channel(topic=topic, message_encoding=MESSAGE_ENCODING,
+                                       schema_id=self.schemas[type_name], metadata=meta)
+        off = None
+        if topic in self.sim_topics:
+            try:
+                off = self.defs.stamp_offset(type_name)
+            except (LookupError, ValueError, OSError):
+                off = None
+        self.channels[topic] = Channel(cid, topic, type_name, off, qos=qos, meta=meta)
+        return why
+
+    def log_time(self, ch: Channel, data: bytes) -> int:
+        if ch.stamp_offset is not None:
+            ns = read_stamp(data, ch.stamp_offset)
+            if ns is not None and ns >= 0:
+                self.latest_ns = max(self.latest_ns, ns)
+                return ns
+        return self.latest_ns
+
+    def write(self, topic: str, data: bytes) -> int:
+        """File one message of a registered topic; returns its log time (ns)."""
+        ch = self.channels[topic]
+        t = self.log_time(ch, data)
+        ch.count += 1
+        if t > ch.last_ns:
+            ch.stamps += 1
+            ch.last_ns = t
+        self._seq += 1
+        if t < self.flushed_ns:
+            self.late += 1
+            self._add(t, ch, data)
+            return t
+        heapq.heappush(self._heap, (t, topic, self._seq, ch.count, bytes(data)))
+        self.high_ns = max(self.high_ns, t)
+        self._flush(self.high_ns - self.window_ns)
+        return t
+
+    def _add(self, t: int, ch: Channel, data: bytes, seq: int | None = None) -> None:
+        self._w.add_message(channel_id=ch.id, log_time=t, publish_time=t,
+                            sequence=(seq if seq is not None else ch.count) & 0xFFFFFFFF,
+                            data=data)
+
+    def _flush(self, until_ns: int) -> None:
+        h = self._heap
+        while h and h[0][0] <= until_ns:
+            t, topic, _, seq, data = heapq.heappop(h)
+            self._add(t, self.channels[topic], data, seq)
+            self.flushed_ns = t
+
+    def has(self, topic: str, ns: int) -> bool:
+        ch = self.channels.get(topic)
+        return ch is not None and ch.last_ns >= ns
+
+    def flush(self) -> None:
+        """Hand what is buffered to the operating system (the chunk being filled and the
+        reorder window stay behind until they are complete)."""
+        self._file.flush()
+
+    def counts(self) -> dict:
+        return {t: c.count for t, c in self.channels.items()}
+
+    def close(self) -> dict:
+        """Write out the reorder window and the summary; returns what was recorded."""
+        if not self.closed:
+            self._flush(float("inf"))
+            self._w.finish()
+            self._file.close()
+            self.closed = True
+        return {"mcap": str(self.path), "mcap_bytes": self.path.stat().st_size,
+                "mcap_messages": sum(c.count for c in self.channels.values()),
+                "mcap_topics": len(self.channels), "mcap_late_messages": self.late,
+                "mcap_problems": list(self.problems)}
+
+
+# -- reading ---------------------------------------------------------------------------
+
+
+def read_table(path, namespace: str | None = None):
+    """The flight table (quad_bringup.metrics.COLUMNS) of a recording, rows paired by stamp
+    exactly as the launcher's FlightRecorder pairs them: the same table as flight.csv.
+
+    ``namespace``: the graph's namespace when the file holds several (default: the one of
+    its only ``state`` topic)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        topics = [c.topic for c in summary.channels.values()] if summary else []
+        if namespace is None:
+            states = [t[:-len("state")] for t in topics if t.rsplit("/", 1)[-1] == "state"]
+            if len(states) > 1:
+                raise ValueError(f"{path} holds several graphs ({', '.join(states)}): "
+                                 f"pick a namespace")
+            prefix = states[0] if states else "/"
+        else:
+            prefix = resolve("x", namespace)[:-1]
+        ft = flight_table.FlightTable()
+        handlers = {prefix + name: ft.handler(name) for name in flight_table.TOPICS}
+        status = prefix + "status"
+        factory = DecoderFactory()
+        decode_status = None
+        ft.bad_records = 0
+        for schema, channel, message in reader.iter_messages(topics=[*handlers, status]):
+            # The recorded bytes go to the table's own decoders, as the live recorder's do.
+            # A record that is not a valid message of its topic is counted and skipped: one
+            # bad record never costs the rest of the recording.
+            try:
+                if channel.topic == status:
+                    if decode_status is None:
+                        decode_status = factory.decoder_for(channel.message_encoding, schema)
+                    ft.on_status(decode_status(message.data))
+                elif handlers[channel.topic](message.data) is False:
+                    ft.bad_records += 1
+            except Exception:      # noqa: BLE001 (whatever a bad record raises)
+                ft.bad_records += 1
+    return ft.table(), ft
+
+
+def summary(path) -> dict:
+    """Topic -> (schema name, message count) of a recording, plus its time range."""
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        s = make_reader(f).get_summary()
+    st = s.statistics
+    topics = {c.topic: (s.schemas[c.schema_id].name if c.schema_id in s.schemas else "",
+                        st.channel_message_counts.get(cid, 0))
+              for cid, c in s.channels.items()}
+    return {"topics": topics, "messages": st.message_count,
+            "start_ns": st.message_start_time, "end_ns": st.message_end_time}

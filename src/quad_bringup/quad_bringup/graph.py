@@ -1,0 +1,233 @@
+"""Starting and stopping node processes the way ``ros2 run`` would (no ros2cli needed).
+
+Executables are resolved through the ament index (AMENT_PREFIX_PATH), as ros2cli does:
+``<prefix>/lib/<package>/<executable>``. Each graph gets its own ROS_DOMAIN_ID and
+localhost-only discovery, so runs on one machine never see each other.
+"""
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from quad_core.dds import DDS_PROFILE_VAR, package_prefix, use_dds_profile  # noqa: F401
+
+# The graph of Figure 2: (package, executable), in the order they are started.
+NODES = (("quad_sim", "plant"), ("quad_trajectory", "reference"),
+         ("quad_backstepping", "controller"), ("quad_mpc", "controller"))
+
+
+def find_executable(package: str, executable: str) -> Path:
+    path = package_prefix(package) / "lib" / package / executable
+    if not path.exists():
+        raise LookupError(f"no executable {executable!r} in package {package!r}")
+    return path
+
+
+def config_file(package: str, name: str) -> Path:
+    """``share/<package>/config/<name>.yaml``, or ``name`` itself if it is a file path."""
+    if name.endswith((".yaml", ".yml")) and Path(name).exists():
+        return Path(name)
+    path = package_prefix(package) / "share" / package / "config" / f"{name}.yaml"
+    if not path.exists():
+        raise LookupError(f"no config {name!r} for {package} ({path})")
+    return path
+
+
+def node_args(package: str, config: str | None, params: dict | None = None,
+              namespace: str = "", params_files=()) -> list:
+    """``--ros-args`` for one node: its package's config, extra params files, ``-p`` values
+    and a namespace, the way ``ros2 run PKG EXE --ros-args ...`` takes them."""
+    args = ["--params-file", str(config_file(package, config))] if config else []
+    for f in params_files:
+        args += ["--params-file", str(Path(f).resolve())]
+    for k, v in (params or {}).items():
+        args += ["-p", f"{k}:={v}"]
+    if namespace:
+        # /clock is global in ROS; vehicles sharing a graph each get their own clock
+        # (<ns>/clock, for the node itself and any use_sim_time node in that namespace).
+        args += ["-r", f"__ns:={namespace}", "-r", "/clock:=clock"]
+    return args
+
+
+_DOMAIN_LOCKS: dict = {}
+
+
+def pick_domain_id() -> int:
+    """A ROS_DOMAIN_ID in 1..101 not used by another of our graphs on this machine.
+
+    Each id has a lock file under /tmp; holding an flock on it claims the id. The kernel
+    drops the lock when its holder exits, however it exits, so a crashed launcher never
+    leaves an id taken, and two launchers can never both win one id."""
+    ids = list(range(1, 102))
+    random.Random(os.getpid() ^ time.monotonic_ns()).shuffle(ids)
+    for i in ids:
+        if i in _DOMAIN_LOCKS:
+            continue
+        fd = os.open(f"/tmp/quad_domain_{i}.lock", os.O_CREAT | os.O_RDWR, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            continue
+        if _held_by_other_pid(fd):
+            os.close(fd)
+            continue
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())     # who holds it, for people
+        _DOMAIN_LOCKS[i] = fd
+        return i
+    raise RuntimeError("no free ROS_DOMAIN_ID in 1..101 (all held by other quad graphs)")
+
+
+def _held_by_other_pid(fd: int) -> bool:
+    """A lock file naming a live process other than this one (a pid-file claim by an older
+    launcher that does not flock) is taken too."""
+    try:
+        pid = int(os.pread(fd, 32, 0) or b"0")
+        if pid in (0, os.getpid()):
+            return False
+        os.kill(pid, 0)
+        return True
+    except PermissionError:
+        return True
+    except (ValueError, ProcessLookupError):
+        return False
+
+
+def release_domain_id(i: int) -> None:
+    fd = _DOMAIN_LOCKS.pop(i, None)
+    if fd is not None:
+        os.close(fd)
+
+
+def rss_mb(pid: int | None = None) -> float:
+    """Resident set size of a process (default: this one) in MiB; NaN once it is gone."""
+    try:
+        for line in Path(f"/proc/{pid or os.getpid()}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except (FileNotFoundError, ProcessLookupError, ValueError):
+        pass
+    return float("nan")
+
+
+def cpu_s(pid: int | None = None) -> float:
+    """User + system CPU seconds a process (default: this one, all threads) has used so
+    far; NaN once it is gone."""
+    try:
+        fields = Path(f"/proc/{pid or os.getpid()}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (FileNotFoundError, ProcessLookupError, ValueError, IndexError):
+        return float("nan")
+
+
+def graph_env(domain_id: int, base: dict | None = None) -> dict:
+    env = dict(base if base is not None else os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    # One BLAS thread per node: the matrices are tiny, and idle OpenBLAS threads spinning
+    # on two cores shared by five processes cost more than all the arithmetic.
+    for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(k, "1")
+    return use_dds_profile(env)
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the launching process dies, however it dies, so no
+    node outlives its launcher (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
+    except OSError:
+        pass
+
+
+class Process:
+    """One node process with its log file."""
+
+    def __init__(self, package: str, executable: str, ros_args: list, env: dict,
+                 log_dir: Path | None = None, name: str | None = None, nice: int = 0):
+        self.name = name or f"{package}/{executable}"
+        cmd = [str(find_executable(package, executable)), "--ros-args", *ros_args]
+        self.cmd = cmd
+        if log_dir is not None:
+            log_dir.mkdir(parents=True, exist_ok=True)
+            self.log_path = log_dir / f"{self.name.replace('/', '_')}.log"
+            out = open(self.log_path, "w")
+        else:
+            self.log_path, out = None, subprocess.DEVNULL
+        # PDEATHSIG fires when the *thread* that forked exits: only tie the child to the
+        # main thread (a worker thread that restarts a graph would kill it on return).
+        main = threading.current_thread() is threading.main_thread()
+
+        def preexec():
+            if main:
+                _die_with_parent()
+            if nice:
+                try:
+                    os.nice(nice)    # a real-time loop first (root or CAP_SYS_NICE only)
+                except OSError:
+                    pass
+        self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True,
+                                     preexec_fn=preexec if (main or nice) else None)
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def rss_mb(self) -> float:
+        return rss_mb(self.proc.pid)
+
+    def cpu_s(self) -> float:
+        return cpu_s(self.proc.pid)
+
+    def interrupt(self) -> None:
+        if self.alive():
+            self.proc.send_signal(signal.SIGINT)
+
+    def wait(self, timeout: float) -> int | None:
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def dump_stacks(self) -> None:
+        """Ask a hung node for its threads' Python stacks (node_tools.run registers
+        faulthandler on SIGUSR1); they land in its log."""
+        if self.alive():
+            self.proc.send_signal(signal.SIGUSR1)
+            self.wait(1.0)
+
+    def kill(self) -> None:
+        if self.alive():
+            self.proc.kill()
+            self.proc.wait(5)
+
+    def log_tail(self, n: int = 20) -> str:
+        if self.log_path is None or not self.log_path.exists():
+            return ""
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
+
+
+def stop_all(procs, timeout: float = 10.0) -> dict:
+    """SIGINT every process, wait, SIGKILL the ones that hang. Returns name -> exit code
+    (None for one that had to be killed)."""
+    for p in procs:
+        p.interrupt()
+    codes = {}
+    deadline = time.monotonic() + timeout
+    for p in procs:
+        code = p.wait(max(0.1, deadline - time.monotonic()))
+        if code is None:
+            p.dump_stacks()
+            p.kill()
+        codes[p.name] = code
+    return codes

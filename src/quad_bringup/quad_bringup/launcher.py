@@ -1,0 +1,450 @@
+"""``fly``: start the whole node graph, fly one episode, write a run folder.
+
+    fly [--config tuned|paper|FILE-PREFIX] [--duration S] [--gains PARAMS.yaml] ...
+
+Starts plant, reference, backstepping and MPC controllers as separate processes (what
+``ros2 run`` would start) with ``share/<pkg>/config/<config>.yaml``, in a ROS domain of
+its own with localhost-only discovery, records what crosses the graph, stops every process
+with SIGINT at the end (or on Ctrl-C) and checks their exit codes. The run folder holds
+flight.csv (quad_bringup.metrics.COLUMNS), summary.json, the node logs, the figures and, with
+--record (the default), flight.mcap: every topic of the graph (quad_bringup.bag).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+from quad_bringup.metrics import COLUMNS
+
+from quad_bringup.graph import (DDS_PROFILE_VAR, NODES, Process, graph_env, node_args,
+                            cpu_s, pick_domain_id, release_domain_id, rss_mb, stop_all)
+
+FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted",
+         "record_timeout")
+RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder (lockstep)
+REALTIME_NICE = -10      # scheduling priority of the nodes in real-time mode
+ACK_PERIOD = 0.02        # s (wall) between the recorder's acknowledgements
+
+
+def node_specs(config: str, gains: str | None, overrides: dict, namespace: str) -> list:
+    """(package, executable, ros_args) for each node of the graph."""
+    return [(pkg, exe, node_args(pkg, config, overrides.get(pkg), namespace,
+                                 [gains] if gains and pkg == "quad_backstepping" else ()))
+            for pkg, exe in NODES]
+
+
+def parse_overrides(items) -> dict:
+    """["quad_sim.duration=30", ...] -> {"quad_sim": {"duration": "30"}}."""
+    from quad_bringup.preflight import NODE_PARAMS, PreflightError
+    out: dict = {}
+    for it in items or []:
+        key, sep, val = it.partition("=")
+        pkg, dot, name = key.partition(".")
+        if not sep or not dot or not name:
+            raise PreflightError(f"--set wants PACKAGE.PARAM=VALUE, got {it!r}")
+        if pkg not in NODE_PARAMS:
+            raise PreflightError(f"--set {it!r}: no node package {pkg!r} "
+                                 f"(one of {', '.join(NODE_PARAMS)})")
+        out.setdefault(pkg, {})[name] = val
+    return out
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """A usage error is one line (and exit 2): what is wrong, and where to read more."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (v > 0.0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
+    return v
+
+
+def make_run_dir(runs_dir: str, name: str | None, label: str) -> Path:
+    """A new, empty run folder. Without ``name``: time stamp (to the microsecond) + label,
+    with -2, -3, ... added should another launch have taken it in the same instant (mkdir
+    is atomic: two launchers never share one). A given ``name`` that exists is refused."""
+    root = Path(runs_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    if name:
+        run_dir = root / name
+        run_dir.mkdir()                 # FileExistsError: refused by the caller
+        return run_dir
+    base = dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f-") + label
+    for i in range(1, 1000):
+        run_dir = root / (base if i == 1 else f"{base}-{i}")
+        try:
+            run_dir.mkdir()
+            return run_dir
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free run folder name under {root}")
+
+
+def main(argv=None) -> int:
+    ap = OneLineParser(prog="fly", description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default="tuned",
+                    help="config name in share/<pkg>/config (tuned, paper) [tuned]")
+    ap.add_argument("--duration", type=_positive,
+                    help="s of simulated flight (default: config)")
+    ap.add_argument("--gains", help="backstepping params YAML (e.g. from ./quad tune)")
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), help="plant mode")
+    ap.add_argument("--set", action="append", metavar="PKG.PARAM=VALUE",
+                    help="override one parameter, e.g. quad_backstepping.k1=20.0")
+    ap.add_argument("--namespace", default="", help="namespace of the whole graph")
+    ap.add_argument("--runs-dir", default=os.environ.get("QUAD_RUNS_DIR", "runs"))
+    ap.add_argument("--name", help="run folder name (default: time stamp + config)")
+    ap.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID (default: a free one)")
+    ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--record", action=argparse.BooleanOptionalAction, default=True,
+                    help="record every topic of the graph into flight.mcap [on]")
+    ap.add_argument("--timeout", type=_positive, default=3600.0,
+                    help="s (wall) after which the flight is abandoned")
+    ap.add_argument("--quiet", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        overrides, plant_values, specs = preflight(a)
+    except (LookupError, ValueError) as e:
+        print(f"fly: {e}", file=sys.stderr)
+        return 2
+    try:
+        run_dir = make_run_dir(a.runs_dir, a.name, Path(a.config).stem)
+        csv_file = open(run_dir / "flight.csv", "w")  # noqa: SIM115 (written as it flies)
+        write_csv_header(csv_file)
+    except FileExistsError:
+        print(f"fly: run folder {Path(a.runs_dir) / a.name} exists already; pick another "
+              f"--name", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"fly: cannot write the run folder under {a.runs_dir}: "
+              f"{e.strerror or e}", file=sys.stderr)
+        return 2
+    lockstep = plant_values["mode"] == "lockstep"
+    period_ns = int(round(plant_values["control_period"] * 1e9))
+
+    domain = a.domain_id if a.domain_id is not None else pick_domain_id()
+    env = graph_env(domain)
+    os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                           "RMW_IMPLEMENTATION", DDS_PROFILE_VAR)
+                       if k in env})
+    import rclpy
+    from quad_core.node_tools import make_executor
+    from quad_bringup.recorder import FlightRecorder, GraphRecorder, RecordAck
+    from quad_bringup.metrics import summarize
+
+    say = (lambda *x: None) if a.quiet else (lambda *x: print(*x, file=sys.stderr, flush=True))
+    from rclpy.signals import SignalHandlerOptions
+
+    def _terminate(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, _terminate)
+    summary_path = run_dir / "summary.json"
+    # Written now and at the end: a launcher killed in between leaves "running" and its
+    # pid, which ./quad recover and ./quad plot read as "killed".
+    _write_json(summary_path, {"config": a.config, "exit_status": "running",
+                               "launcher_pid": os.getpid(), "ros_domain_id": domain,
+                               "overrides": overrides, "gains_file": a.gains,
+                               "started": dt.datetime.now().isoformat(timespec="seconds")})
+    ctx = rclpy.Context()
+    # The launcher handles Ctrl-C itself (stop the graph, write the run folder).
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("flight_recorder", context=ctx, namespace=a.namespace or None)
+    # Recording: the MCAP recorder's subscriptions feed the flight table too (one delivery
+    # per message to this process, not two).
+    rec = FlightRecorder(node, subscribe=not a.record)
+    graph_rec = (GraphRecorder(node, run_dir / "flight.mcap", a.namespace, taps=rec.tap,
+                               period_ns=period_ns if lockstep else 0)
+                 if a.record else None)
+    ack = None
+    if lockstep:
+        # The plant runs at most RECORD_WINDOW steps ahead of what is recorded.
+        settled = graph_rec.settled_ns if graph_rec is not None else rec.settled_ns
+        ack = RecordAck(node, settled, every_ns=period_ns)
+        node.create_timer(ACK_PERIOD, ack.update)
+    ex = make_executor(ctx)
+    ex.add_node(node)
+    from quad_core.node_tools import spin as spin_until_shutdown
+    spin = threading.Thread(target=spin_until_shutdown, args=(ex, ctx), daemon=True)
+    spin.start()
+
+    say(f"fly: config {a.config}, ROS_DOMAIN_ID={domain}, run folder {run_dir}")
+    # Real time: the nodes are the vehicle's loop and run before other work on the machine
+    # (nice -10 where the user may raise priority; as they are, elsewhere).
+    procs = [Process(pkg, exe, args, env, run_dir / "logs", nice=0 if lockstep else REALTIME_NICE)
+             for pkg, exe, args in specs]
+    t_start = time.monotonic()
+    t_first = None
+    from std_srvs.srv import Trigger
+    reset = node.create_client(Trigger, "plant/reset")
+    started = False
+    status = "aborted"
+    message = ""
+    last_print = 0.0
+    died = None
+    rss_start = None
+    cpu_first = {}
+    chunks, taken_ns = [], 0
+    graph_up = None          # when the graph was connected (the recording may lag behind)
+    warned = False
+    last_flush = t_start
+
+    def take(before_ns=None):
+        rows = rec.take_rows(before_ns)
+        if len(rows):
+            chunks.append(rows)
+            append_csv(csv_file, rows)
+    try:
+        while True:
+            time.sleep(0.05)
+            now = time.monotonic()
+            st = dict(rec.status)
+            if not started and rec.connected() and reset.service_is_ready():
+                graph_up = graph_up or now
+                lagging = graph_rec.missing() if graph_rec is not None else []
+                if lagging and now - graph_up > 10.0 and not warned:
+                    # The flight table comes through the same subscriptions: wait on.
+                    say(f"fly: still waiting for {', '.join(lagging)} to be recorded (10 s)")
+                    warned = True
+                if not lagging:
+                    reset.call_async(Trigger.Request())
+                    started = now
+            elif started and t_first is None and now - started > 5.0:
+                started = False      # the request or its answer got lost: ask again
+            if t_first is None and rec.last_stamp >= 0:
+                t_first = now
+                cpu_first = _cpu(procs)
+            if rss_start is None and _sim_time(st) >= RSS_WARMUP_S:
+                rss_start = _rss(procs)
+            settled = min(rec.last_stamp - TAKE_EVERY_NS, graph_rec.settled_ns()
+                          if graph_rec is not None and lockstep else rec.settled_ns())
+            if settled - taken_ns > TAKE_EVERY_NS:
+                # Hand the rows over as the flight goes, into flight.csv (the last second
+                # stays behind, and so does every stamp a topic has not passed yet).
+                taken_ns = settled
+                take(taken_ns)
+            if now - last_flush > 1.0 and graph_rec is not None:
+                graph_rec.flush()
+                last_flush = now
+            if st.get("outcome") in FINAL:
+                status, message = st["outcome"], st.get("message", "")
+                break
+            dead = [p for p in procs if not p.alive()]
+            if dead:
+                died = dead[0]
+                status, message = "node_died", f"{died.name} exited with {died.proc.returncode}"
+                break
+            if now - t_start > a.timeout:
+                status, message = "timeout", f"no end within {a.timeout} s"
+                break
+            if now - last_print > 5.0 and t_first is not None:
+                last_print = now
+                sim = _sim_time(st)
+                say(f"  t = {sim:7.2f} s simulated, {now - t_first:6.1f} s wall, "
+                    f"real-time factor {sim / max(1e-9, now - t_first):5.1f}")
+    except KeyboardInterrupt:
+        status, message = "aborted", "Ctrl-C"
+        say("fly: Ctrl-C, stopping the graph")
+    t_end = time.monotonic()
+    # Let the recorder drain its queues up to the final state before stopping the nodes.
+    final_ns = int(round(float(rec.status.get("sim_time", "0")) * 1e9))
+    deadline = time.monotonic() + (15.0 if lockstep else 5.0)   # time for replays
+    while not (rec.complete(final_ns) and (graph_rec is None or graph_rec.complete(final_ns))) \
+            and time.monotonic() < deadline:
+        time.sleep(0.02)
+    rss_end = _rss(procs)
+    cpu_end = _cpu(procs)
+    codes = stop_all(procs)
+    rclpy.shutdown(context=ctx)      # ends the spin thread's loop
+    spin.join(timeout=5.0)
+    recording = graph_rec.close() if graph_rec is not None else {}
+    stamp_counts = graph_rec.stamp_counts() if graph_rec is not None else {}
+    if a.domain_id is None:
+        release_domain_id(domain)
+
+    take()
+    csv_file.close()
+    table = np.concatenate(chunks) if chunks else np.zeros((0, len(COLUMNS)))
+    plant = dict(rec.status)
+    wall = (t_end - t_first) if t_first else math.nan
+    summary = summarize(table)
+    steps = int(plant.get("steps", 0))
+    sim_time = steps * period_ns * 1e-9          # what the plant flew, from its status
+    record = check_record(table, steps, period_ns, stamp_counts, lockstep and
+                          int(plant.get("episode", "0") or 0) > 0)
+    record["foreign_publishers_seen"] = plant.get("foreign_publishers_seen", "")
+    record["refused_by_recorder"] = rec.refused()
+    record["table_conflicts"] = rec.conflicts
+    flight_status = status
+    if status == "finished" and not record["complete"]:
+        status = "record_incomplete"
+        message = record["problem"]
+    summary.update({
+        "config": a.config, "exit_status": status, "flight_outcome": flight_status,
+        "message": message, "wall_time_s": wall, "sim_time_s": sim_time,
+        "steps": steps, "real_time_factor": sim_time / wall if wall else math.nan,
+        "control_period_s": period_ns * 1e-9,
+        "saturated_steps": int(plant.get("saturated_steps", 0)),
+        "plant_refused_inputs": int(plant.get("refused_inputs", 0)),
+        "plant_refused": plant.get("refused", ""),
+        "resent_ticks": int(plant.get("resent_ticks", 0)),
+        "held_for_foreign_publishers_s": float(plant.get("foreign_held_s", 0.0)),
+        "record": record,
+        "node_exit_codes": codes, "ros_domain_id": domain, "gains_file": a.gains,
+        "overrides": overrides, **recording,
+        # MiB per process after RSS_WARMUP_S of simulated flight and at the end
+        "rss_mb": {k: {"start": (rss_start or {}).get(k, math.nan), "end": v}
+                   for k, v in rss_end.items()},
+        # CPU s per process from the first step to the end (2 cores: the graph is CPU-bound
+        # when their sum per step nears twice the wall time per step)
+        "cpu_s": {k: v - cpu_first.get(k, math.nan) for k, v in cpu_end.items()}})
+    if not lockstep:
+        summary["deadlines"] = {k: _num(plant.get(k)) for k in DEADLINE_KEYS}
+        summary["failsafe_steps"] = int(plant.get("failsafe_steps", 0))
+    if steps > 0:
+        summary["cpu_ms_per_step"] = sum(summary["cpu_s"].values()) * 1e3 / steps
+    _write_json(summary_path, summary)
+    if not a.no_plots and len(table) > 1:
+        from quad_bringup.plots import plot_flight
+        plot_flight(table, run_dir, f"({a.config})")
+    if died is not None:
+        say(f"fly: {died.name} died; last lines of its log:\n{died.log_tail()}")
+    bad_exit = {k: v for k, v in codes.items() if v not in (0,)}
+    say(f"fly: {status} {message}")
+    if not record["complete"]:
+        say(f"fly: THE RECORD IS INCOMPLETE: {record['problem']}")
+    if "max_abs_err_x" in summary:
+        say("fly: max |error| after 5 s: x {max_abs_err_x:.4f} m, y {max_abs_err_y:.4f} m, "
+            "z {max_abs_err_z:.4f} m; max tilt {max_tilt_deg:.1f} deg; "
+            "real-time factor {real_time_factor:.1f}".format(**summary))
+    if bad_exit:
+        say(f"fly: nodes that did not exit cleanly: {bad_exit}")
+    print(run_dir)
+    return 0 if status == "finished" and not bad_exit else 1
+
+
+DEADLINE_KEYS = ("command_latency_ms_p50", "command_latency_ms_p99", "command_latency_ms_max",
+                 "late_steps", "missed_states", "max_loop_gap_ms", "waiting_steps")
+
+
+def _num(v):
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return int(f) if f.is_integer() and abs(f) < 2**53 else f
+
+
+def check_record(table, steps: int, period_ns: int, stamp_counts: dict,
+                 lockstep: bool) -> dict:
+    """Does the run folder hold every step the plant flew? In lockstep it must: one row per
+    step (t = 0, dt, ..., steps dt) with no empty cell, and every recorded lockstep topic a
+    message for each step. A real-time flight records what crossed the graph (a late
+    command is not a lost one), so only the rows are counted there."""
+    out = {"rows": int(len(table)), "expected_rows": steps + 1, "complete": True,
+           "problem": ""}
+    if not lockstep:
+        return out
+    problems = []
+    if len(table) != steps + 1:
+        problems.append(f"flight.csv has {len(table)} of {steps + 1} steps")
+    if len(table):
+        k = np.rint(table[:, 0] * 1e9 / period_ns)
+        gaps = int(np.count_nonzero(np.diff(k) != 1))
+        if gaps or k[0] != 0:
+            problems.append(f"{gaps} gaps in the steps of flight.csv")
+        empty = int(np.count_nonzero(np.isnan(table).any(axis=1)))
+        if empty:
+            problems.append(f"{empty} rows with empty cells")
+        out["missing_steps"] = int(steps + 1 - len(np.unique(k)))
+    short = {t: n for t, n in stamp_counts.items() if n < steps + 1}
+    if short:
+        problems.append("flight.mcap lacks steps of " + ", ".join(
+            f"{t} ({n} of {steps + 1})" for t, n in sorted(short.items())))
+    out["mcap_stamps"] = stamp_counts
+    if problems:
+        out.update(complete=False, problem="; ".join(problems))
+    return out
+
+
+def preflight(a):
+    """Everything about the command line that can be wrong, before anything starts:
+    returns (overrides, the plant's values, node specs); LookupError / ValueError with
+    the reason otherwise."""
+    from quad_bringup.preflight import check_domain_id, check_namespace, merged_values
+    overrides = parse_overrides(a.set)
+    if a.duration is not None:
+        overrides.setdefault("quad_sim", {})["duration"] = repr(float(a.duration))
+    # The plant waits until the recorder is connected, so the run folder has the whole flight.
+    overrides.setdefault("quad_sim", {}).setdefault("autostart", "false")
+    if a.mode:
+        overrides.setdefault("quad_sim", {})["mode"] = a.mode
+    a.namespace = check_namespace(a.namespace)
+    if a.domain_id is not None:
+        check_domain_id(a.domain_id)
+    values = {pkg: merged_values(pkg, a.config,
+                                 [a.gains] if a.gains and pkg == "quad_backstepping" else (),
+                                 overrides.get(pkg))
+              for pkg, _ in NODES}
+    plant = values["quad_sim"]
+    if plant["mode"] == "lockstep" and "record_window" not in overrides["quad_sim"]:
+        overrides["quad_sim"]["record_window"] = str(RECORD_WINDOW)
+        plant["record_window"] = RECORD_WINDOW
+    return overrides, plant, node_specs(a.config, a.gains, overrides, a.namespace)
+
+
+def _write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
+    os.replace(tmp, path)          # never a half-written summary
+
+
+def write_csv_header(f) -> None:
+    f.write(",".join(COLUMNS) + "\n")
+    f.flush()
+
+
+def append_csv(f, rows: np.ndarray) -> None:
+    """Rows as write_csv writes them, flushed: flight.csv grows as the flight goes."""
+    np.savetxt(f, rows, delimiter=",", fmt="%.9g")
+    f.flush()
+
+
+RSS_WARMUP_S = 10.0      # s of simulated flight before the "start" memory sample
+TAKE_EVERY_NS = 1_000_000_000     # the flight table is taken from the recorder every 1 s
+
+
+def _sim_time(status: dict) -> float:
+    """Simulated time into the episode, from the plant's status (NaN before the first)."""
+    return float(status.get("sim_time", "nan")) - float(status.get("episode_start", 0.0))
+
+
+def _cpu(procs) -> dict:
+    out = {p.name: p.cpu_s() for p in procs}
+    out["launcher"] = cpu_s()
+    return out
+
+
+def _rss(procs) -> dict:
+    out = {p.name: p.rss_mb() for p in procs}
+    out["launcher"] = rss_mb()
+    return out
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

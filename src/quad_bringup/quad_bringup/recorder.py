@@ -1,0 +1,454 @@
+"""Records what crosses the graph: the flight table, and every topic into an MCAP file.
+
+FlightRecorder: attach to any node; it subscribes to the stack's topics (relative names, so
+the node's namespace applies), files every message under its stamp and joins them into rows
+(quad_bringup.flight_table). The launcher uses it for the run folder, the GA tuner to score
+episodes.
+
+GraphRecorder: the thin rclpy part of ``flight.mcap`` (quad_bringup.bag writes the file). It
+discovers the graph's topics, subscribes to each with rclpy's raw subscriptions (the CDR
+bytes, never decoded) and a QoS adapted to the publishers' offers, as ``ros2 bag record``
+does: transient local when every publisher is (so latched topics are captured), reliable
+when every publisher is.
+
+Both take a lockstep topic only from the graph's own publisher (node_tools.SourceGuard)
+and only as a valid message, and ask for the steps they miss again (record_replay,
+node_tools.ReplayCache). RecordAck tells the plant how far the record is complete.
+"""
+from __future__ import annotations
+
+import importlib
+import threading
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus
+
+from quad_bringup import bag
+from quad_core import wire as W
+from quad_bringup.flight_table import TOPICS as TABLE_TOPICS, FlightTable
+from quad_core import messages as M
+from quad_core.contract import TOPICS
+from quad_bringup.metrics import COLUMNS
+from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, REPLAY_REQUEST_TOPIC, QoSProfile,
+                                 SourceGuard, guarded_subscription, replay_topic)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+# Deep reliable queues: the recorder is off the lockstep path and may lag behind it.
+QOS_RECORD = QoSProfile(depth=2000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Replays come only when asked for: volatile.
+QOS_RECORD_REPLAY = QoSProfile(depth=2000)
+
+
+class FlightRecorder(FlightTable):
+    """``subscribe=False``: no subscriptions of its own but ``status``; whoever already
+    takes the topics raw (the launcher's GraphRecorder) hands each message to
+    ``tap(topic)``'s handler, so a recorded flight is delivered to the launcher once, not
+    twice (each delivery costs the 2-core machine two thread wake-ups)."""
+
+    # The topics of the table (the plant's clock aside), as quad_core.contract types them.
+    TOPICS = tuple((M.message_type(t), t) for t in TABLE_TOPICS)
+
+    def __init__(self, node, prefix: str = "", subscribe: bool = True):
+        super().__init__()
+        self.node = node
+        p = self.prefix = prefix
+        self.subs = {}
+        # Fully qualified name -> raw handler (the node's namespace and remappings apply).
+        self.taps = {node.resolve_topic_name(p + t): self.handler(t) for _, t in self.TOPICS}
+
+        self.guards = {}
+
+        def sub(msg_type, topic, qos):
+            # Raw: the serialized bytes, read by quad_core.wire (same values as the message
+            # objects; at 10x real time those cost the recorder more than a core). Only
+            # the graph's own publisher of each topic is taken (node_tools.SourceGuard).
+            raw = topic != "status"
+            self.subs[p + topic], self.guards[p + topic] = guarded_subscription(
+                node, msg_type, p + topic, self.handler(topic), qos, raw=raw)
+        if subscribe:
+            for msg_type, topic in self.TOPICS:
+                sub(msg_type, topic, QOS_RECORD)
+                # The steps it missed come back on replay/<topic> when asked (repair()).
+                name = replay_topic(node.resolve_topic_name(p + topic))
+                self.subs[name], self.guards[name] = guarded_subscription(
+                    node, msg_type, name, self.handler(topic), QOS_RECORD_REPLAY, raw=True)
+            from std_msgs.msg import String
+            self._req = node.create_publisher(String, REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
+        sub(DiagnosticStatus, "status", QOS_LATCHED)
+
+    KEY_TOPIC = {"state": "state", "ref": "reference", "sp": "attitude_setpoint",
+                 "thrust": "thrust", "torque": "torque", "rotors": "rotor_speeds"}
+
+    def repair(self, start_ns: int, end_ns: int, period_ns: int) -> dict:
+        """Ask the publishers to send again the steps start..end that are missing (a
+        message refused while a topic had a second publisher, or lost); returns what is
+        missing now."""
+        from std_msgs.msg import String
+        gaps = self.missing(start_ns, end_ns, period_ns)
+        req = getattr(self, "_req", None)        # (a tapped recorder has none of its own)
+        for key, stamps in (gaps.items() if req is not None else ()):
+            topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
+            req.publish(String(data=f"{topic} {stamps[0]} {stamps[-1]}"))
+        return gaps
+
+    def refused(self) -> dict:
+        """Messages refused on this recorder's own subscriptions: topic -> count."""
+        return {t: g.refused for t, g in self.guards.items() if g.refused}
+
+    def tap(self, topic: str):
+        """The raw handler for a fully qualified topic name, or None if not a stack topic."""
+        return self.taps.get(topic)
+
+    def connected(self) -> bool:
+        """True once every lockstep topic has a matched publisher (ground_truth is
+        optional): from then on nothing of a flight is lost. Without subscriptions of its
+        own only ``status`` is checked here (the tapped recorder says the rest)."""
+        return all(s.get_publisher_count() > 0 for t, s in self.subs.items()
+                   if not t.endswith("ground_truth"))
+
+
+def write_csv(path, table: np.ndarray) -> None:
+    np.savetxt(path, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.9g")
+
+
+def read_csv(path) -> np.ndarray:
+    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+# -- every topic into flight.mcap -------------------------------------------------------
+def message_class(type_name: str):
+    """The Python class of ``pkg/msg/Type`` (ImportError / AttributeError / ValueError)."""
+    pkg, ns, name = bag.split_type(type_name)
+    return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+
+
+def _policy(value) -> str:
+    return getattr(value, "name", str(value)).lower()
+
+
+def offered_qos(profile) -> dict:
+    """rclpy QoSProfile -> the dict quad_bringup.bag.qos_yaml takes."""
+    return {"history": _policy(profile.history), "depth": profile.depth,
+            "reliability": _policy(profile.reliability),
+            "durability": _policy(profile.durability), "liveliness": _policy(profile.liveliness),
+            "deadline": profile.deadline.nanoseconds, "lifespan": profile.lifespan.nanoseconds,
+            "liveliness_lease_duration": profile.liveliness_lease_duration.nanoseconds,
+            "avoid_ros_namespace_conventions": profile.avoid_ros_namespace_conventions}
+
+
+def request_qos(profiles) -> QoSProfile:
+    """What to subscribe with to get every publisher's messages, latched ones included."""
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable
+                      else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                      else DurabilityPolicy.VOLATILE)
+
+
+# Who publishes each lockstep topic in a graph (node names, in the graph's namespace).
+PUBLISHER_NODE = {t.name: t.publisher for t in TOPICS}
+
+
+class GraphRecorder:
+    """Records every topic the graph has (discovered every ``period`` s) into ``path``.
+
+    The lockstep topics are held to the record contract: each is taken only from the
+    graph's own publisher and only when it is a valid message (anything else is left out
+    and counted), and every step of the episode must reach the file. The steps a topic
+    misses (refused while a foreign publisher was on it, or lost) are asked for again on
+    ``record_replay`` and come back from the publisher's ReplayCache on
+    ``replay/<topic>``; ``settled_ns`` (what the plant's ``record_window`` waits for) is the
+    stamp up to which every topic holds every step."""
+
+    def __init__(self, node, path, namespace: str = "", period: float = 0.1, taps=None,
+                 period_ns: int = 0):
+        """``taps(topic)``: a callable also given each message of ``topic``, or None.
+        ``period_ns``: the plant's control period (0: no step grid, no repairs)."""
+        from std_msgs.msg import String
+        self.node = node
+        self.taps = taps or (lambda topic: None)
+        self.namespace = namespace
+        # Small chunks: a killed launcher loses at most the one being filled (recover).
+        self.bag = bag.BagWriter(path, namespace, chunk_size=256 * 1024)
+        self.lock = threading.Lock()
+        self.subs: dict = {}
+        self.skipped: dict = {}      # topic -> why it is not recorded
+        self.lockstep = [bag.resolve(t, namespace) for t in bag.LOCKSTEP_TOPICS]
+        # The graph's own topics: one publisher each, validated before they are recorded.
+        self.ours = set(self.lockstep) | {bag.resolve("ground_truth", namespace)}
+        self.replays = {replay_topic(t): t for t in self.ours}
+        self.guards: dict = {}        # topic -> SourceGuard
+        self.malformed: dict = {}     # topic -> messages left out: not a valid message
+        # The step grid of the episode, per stepped topic: stamps held contiguously from
+        # the episode start (contig) and the ones above a gap.
+        self.period_ns = period_ns
+        self.start_ns = None
+        self.stepped = [t for t in self.ours if not t.endswith("/status")]
+        self.contig: dict = {}
+        self.above: dict = {t: set() for t in self.stepped}
+        self.want_ns = -1             # stamps up to here must be recorded (the end)
+        self.asked: dict = {}         # topic -> wall time of its last replay request
+        self.replay_requests = 0
+        self.replayed = 0
+        self._req = node.create_publisher(String, REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
+        self._req_msg = String()
+        self.timer = node.create_timer(period, self.discover)
+        if period_ns:
+            self.repair_timer = node.create_timer(0.1, self.repair)
+        self.discover()
+
+    def _log(self, text: str) -> None:
+        self.node.get_logger().warning(f"flight.mcap: {text}")
+
+    def discover(self) -> None:
+        if self.bag.closed:
+            return
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.subs or topic in self.skipped or topic in self.replays:
+                continue
+            if "/replay/" in topic:
+                continue             # another graph's replays: not part of this flight
+            pubs = self.node.get_publishers_info_by_topic(topic)
+            if not pubs:
+                continue             # subscribers only so far: the QoS to ask is not known
+            if len(types) != 1:
+                self.skipped[topic] = f"several types {types}: not recorded"
+                self._log(f"{topic}: {self.skipped[topic]}")
+                continue
+            try:
+                cls = message_class(types[0])
+            except (ImportError, AttributeError, ValueError) as e:
+                self.skipped[topic] = f"type {types[0]} not found ({e}): not recorded"
+                self._log(f"{topic}: {self.skipped[topic]}")
+                continue
+            profiles = [p.qos_profile for p in pubs]
+            hashes = {str(p.topic_type_hash) for p in pubs if getattr(p, "topic_type_hash", "")}
+            with self.lock:
+                why = self.bag.add_topic(topic, types[0],
+                                         bag.qos_yaml([offered_qos(q) for q in profiles]),
+                                         hashes.pop() if len(hashes) == 1 else "")
+            if why:
+                self._log(f"no message definition, recorded without: {why}")
+            ours = topic in self.ours
+            check = self.taps(topic) or (VALIDATORS.get(topic.rsplit("/", 1)[-1])
+                                         if ours else None)
+            self.subs[topic] = self._subscribe(cls, topic, topic, check, request_qos(profiles),
+                                               ours)
+            if ours and topic in self.stepped:
+                rt = replay_topic(topic)
+                self.subs[rt] = self._subscribe(cls, rt, topic, check, QOS_RECORD_REPLAY, True,
+                                                replay=True)
+
+    def _subscribe(self, cls, name: str, channel: str, check, qos, guarded: bool,
+                   replay: bool = False):
+        guard = SourceGuard(self.node, name) if guarded else None
+        sub = self.node.create_subscription(
+            cls, name, self._writer(channel, check, guard, replay), qos, raw=True,
+            event_callbacks=guard.event_callbacks() if guard else None)
+        if guard is not None:
+            guard.attach(sub)
+            self.guards[name] = guard
+        return sub
+
+    def _writer(self, topic: str, check, guard, replay: bool):
+        """A lockstep topic's message is recorded only when it comes from the graph's own
+        publisher (``guard``) and is a valid message (``check``: the flight table's
+        decoder, which files it too, or a validator); anything else is left out and
+        counted (``refused``, ``malformed``), so a reader of flight.mcap only ever meets
+        messages the nodes took. A replay is recorded only for a step still missing."""
+        stepped = topic in self.above
+        ch_offset = [None]
+
+        def write(data: bytes) -> None:
+            if guard is not None and not guard.ok():
+                return
+            stamp = None
+            if stepped:
+                if ch_offset[0] is None:
+                    ch = self.bag.channels.get(topic)
+                    if ch is None:
+                        return
+                    ch_offset[0] = ch.stamp_offset
+                stamp = bag.read_stamp(data, ch_offset[0])
+                if replay and (stamp is None or self._has(topic, stamp)):
+                    return
+            if check is not None and check(data) is False:
+                self.malformed[topic] = self.malformed.get(topic, 0) + 1
+                return
+            with self.lock:
+                if self.bag.closed:
+                    return
+                self.bag.write(topic, data)
+                if replay:
+                    self.replayed += 1
+                if stamp is not None:
+                    self._file(topic, stamp, data)
+        return write
+
+    # -- the step grid -------------------------------------------------------------------
+    def _has(self, topic: str, stamp: int) -> bool:
+        c = self.contig.get(topic)
+        return (c is not None and stamp <= c) or stamp in self.above[topic]
+
+    def _file(self, topic: str, stamp: int, data: bytes) -> None:
+        """Note that ``topic`` holds ``stamp`` (under self.lock)."""
+        if self.start_ns is None and topic.endswith("/episode_time") and self.period_ns:
+            got = W.decode_time_reference(data)[1]
+            if got is not None:
+                self.start_ns = got[1]
+                for t in self.stepped:
+                    self.contig[t] = self.start_ns - self.period_ns
+                    self._advance(t)
+        c = self.contig.get(topic)
+        if c is None or stamp > c:
+            self.above[topic].add(stamp)
+            if c is not None:
+                self._advance(topic)
+
+    def _advance(self, topic: str) -> None:
+        above, c, step = self.above[topic], self.contig[topic], self.period_ns
+        for s in [s for s in above if s <= c]:
+            above.discard(s)
+        while c + step in above:
+            c += step
+            above.discard(c)
+        self.contig[topic] = c
+
+    def missing(self) -> list:
+        """Lockstep topics not yet subscribed and matched with the graph's own publisher
+        alone (a topic that cannot be recorded is not waited for), as "topic" or "topic
+        (who publishes it)". Empty: a flight started now is recorded from its first tick
+        (the other topics are latched or not published per step), and no other node
+        publishes on its topics."""
+        subs = dict(self.subs)
+        out = []
+        ns = "/" + self.namespace.strip("/") if self.namespace.strip("/") else ""
+        for t in self.lockstep:
+            if t in self.skipped:
+                continue
+            if not (t in subs and subs[t].get_publisher_count() == 1):
+                out.append(t)
+                continue
+            want = f"{ns}/{PUBLISHER_NODE[t.rsplit('/', 1)[-1]]}"
+            names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                     for i in self.node.get_publishers_info_by_topic(t)]
+            if names != [want]:
+                out.append(f"{t} ({', '.join(names)})")
+        return out
+
+    def ready(self) -> bool:
+        return not self.missing()
+
+    def settled_ns(self) -> int:
+        """Every recorded lockstep topic (but status) holds every step up to this stamp
+        (-1 before the episode's grid is known)."""
+        with self.lock:
+            if self.start_ns is None:
+                return -1
+            vals = [self.contig[t] for t in self.stepped
+                    if t in self.bag.channels and not t.endswith("/ground_truth")]
+            return min(vals) if vals else -1
+
+    def complete(self, ns: int) -> bool:
+        """True once every recorded lockstep topic holds every step up to ``ns``."""
+        self.want_ns = max(self.want_ns, ns)
+        return self.settled_ns() >= ns
+
+    def repair(self) -> None:
+        """Ask for the steps a topic misses below the newest it holds (or below
+        ``want_ns``), once its only publisher is the graph's own again."""
+        import time
+        if self.start_ns is None or self.bag.closed:
+            return
+        now = time.monotonic()
+        with self.lock:
+            gaps = []
+            for t in self.stepped:
+                if t not in self.bag.channels or (t.endswith("/ground_truth")
+                                                  and self.bag.channels[t].count == 0):
+                    continue
+                top = max(max(self.above[t], default=-1), self.want_ns)
+                lo = self.contig[t] + self.period_ns
+                if top >= lo:
+                    gaps.append((t, lo, top))
+        for t, lo, top in gaps:
+            g = self.guards.get(t)
+            if g is not None and g.publishers not in (None, 1):
+                continue             # still a foreign publisher: ask when it is gone
+            if now - self.asked.get(t, -1e9) < 0.25:
+                continue
+            self.asked[t] = now
+            self.replay_requests += 1
+            self._req_msg.data = f"{t} {lo} {top}"
+            self._req.publish(self._req_msg)
+
+    def refused(self) -> dict:
+        """Lockstep messages left out because their topic had a foreign publisher."""
+        return {t: g.refused for t, g in self.guards.items() if g.refused}
+
+    def stamp_counts(self) -> dict:
+        """Lockstep topic -> steps it holds from the episode start (contiguously or not)."""
+        with self.lock:
+            if self.start_ns is None or not self.period_ns:
+                return {t: self.bag.channels[t].stamps for t in self.stepped
+                        if t in self.bag.channels and self.bag.channels[t].count}
+            return {t: (self.contig[t] - self.start_ns) // self.period_ns + 1
+                    + len(self.above[t]) for t in self.stepped
+                    if t in self.bag.channels and self.bag.channels[t].count}
+
+    def flush(self) -> None:
+        """Push what is written so far to the file (a killed launcher loses less)."""
+        with self.lock:
+            if not self.bag.closed:
+                self.bag.flush()
+
+    def close(self) -> dict:
+        """Stop recording and finish the file (call when the node no longer spins)."""
+        self.timer.cancel()
+        with self.lock:
+            info = self.bag.close()
+        info["mcap_skipped_topics"] = dict(self.skipped)
+        info["mcap_refused_foreign"] = self.refused()
+        info["mcap_refused_malformed"] = dict(self.malformed)
+        info["mcap_replay_requests"] = self.replay_requests
+        info["mcap_replayed_messages"] = self.replayed
+        return info
+
+
+def _valid_clock(b) -> bool:
+    return len(b) >= 12 and bytes(b[0:4]) in (W.CDR_LE, b"\x00\x00\x00\x00")
+
+
+def _valid_status(b) -> bool:
+    return len(b) >= 8 and bytes(b[0:4]) in (W.CDR_LE, b"\x00\x00\x00\x00")
+
+
+# Lockstep topics the flight table does not decode: what a valid message looks like.
+VALIDATORS = {"clock": _valid_clock, "status": _valid_status,
+              "episode_time": lambda b: W.decode_time_reference(b)[1] is not None}
+
+
+class RecordAck:
+    """Acknowledges recorded steps on ``record_ack`` (builtin_interfaces/Time): the stamp
+    up to which the recorder holds every lockstep message. The plant (``record_window``)
+    never runs more than its window ahead of it, so a recorder on a loaded machine slows
+    the flight down instead of losing steps. Sent every ``every_ns`` of recorded time."""
+
+    def __init__(self, node, settled, every_ns: int):
+        from builtin_interfaces.msg import Time
+        from quad_core.node_tools import QOS_LOCKSTEP
+        self._msg = Time()
+        self._pub = node.create_publisher(Time, "record_ack", QOS_LOCKSTEP)
+        self.settled = settled
+        self.every_ns = every_ns
+        self.acked_ns = -1
+
+    def update(self, force: bool = False) -> None:
+        ns = self.settled()
+        if ns > self.acked_ns and (force or ns - self.acked_ns >= self.every_ns
+                                   or self.acked_ns < 0):
+            self.acked_ns = ns
+            self._msg.sec, self._msg.nanosec = divmod(ns, 1_000_000_000)
+            self._pub.publish(self._msg)

@@ -1,0 +1,175 @@
+"""The stack's message contract: every topic, its standard type, frame and publisher, the
+sanity bounds and the checks a received message must pass.
+
+Both encodings of the contract use these definitions: :mod:`quad_core.messages` (rclpy
+message objects) and :mod:`quad_core.wire` (the same messages as serialized CDR, for the
+lockstep path). Their agreement, message by message and byte by byte, is tested against
+rclpy's own serialization (``src/quad_core/test/test_wire.py``). ROS-free.
+
+Topic names are relative, so a namespace such as /quad1 applies to all of them ("clock"
+too: /clock without a namespace).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+from quad_core.rotation import quat_to_euler, quat_to_matrix
+from quad_core.types import Reference, VehicleState
+
+WORLD_FRAME = "world"
+BODY_FRAME = "base_link"
+ROTOR_NAMES = ("m1", "m2", "m3", "m4")
+
+# Sanity bounds: anything beyond is a broken message, not a state of this vehicle.
+MAX_POSITION = 1.0e5    # m
+MAX_SPEED = 1.0e3       # m/s
+MAX_RATE = 1.0e3        # rad/s
+MAX_ACCEL = 1.0e3       # m/s^2
+MAX_ROTOR_SPEED = 1.0e5  # rad/s
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str            # relative name
+    type: str            # ROS 2 interface, e.g. "nav_msgs/msg/Odometry"
+    publisher: str       # the graph's node that publishes it (its only publisher)
+    frame: str = ""      # header.frame_id ("" where the type has no header)
+    stepped: bool = False   # one message per control step, stamped with the step
+    sim_time: bool = True   # its header is stamped on the plant's clock
+    doc: str = ""
+
+
+# Node names of the graph (Figure 2 of the study).
+PLANT, REFERENCE, POSITION_LOOP, ATTITUDE_LOOP = "plant", "reference", "backstepping", "mpc"
+RECORDER = "flight_recorder"      # the launcher's node (./quad fly), or a tuner worker
+
+TOPICS = (
+    Topic("clock", "rosgraph_msgs/msg/Clock", PLANT, stepped=True,
+          doc="simulated time; the plant owns it"),
+    Topic("episode_time", "sensor_msgs/msg/TimeReference", PLANT, stepped=True,
+          doc="header.stamp = sim time t of the step; time_ref = the episode's start; the "
+              "trajectory runs on t - time_ref"),
+    Topic("state", "nav_msgs/msg/Odometry", PLANT, WORLD_FRAME, stepped=True,
+          doc="pose in world (ENU), orientation quaternion (x, y, z, w); twist in "
+              "child_frame_id base_link (FLU): linear = body-frame velocity, angular = "
+              "(p, q, r)"),
+    Topic("rotor_speeds", "sensor_msgs/msg/JointState", PLANT, BODY_FRAME, stepped=True,
+          doc="name m1..m4, velocity[i] = Omega_i (rad/s), effort[i] = rotor thrust (N)"),
+    Topic("reference", "trajectory_msgs/msg/MultiDOFJointTrajectory", REFERENCE, WORLD_FRAME,
+          stepped=True,
+          doc="one point: transform translation = position (m), rotation = yaw; "
+              "velocities[0] linear = velocity (m/s), angular.z = yaw rate; "
+              "accelerations[0] linear = acceleration (m/s^2)"),
+    Topic("attitude_setpoint", "geometry_msgs/msg/QuaternionStamped", POSITION_LOOP,
+          WORLD_FRAME, stepped=True, doc="desired attitude (phi_d, theta_d, psi_d)"),
+    Topic("thrust", "geometry_msgs/msg/WrenchStamped", POSITION_LOOP, BODY_FRAME, stepped=True,
+          doc="force.z = U1 (N)"),
+    Topic("torque", "geometry_msgs/msg/WrenchStamped", ATTITUDE_LOOP, BODY_FRAME, stepped=True,
+          doc="torque = (U2, U3, U4) (N m)"),
+    Topic("status", "diagnostic_msgs/msg/DiagnosticStatus", PLANT, sim_time=False,
+          doc="latched: the episode's outcome and the plant's figures"),
+    Topic("ground_truth", "nav_msgs/msg/Odometry", PLANT, WORLD_FRAME,
+          doc="as state, without sensor noise (published only when noise is on)"),
+    Topic("reference_path", "nav_msgs/msg/Path", REFERENCE, WORLD_FRAME,
+          doc="latched: the whole reference trajectory, for viewers"),
+    Topic("path", "nav_msgs/msg/Path", PLANT, WORLD_FRAME, doc="the flown path (last poses)"),
+    Topic("markers", "visualization_msgs/msg/MarkerArray", PLANT, WORLD_FRAME,
+          doc="the vehicle and its reference point (geometry in quad_sim.viz)"),
+    Topic("record_ack", "builtin_interfaces/msg/Time", RECORDER, sim_time=False,
+          doc="the stamp up to which the recorder holds every step (the plant's "
+              "record_window waits for it)"),
+    Topic("record_replay", "std_msgs/msg/String", RECORDER, sim_time=False,
+          doc="'<topic> <first ns> <last ns>': the publisher of <topic> sends those steps "
+              "again on replay/<topic>"),
+)
+BY_NAME = {t.name: t for t in TOPICS}
+# One message per control step, in the order the graph's cycle sends them.
+STEPPED = tuple(t.name for t in TOPICS if t.stepped)
+
+
+def omega_d(omega) -> float:
+    """Residual rotor speed Omega_d = Omega4 + Omega2 - Omega3 - Omega1 (rad/s), eq. (11),
+    of the rotor speeds in the order of ``rotor_speeds`` (m1..m4)."""
+    return omega[3] + omega[1] - omega[2] - omega[0]
+
+
+# -- the checks of a received message --------------------------------------------------
+def finite_bounded(values, bound) -> bool:
+    """Every value finite and within +-bound (abs(NaN) <= b and abs(inf) <= b are false)."""
+    for v in values:
+        if not abs(v) <= bound:
+            return False
+    return True
+
+
+def check_state(t: float, pos, quat, vb, om):
+    """(VehicleState, None) or (None, reason). quat (w, x, y, z); vb body-frame velocity."""
+    if not finite_bounded(pos, MAX_POSITION):
+        return None, "state: position not finite or absurd"
+    if not finite_bounded(vb, MAX_SPEED):
+        return None, "state: velocity not finite or absurd"
+    if not finite_bounded(om, MAX_RATE):
+        return None, "state: body rates not finite or absurd"
+    w, x, y, z = quat
+    if not (math.isfinite(w) and math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return None, "state: orientation not finite"
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if abs(n - 1.0) > 1e-3:
+        return None, f"state: orientation quaternion not unit (norm {n:.4g})"
+    quat = (w / n, x / n, y / n, z / n)
+    R = quat_to_matrix(*quat)
+    b0, b1, b2 = vb
+    vw = (R[0][0] * b0 + R[0][1] * b1 + R[0][2] * b2,
+          R[1][0] * b0 + R[1][1] * b1 + R[1][2] * b2,
+          R[2][0] * b0 + R[2][1] * b1 + R[2][2] * b2)
+    return VehicleState(t, pos, vw, quat, om), None
+
+
+def check_rotors(velocity):
+    if len(velocity) != 4:
+        return None, f"rotor_speeds: expected 4 velocities, got {len(velocity)}"
+    if not finite_bounded(velocity, MAX_ROTOR_SPEED):
+        return None, "rotor_speeds: not finite or absurd"
+    return tuple(velocity), None
+
+
+def check_reference(t: float, pos, vel, yaw_rate, acc, quat):
+    """quat (w, x, y, z), the yaw rotation."""
+    if not finite_bounded(pos, MAX_POSITION):
+        return None, "reference: position not finite or absurd"
+    if not finite_bounded(vel, MAX_SPEED) or not abs(yaw_rate) <= MAX_RATE:
+        return None, "reference: velocity not finite or absurd"
+    if not finite_bounded(acc, MAX_ACCEL):
+        return None, "reference: acceleration not finite or absurd"
+    w, x, y, z = quat
+    n2 = w * w + x * x + y * y + z * z
+    if not (math.isfinite(w) and math.isfinite(x) and math.isfinite(y) and math.isfinite(z)) \
+            or n2 < 1e-12:
+        return None, "reference: yaw quaternion not finite or zero"
+    n = math.sqrt(n2)
+    _, _, yaw = quat_to_euler(w / n, x / n, y / n, z / n)
+    return Reference(t, pos, vel, acc, yaw, yaw_rate), None
+
+
+def check_attitude(quat):
+    """quat (w, x, y, z) -> ((roll, pitch, yaw), None) or (None, reason)."""
+    w, x, y, z = quat
+    if not (math.isfinite(w) and math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        return None, "attitude_setpoint: not finite"
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if abs(n - 1.0) > 1e-3:
+        return None, f"attitude_setpoint: quaternion not unit (norm {n:.4g})"
+    return quat_to_euler(w / n, x / n, y / n, z / n), None
+
+
+def check_thrust(u1: float, max_thrust: float):
+    if not math.isfinite(u1) or u1 < 0.0 or u1 > 10.0 * max_thrust:
+        return None, f"thrust: U1 {u1!r} N not finite, negative or absurd"
+    return u1, None
+
+
+def check_torque(tau, bound: float = 1.0e3):
+    if not finite_bounded(tau, bound):
+        return None, "torque: not finite or absurd"
+    return tuple(tau), None

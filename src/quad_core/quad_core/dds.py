@@ -1,0 +1,47 @@
+"""The Fast DDS profile every node of the stack runs with, and where packages are installed.
+
+The profile (share/quad_core/config/fastdds.xml) sets the reliability protocol's timing the
+lockstep relies on; it is applied unless the environment names a profile already.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+
+def prefixes() -> list:
+    return [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+
+
+def package_prefix(package: str) -> Path:
+    """The install prefix of ``package`` (raises LookupError with the search path)."""
+    for p in prefixes():
+        if (Path(p) / "share" / "ament_index" / "resource_index" / "packages"
+                / package).exists():
+            return Path(p)
+    raise LookupError(f"package {package!r} not found in AMENT_PREFIX_PATH "
+                      f"({os.environ.get('AMENT_PREFIX_PATH', '')!r}); "
+                      f"did you source install/setup.bash?")
+
+
+DDS_PROFILE_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+def dds_profile() -> str | None:
+    """The stack's Fast DDS profile (share/quad_core/config/fastdds.xml: the reliability
+    protocol's timing, see the file), or None if quad_core is not installed."""
+    try:
+        path = package_prefix("quad_core") / "share" / "quad_core" / "config" / "fastdds.xml"
+    except LookupError:
+        return None
+    return str(path) if path.exists() else None
+
+
+def use_dds_profile(env: dict) -> dict:
+    """Point ``env`` at the stack's Fast DDS profile unless it names one already."""
+    if not env.get(DDS_PROFILE_VAR) and "fastrtps" in env.get("RMW_IMPLEMENTATION",
+                                                             "rmw_fastrtps_cpp"):
+        path = dds_profile()
+        if path:
+            env[DDS_PROFILE_VAR] = path
+    return env

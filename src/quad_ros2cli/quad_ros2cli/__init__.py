@@ -1,0 +1,141 @@
+"""``ros2``: the everyday subset of ros2cli for a wheel-only ROS 2 Jazzy install.
+
+ROS 2 Jazzy from PyPI wheels has no ros2cli (nor rosidl_runtime_py), so quad_ros2cli ships the
+commands its users need, with ros2cli's command lines and output formats:
+
+    ros2 run PKG EXECUTABLE [args ...] [--ros-args ...]
+    ros2 topic list [-t] | echo TOPIC [--once] [--field F] | hz TOPIC [--window N]
+    ros2 param list [NODE] | get NODE NAME | set NODE NAME VALUE | dump NODE
+    ros2 node list
+    ros2 service list [-t]
+
+Run as ``python -m quad_ros2cli``; ``./quad setup`` installs the ``ros2`` launcher
+(src/quad_ros2cli/scripts/ros2) into the virtual environment only when no real ros2cli is
+there, and the launcher hands over to a real ``ros2`` whenever one is on PATH.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+
+SUBSET = ("wheel-only subset of ros2cli (package quad_ros2cli);\na real ROS 2 install's ros2cli "
+          "takes precedence when it is on PATH")
+
+DESCRIPTION = f"""\
+ros2: the everyday commands of ros2cli for a ROS 2 Jazzy install from PyPI wheels.
+
+This is NOT ros2cli: it is a {SUBSET}
+(the launcher hands over to it). Same command lines and output formats as ros2cli,
+for these verbs only:
+
+  ros2 run PKG EXECUTABLE [args ...] [--ros-args ...]
+  ros2 topic list [-t] [-c] [-v]
+  ros2 topic echo TOPIC [TYPE] [--once] [--field F] [--qos-reliability R] [--qos-durability D]
+  ros2 topic hz TOPIC [--window N]
+  ros2 param list [NODE] | get NODE NAME | set NODE NAME VALUE | dump NODE
+  ros2 node list [-a] [-c]
+  ros2 service list [-t] [-c]
+
+There is no daemon: each call spins a short-lived hidden node until the graph shows what
+was asked (or --spin-time / --timeout passes)."""
+
+
+def _verb(sub, name, help_text, add_arguments, main):
+    p = sub.add_parser(name, help=help_text, description=f"{help_text}\n\n({SUBSET}.)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_arguments(p)
+    p.set_defaults(_main=main)
+    return p
+
+
+def _command(sub, name, help_text, hidden_flag=None):
+    p = sub.add_parser(name, help=help_text,
+                       description=f"{help_text}\n\n({SUBSET}.)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    if hidden_flag:
+        p.add_argument(hidden_flag[0], action="store_true", help=hidden_flag[1])
+    p.set_defaults(_main=None, _parser=p)
+    verbs = p.add_subparsers(
+        title="Commands", metavar=f"Call `ros2 {name} <command> -h` for more detailed usage.")
+    return verbs
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from quad_ros2cli import graph_lists, param, run, topic
+
+    def lazy(module, fn):
+        # Verbs import rclpy only when they run: help, usage errors and `run` stay fast.
+        return lambda args: getattr(module, fn)(args)
+
+    parser = argparse.ArgumentParser(prog="ros2", description=DESCRIPTION,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--use-python-default-buffering", action="store_true",
+                        help="Do not force line buffering in stdout and instead use the "
+                             "python default buffering")
+    parser.set_defaults(_main=None, _parser=parser)
+    sub = parser.add_subparsers(
+        title="Commands", metavar="Call `ros2 <command> -h` for more detailed usage.")
+
+    verbs = _command(sub, "node", "Various node related sub-commands")
+    _verb(verbs, "list", "Output a list of available nodes.",
+          graph_lists.add_node_list_arguments, lazy(graph_lists, "node_list_main"))
+
+    verbs = _command(sub, "param", "Various param related sub-commands")
+    _verb(verbs, "dump", "Show all of the parameters of a node in a YAML file format.",
+          param.add_dump_arguments, lazy(param, "dump_main"))
+    _verb(verbs, "get", "Get parameter.", param.add_get_arguments, lazy(param, "get_main"))
+    _verb(verbs, "list", "Output a list of available parameters.",
+          param.add_list_arguments, lazy(param, "list_main"))
+    _verb(verbs, "set", "Set parameter.", param.add_set_arguments, lazy(param, "set_main"))
+
+    p = sub.add_parser("run", help="Run a package specific executable",
+                       description=f"Run a package specific executable.\n\n({SUBSET}.)",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    run.add_arguments(p)
+    p.set_defaults(_main=run.main)
+
+    verbs = _command(sub, "service", "Various service related sub-commands",
+                     ("--include-hidden-services", "Consider hidden services as well"))
+    _verb(verbs, "list", "Output a list of available services.",
+          graph_lists.add_service_list_arguments, lazy(graph_lists, "service_list_main"))
+
+    verbs = _command(sub, "topic", "Various topic related sub-commands",
+                     ("--include-hidden-topics", "Consider hidden topics as well"))
+    _verb(verbs, "echo", "Output messages from a topic.", topic.add_echo_arguments,
+          lazy(topic, "echo_main"))
+    _verb(verbs, "hz", "Print the average publishing rate to screen.",
+          topic.add_hz_arguments, lazy(topic, "hz_main"))
+    _verb(verbs, "list", "Output a list of available topics.", topic.add_list_arguments,
+          lazy(topic, "list_main"))
+    return parser
+
+
+def main(argv=None) -> int:
+    """Exit code: 0, the verb's code, 1 with the error on stderr, 2 for a usage error."""
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not args.use_python_default_buffering:
+            sys.stdout.reconfigure(line_buffering=True)
+        if args._main is None:
+            args._parser.print_help()
+            return 0
+        rc = args._main(args)
+    except KeyboardInterrupt:
+        return int(signal.SIGINT)   # as ros2cli: interrupted outside a streaming verb
+    except BrokenPipeError:
+        # `ros2 topic echo /state | head`: the reader left; say nothing more.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    except (RuntimeError, TimeoutError) as e:
+        rc = str(e)
+    except Exception as e:  # no traceback for the user (QUAD_ROS2_DEBUG=1)
+        if os.environ.get("QUAD_ROS2_DEBUG"):
+            raise
+        rc = f"ros2: unexpected error: {type(e).__name__}: {e}"
+    if isinstance(rc, str):
+        print(rc, file=sys.stderr)
+        return 1
+    return int(rc or 0)

@@ -1,0 +1,3 @@
+from quad_ros2cli import main
+
+raise SystemExit(main())
