@@ -1,5 +1,5 @@
 # 100 Hz attitude loop: exact ZOH model, 0.1 s horizon, weights scaled to the short step
-# (with R = 10 and Q = 5 at Ts = 0.01 s the MPC barely moves: see README "Paper preset").
+# (with R = 10 and Q = 5 at Ts = 0.01 s the MPC barely moves: see docs/paper.md).
 /**:
   ros__parameters:
     ts: 0.01
