@@ -3,17 +3,26 @@ from __future__ import annotations
 
 import csv
 
+import numpy as np
 from flights import fly, fly_at_once
+from quad_backstepping.backstepping import BacksteppingController
+from quad_mpc.mpc import LpvMpc
+from quad_sim import inprocess
+from quad_sim.plant import Plant
+from quad_sim.vehicle import PAPER
+from quad_trajectory.trajectories import Helix
+from stack_config import tuned_gains, tuned_mpc
 
 
-def test_helix_30s_over_the_graph_tracks_within_a_centimetre(tmp_path):
+def test_helix_30s_over_the_graph_tracks_within_a_third_of_a_millimetre(tmp_path):
     p, run, s = fly(tmp_path, "helix", "--duration", "30")
     assert p.returncode == 0, p.stderr
     assert s["exit_status"] == "finished"
     assert set(s["node_exit_codes"].values()) == {0}
     assert s["samples"] == 3001
-    for ax in "xyz":
-        assert s[f"max_abs_err_{ax}"] <= 0.01, (ax, s[f"max_abs_err_{ax}"])
+    # Measured 0.13 / 0.11 / 0.0003 mm (the same as over 200 s).
+    for ax, bound in (("x", 3e-4), ("y", 3e-4), ("z", 1e-5)):
+        assert s[f"max_abs_err_{ax}"] <= bound, (ax, s[f"max_abs_err_{ax}"])
     assert s["max_tilt_deg"] <= 35.0 + 1e-6
     # Memory: every node's RSS is flat from 10 s to 30 s of flight (measured over 200 s:
     # +0.1 to +0.3 MiB per node; a leak of 1 KiB per step would add 2 MiB here).
@@ -54,4 +63,13 @@ def test_realtime_mode_is_paced_by_the_wall_clock(tmp_path):
     assert p.returncode == 0, p.stderr
     assert s["exit_status"] == "finished"
     assert s["wall_time_s"] >= 1.9          # never faster than the wall clock
-    assert s["max_abs_err_z_all"] < 3.5     # and it flies: climbing from -1 m towards 2 m
+    # It flies the lockstep flight: the same stack composed in one process. Measured: equal
+    # to the bit, or 5 cm off when the first command came a step late (the start is
+    # saturated); a vehicle that did not follow would be metres off.
+    rows = np.genfromtxt(run / "flight.csv", delimiter=",", names=True)
+    solo = inprocess.fly(Plant(PAPER), Helix(), BacksteppingController(
+        PAPER.mass, PAPER.gravity, tuned_gains()), LpvMpc(tuned_mpc()), 2.0, 0.01).arrays()
+    assert len(rows) == len(solo["pos"]) == 201
+    got = np.column_stack([rows["x"], rows["y"], rows["z"]])
+    assert np.max(np.abs(got - solo["pos"])) < 0.1
+    assert rows["z"][-1] > 2.0              # climbed from -1 m to the helix

@@ -186,7 +186,8 @@ def test_a_reset_mid_flight_starts_clean_after_the_announced_tick(graph):
     start2 = round(float(res.message.split("t=")[1].split()[0]) * 1e9)
     wait_for(lambda: sum(M.stamp_ns(m.header.stamp) >= start2 for m in states) > 100, 60,
              "episode 2 under way")
-    assert graph.stop() is not None
+    codes = graph.stop()
+    assert len(codes) == 4 and set(codes.values()) == {0}, codes
     last1 = max(M.stamp_ns(m.header.stamp) for m in states if M.stamp_ns(m.header.stamp)
                 < start2)
     # The old episode announced last1 + 1 period; episode 2 starts one period after that.

@@ -79,9 +79,21 @@ def test_every_topic_of_the_graph_with_its_schema(flight):
                 assert lines[i - 1] == "=" * 80
         assert "offered_qos_profiles" in c.metadata
     types = {t: f.summary.schemas[c.schema_id].name for t, c in chans.items()}
-    assert types["/state"] == "nav_msgs/msg/Odometry"
-    assert types["/markers"] == "visualization_msgs/msg/MarkerArray"
-    assert types["/clock"] == "rosgraph_msgs/msg/Clock"
+    # Every topic of the contract crossed the graph with the contract's type, and every
+    # stamped one (replays aside) in the contract's frame.
+    from quad_core.contract import TOPICS
+    for topic in TOPICS:
+        name = "/" + topic.name
+        if name in chans:
+            assert types[name] == topic.type, (name, types[name])
+    frames = {}
+    for t, _, _, d in f.msgs:
+        if t in chans and hasattr(d, "header"):
+            frames.setdefault(t, set()).add(d.header.frame_id)
+    for topic in TOPICS:
+        if topic.frame and "/" + topic.name in frames:
+            assert frames["/" + topic.name] == {topic.frame}, topic.name
+    assert {"/state", "/reference", "/attitude_setpoint", "/thrust", "/torque"} <= set(frames)
     assert "durability: transient_local" in chans["/status"].metadata["offered_qos_profiles"]
 
 

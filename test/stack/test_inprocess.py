@@ -45,7 +45,8 @@ def test_flight_finishes(log):
 def test_tracking_error_after_transient(log):
     err = log.max_error_after(5.0)
     assert err.shape == (3,)
-    assert np.all(err < 0.01), err
+    # Measured 0.177 mm in x and y, 5e-8 m in z: within 3e-4 m and 1e-6 m.
+    assert np.all(err[:2] < 3e-4) and err[2] < 1e-6, err
     # The transient was real: the start is 3.6 m from the reference.
     a = log.arrays()
     assert np.linalg.norm(a["pos"][0] - a["ref"][0]) > 3.5

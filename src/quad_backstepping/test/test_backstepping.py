@@ -6,8 +6,8 @@ import pytest
 
 from quad_backstepping.backstepping import (PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, axis_accel, validate_gains)
-from quad_core.rotation import rotation_matrix
 from quad_core.types import Reference, VehicleState
+from scipy.spatial.transform import Rotation
 
 M, G = 1.8, 9.81          # kg, m/s^2: the study's Table 1
 
@@ -18,9 +18,18 @@ def ctrl():
 
 
 def thrust_accel(cmd):
-    """R(phi, theta, psi) e_z U1 / m, using quad_core.rotation."""
-    R = np.array(rotation_matrix(cmd.roll, cmd.pitch, cmd.yaw))
+    """R(phi, theta, psi) e_z U1 / m, R = Rz(psi) Ry(theta) Rx(phi) by scipy (independent)."""
+    R = Rotation.from_euler("ZYX", [cmd.yaw, cmd.pitch, cmd.roll]).as_matrix()
     return R[:, 2] * cmd.thrust / M
+
+
+def law(ka, kb, r, rd, rdd, p, v):
+    """The backstepping acceleration derived by hand: with e1 = r - p, e2 = v - rd - ka e1
+    and V = (e1^2 + e2^2) / 2, a = rdd + (1 - ka^2) e1 - (ka + kb) e2 gives
+    dV/dt = -ka e1^2 - kb e2^2."""
+    e1 = r - p
+    e2 = v - rd - ka * e1
+    return rdd + (1.0 - ka * ka) * e1 - (ka + kb) * e2
 
 
 def test_lyapunov_derivative_is_negative_definite():
@@ -29,6 +38,7 @@ def test_lyapunov_derivative_is_negative_definite():
         ka, kb = rng.uniform(0.1, 20.0, 2)
         r, rd, rdd, p, v = rng.uniform(-10, 10, 5)
         a, e1, e2 = axis_accel(ka, kb, r, rd, rdd, p, v)
+        assert a == pytest.approx(law(ka, kb, r, rd, rdd, p, v), rel=1e-12, abs=1e-9)
         assert e1 == r - p
         assert e2 == pytest.approx(v - rd - ka * e1, abs=1e-12)
         de1 = rd - v                       # d/dt (r - p)
@@ -58,9 +68,9 @@ def test_update_uses_the_axis_gains(ctrl):
                     acceleration=(0.2, 0.0, 0.1), yaw=0.3)
     cmd = ctrl.update(st, ref)
     k1, k2, k3, k4, k5, k6 = PAPER_GAINS
-    ax = axis_accel(k3, k4, 0.0, 0.0, 0.2, 0.01, 0.005)[0]
-    ay = axis_accel(k5, k6, 0.0, 0.01, 0.0, -0.02, 0.0)[0]
-    az = axis_accel(k1, k2, 2.0, 0.0, 0.1, 1.99, -0.01)[0]
+    ax = law(k3, k4, 0.0, 0.0, 0.2, 0.01, 0.005)
+    ay = law(k5, k6, 0.0, 0.01, 0.0, -0.02, 0.0)
+    az = law(k1, k2, 2.0, 0.0, 0.1, 1.99, -0.01)
     assert cmd.t == 2.0 and cmd.saturated == ()
     np.testing.assert_allclose(thrust_accel(cmd), (ax, ay, az + G), rtol=1e-12, atol=1e-12)
 

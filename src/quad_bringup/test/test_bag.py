@@ -5,7 +5,6 @@ CDR test messages are encoded by mcap_ros2 (an encoder independent of the code u
 from the definitions quad_bringup.bag builds."""
 import io
 import math
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -70,6 +69,60 @@ def test_unqualified_field_types_resolve_in_their_own_package():
         "diagnostic_msgs/DiagnosticStatus"
 
 
+INTS = {"int8": 7, "uint8": 200, "int16": -300, "uint16": 60000, "int32": -70000,
+        "uint32": 4_000_000_000, "int64": -2**40, "uint64": 2**50}
+
+
+def filled(msg_class, depth=0):
+    """An rclpy message with a distinct non-default value in every field (two elements in
+    every sequence), so a field out of place or of the wrong size shows."""
+    import importlib
+    msg = msg_class()
+    for name, kind in msg.get_fields_and_field_types().items():
+        value = _value(kind, depth, importlib)
+        if value is not None:
+            setattr(msg, name, value)
+    return msg
+
+
+def _value(kind, depth, importlib):
+    base, _, size = kind.partition("[")
+    if base.startswith("sequence<"):
+        inner = base[len("sequence<"):].split(",")[0].rstrip(">")
+        return [v for v in (_value(inner, depth + 1, importlib) for _ in range(2))
+                if v is not None] if depth < 4 else []
+    if size:
+        n = int(size.rstrip("]")) if size.rstrip("]") else 2
+        return [_value(base, depth + 1, importlib)] * n
+    if base in ("double", "float"):
+        return float(np.float32(1.25 + depth))
+    if base in INTS:
+        return INTS[base]
+    if base == "boolean":
+        return True
+    if base.startswith("string"):
+        return f"s{depth}"
+    if "/" in base:
+        pkg, name = base.split("/")
+        return filled(getattr(importlib.import_module(f"{pkg}.msg"), name), depth + 1)
+    return None           # octet, char: left at their default
+
+
+def same(a, b, where=""):
+    if hasattr(a, "get_fields_and_field_types"):
+        for name in a.get_fields_and_field_types():
+            same(getattr(a, name), getattr(b, name), f"{where}.{name}")
+    elif isinstance(a, (list, tuple, np.ndarray)) or type(a).__name__ == "array":
+        a, b = list(a), list(b)
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            same(x, y, f"{where}[{i}]")
+    else:
+        if isinstance(a, bytes) and len(a) == 1:      # an rclpy byte field; mcap_ros2's int
+            a = a[0]
+        assert a == b, (where, a, b)
+
+
 @pytest.mark.parametrize("type_name", [
     "nav_msgs/msg/Odometry", "nav_msgs/msg/Path", "rosgraph_msgs/msg/Clock",
     "sensor_msgs/msg/JointState", "sensor_msgs/msg/TimeReference",
@@ -77,11 +130,16 @@ def test_unqualified_field_types_resolve_in_their_own_package():
     "geometry_msgs/msg/WrenchStamped", "diagnostic_msgs/msg/DiagnosticStatus",
     "diagnostic_msgs/msg/DiagnosticArray", "visualization_msgs/msg/MarkerArray",
     "rcl_interfaces/msg/Log", "rcl_interfaces/msg/ParameterEvent"])
-def test_every_definition_of_the_graph_parses_and_round_trips(type_name):
-    data = encode(type_name, [SimpleNamespace()])[0]     # every field at its default
-    schema = make_schema(type_name)
-    decoded = DecoderFactory().decoder_for("cdr", schema)(data)
-    assert decoded is not None
+def test_every_definition_of_the_graph_reads_what_rclpy_writes(type_name):
+    """The definition written into the MCAP, given to an independent decoder (mcap_ros2),
+    reads rclpy's serialization of a message with every field set back to that message."""
+    import importlib
+    from rclpy.serialization import serialize_message
+    pkg, _, name = type_name.split("/")
+    msg = filled(getattr(importlib.import_module(f"{pkg}.msg"), name))
+    decoded = DecoderFactory().decoder_for("cdr", make_schema(type_name))(
+        serialize_message(msg))
+    same(msg, decoded)
 
 
 def make_schema(type_name):

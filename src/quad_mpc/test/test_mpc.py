@@ -3,7 +3,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.linalg import expm
 
 from quad_mpc import lpv
 from quad_mpc.mpc import LpvMpc, MpcConfig
@@ -39,18 +38,22 @@ def test_lpv_scheduled_entries_are_the_only_varying_ones():
 
 
 def _zoh_reference(A, B, ts):
-    """Ad = expm(A ts); Bd = int_0^ts expm(A s) ds B, by its power series (independent of
-    the block-matrix exponential the library uses)."""
-    Ad = expm(A * ts)
-    term = np.eye(A.shape[0]) * ts            # A^k ts^(k+1) / (k+1)!
+    """Ad = sum (A ts)^k / k!, Bd = sum A^k ts^(k+1) / (k+1)! B: both by their power series,
+    independent of the matrix exponential the library uses."""
+    n = A.shape[0]
+    power = np.eye(n)                         # (A ts)^k / k!
+    Ad = power.copy()
+    term = np.eye(n) * ts                     # A^k ts^(k+1) / (k+1)!
     S = term.copy()
     for k in range(1, 40):
+        power = power @ A * ts / k
+        Ad += power
         term = term @ A * ts / (k + 1)
         S += term
     return Ad, S @ B
 
 
-def test_zoh_matches_expm_integral_reference():
+def test_zoh_matches_its_power_series():
     A, B = lpv.continuous(IXX, IYY, IZZ, JR, (2.0, -1.5, 3.0, 400.0))
     for ts in (0.1, 0.01):
         Ad, Bd = lpv.discretize(A, B, ts, "zoh")
