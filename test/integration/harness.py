@@ -97,6 +97,24 @@ class Graph:
         res = self.call(Trigger, f"{plant}/reset", Trigger.Request())
         assert res.success, res.message
 
+    def fill(self, box: list, msg_type, topic: str, stamp_of, want, timeout: float = 30.0):
+        """Add to ``box`` the steps ``want`` (stamps, ns) of ``topic`` the probe missed, asked
+        again from the publisher's ReplayCache (``replay/<topic>``), as the launcher's
+        recorder does: the lockstep topics are volatile, so a reader the publisher matched
+        a few steps late gets nothing of those steps otherwise."""
+        from std_msgs.msg import String
+        from quad_core.node_tools import QOS_LOCKSTEP, REPLAY_REQUEST_TOPIC, replay_topic
+        name = self.node.resolve_topic_name(topic)
+        self.node.create_subscription(msg_type, replay_topic(name), box.append, QOS_LOCKSTEP)
+        req = self.node.create_publisher(String, REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
+
+        def complete():
+            missing = sorted(set(want) - {stamp_of(m) for m in list(box)})
+            if missing:
+                req.publish(String(data=f"{name} {missing[0]} {missing[-1]}"))
+            return not missing
+        wait_for(complete, timeout, f"the steps of {name} the probe missed", poll=0.2)
+
     def stop(self) -> dict:
         self.exit_codes = stop_all([p for p in self.procs if p.proc.returncode is None
                                     or p.alive()])

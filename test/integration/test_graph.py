@@ -54,6 +54,10 @@ def test_lockstep_messages_frames_and_clean_shutdown(graph):
     graph.begin([states.sub, refs.sub, clock.sub])
     wait_for(lambda: status_of(status).get("outcome") == "finished", 60, "episode end")
     wait_for(lambda: len(states) >= 201, 10, "201 states (0..2 s at 100 Hz)")
+    steps_ns = [k * 10_000_000 for k in range(201)]
+    graph.fill(refs, MultiDOFJointTrajectory, "reference",
+               lambda r: M.stamp_ns(r.header.stamp), steps_ns)
+    graph.fill(clock, Clock, "/clock", lambda c: M.stamp_ns(c.clock), steps_ns)
     codes = graph.stop()
     assert all(c == 0 for c in codes.values()), codes
 
@@ -75,7 +79,7 @@ def test_lockstep_messages_frames_and_clean_shutdown(graph):
     clock_ns = {M.stamp_ns(c.clock) for c in clock}
     ref_ns = {M.stamp_ns(r.header.stamp) for r in refs}
     assert set(stamps) <= ref_ns <= clock_ns
-    r0 = refs[0].points[0].transforms[0].translation
+    r0 = min(refs, key=lambda r: M.stamp_ns(r.header.stamp)).points[0].transforms[0].translation
     assert (round(r0.x, 9), round(r0.y, 9), round(r0.z, 9)) == (2.0, 0.0, 2.0)
     st = status_of(status)
     assert int(st["steps"]) == 200 and int(st["refused_inputs"]) == 0
@@ -217,3 +221,38 @@ def test_a_teardown_that_hangs_still_ends_the_node_with_its_code():
     assert r.returncode == 3, r.stderr
     assert "teardown did not finish in 0.3 s" in r.stderr
     assert "time.sleep(60)" in r.stderr or "line 4" in r.stderr   # the stacks say where
+
+
+def test_with_use_sim_time_a_node_stamps_its_diagnostics_on_the_plants_clock(graph):
+    """The graph's nodes run with use_sim_time:=true (graph.node_spec): a controller's
+    /diagnostics carry the plant's simulated time (seconds into the flight), not the wall
+    clock's ~1.8e9 s. Here a refusal makes the position loop report: a second publisher
+    on its ``reference`` input."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from quad_core.node_tools import QOS_LOCKSTEP_PUB
+    from quad_core.types import Reference
+    diags, clocks = [], []
+    graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)
+    graph.node.create_subscription(Clock, "/clock", lambda m: clocks.append(
+        M.stamp_ns(m.clock)), QOS_OBSERVE)
+    graph.start_stack(plant={"duration": 600.0})
+    wait_for(lambda: clocks and clocks[-1] > 2_000_000_000, 60, "2 s of simulated flight")
+    foreign = graph.node.create_publisher(MultiDOFJointTrajectory, "reference",
+                                          QOS_LOCKSTEP_PUB)
+    try:
+        wait_for(lambda: foreign.get_subscription_count() >= 2, 30, "the foreign publisher "
+                 "matched by the controller and the plant")
+        ref = M.reference_to_msg(Reference(0.0, (0.0, 0.0, 2.0), (0, 0, 0), (0, 0, 0), 0.0),
+                                 stamp=M.ns_to_stamp(clocks[-1]))
+
+        def reported():
+            foreign.publish(ref)
+            return [s for d in diags for s in d.status if s.name == "/backstepping"
+                    and any(kv.key.startswith("refused") for kv in s.values)]
+        wait_for(reported, 30, "the position loop to report the refused reference")
+    finally:
+        graph.node.destroy_publisher(foreign)
+    stamps = [M.stamp_ns(d.header.stamp) for d in diags
+              if any(s.name == "/backstepping" for s in d.status)]
+    assert stamps and all(0 < ns <= clocks[-1] for ns in stamps), (stamps, clocks[-1])
+    assert set(graph.stop().values()) == {0}

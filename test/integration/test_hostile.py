@@ -310,6 +310,31 @@ def test_sros2_enforce_fails_closed_on_the_wheels(tmp_path):
     assert "Traceback" not in p.stderr
 
 
+@pytest.mark.parametrize("package, executable, args, why", [
+    ("quad_sim", "plant", ["-p", "duration:=-5.0"], "Parameter duration out of range"),
+    ("quad_mpc", "controller", ["-p", "horizon:=many"], "horizon"),
+    ("quad_backstepping", "controller", ["-p", "k1:=-1.0"], "k1"),
+    ("quad_trajectory", "reference", ["-p", "trajectory:=spiral"], "trajectory"),
+    ("quad_ga_tuner", "tuner", ["-p", "episodes:=0"], "Parameter episodes out of range"),
+    ("quad_sim", "plant", ["-r", "__node:=bad name"], "cannot start"),
+])
+def test_a_bad_value_on_the_ros_command_line_is_one_line_and_exit_2(package, executable,
+                                                                    args, why):
+    """`ros2 run PKG EXE --ros-args -p ...` with a value the node's declaration refuses
+    (range, type, its own validation) or a bad name: the reason and exit 2, no traceback
+    (not a silent exit 0)."""
+    domain = pick_domain_id()
+    try:
+        from quad_bringup.graph import find_executable
+        p = subprocess.run([str(find_executable(package, executable)), "--ros-args", *args],
+                           env=graph_env(domain), capture_output=True, text=True, timeout=60)
+    finally:
+        release_domain_id(domain)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert "[FATAL] cannot start" in p.stderr and why in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr, p.stderr
+
+
 def test_refused_parameter_sets_during_a_flight_cost_no_step(tmp_path):
     """A dozen refused `ros2 param set` calls mid-flight used to cost thousands of rows."""
     import rclpy

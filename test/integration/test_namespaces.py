@@ -49,8 +49,10 @@ def test_two_namespaced_vehicles_fly_at_once_without_crosstalk(graph):
         assert res.success, res.message
     wait_for(lambda: all(status.get(ns, {}).get("outcome") == "finished"
                          for ns in vehicles), 120, "both episodes finished")
-    wait_for(lambda: all(r.complete(3_000_000_000) for r in rec.values()), 20,
-             "every message of both flights")
+    # Volatile topics: a step the recorders' readers were matched too late for is asked
+    # again from its publisher (FlightRecorder.repair), as the launcher's recorder does.
+    wait_for(lambda: all(not r.repair(0, 3_000_000_000, 10_000_000) for r in rec.values()),
+             30, "every message of both flights")
     codes = graph.stop()
     assert set(codes.values()) == {0}, codes
 

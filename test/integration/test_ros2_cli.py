@@ -190,6 +190,31 @@ def test_echo_once_state_prints_odometry_yaml(stack):
     assert res.returncode == 1 and "Invalid field 'pose.nope'" in res.stderr, res
 
 
+def test_echo_once_of_a_lockstep_topic_is_the_current_message_without_warnings(stack):
+    """The lockstep topics are volatile: a late echo gets the message of now, not the oldest
+    of a history (and no 'A message was lost' for samples it was never meant to get)."""
+    from nav_msgs.msg import Odometry
+    from quad_core import wire as W
+    from quad_core.node_tools import QOS_LOCKSTEP
+    newest = []
+    sub = stack.node.create_subscription(
+        Odometry, "state", lambda b: newest.append(W.decode_state(b)[0]), QOS_LOCKSTEP,
+        raw=True)
+    try:
+        wait_for(lambda: newest, 30, "the probe's first state")
+        before = newest[-1]
+        res = ros2(stack.env, "topic", "echo", "--once", "/state")
+        after = newest[-1]
+    finally:
+        stack.node.destroy_subscription(sub)
+    assert res.returncode == 0, res.stderr
+    assert "lost" not in res.stdout + res.stderr, res.stdout + res.stderr
+    (msg,) = documents(res.stdout)
+    st = msg["header"]["stamp"]
+    ns = st["sec"] * 1_000_000_000 + st["nanosec"]
+    assert before <= ns <= after, (before, ns, after)
+
+
 def test_latched_topics_reach_a_late_echo(stack):
     # reference_path was published once, on the reference's first tick, long ago.
     res = ros2(stack.env, "topic", "echo", "--once", "/reference_path")

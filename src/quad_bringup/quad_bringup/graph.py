@@ -39,19 +39,70 @@ def config_file(package: str, name: str) -> Path:
     return path
 
 
+def node_spec(package: str, config: str | None, params: dict | None = None,
+              namespace: str = "", params_files=()) -> dict:
+    """How one node of the graph is started: its params files (its package's config, then
+    the extra ones), ``-p`` values (as the command line writes them), namespace and
+    remappings. :func:`node_args` renders it for ``ros2 run``, the launch file
+    (share/quad_bringup/launch/fly.launch.py) for ``ros2 launch``."""
+    files = [str(config_file(package, config))] if config else []
+    files += [str(Path(f).resolve()) for f in params_files]
+    values = {k: str(v) for k, v in (params or {}).items()}
+    # Every node of the graph runs on the plant's clock (the plant's own /clock included).
+    values["use_sim_time"] = "true"
+    # /clock is global in ROS; vehicles sharing a graph each get their own clock
+    # (<ns>/clock, for the node itself and any use_sim_time node in that namespace).
+    remap = [("/clock", "clock")] if namespace else []
+    return {"package": package, "params_files": files, "params": values,
+            "namespace": namespace, "remappings": remap}
+
+
+# The launch file's arguments, their defaults and what they mean.
+LAUNCH_ARGUMENTS = (
+    ("config", "tuned", "parameter preset of every node: tuned or paper (or a params file)"),
+    ("mode", "", "the plant's mode: lockstep or realtime (default: the preset's)"),
+    ("namespace", "", "namespace of the whole graph, e.g. /quad1"),
+    ("gains", "", "a gains params file for the position loop (what ./quad tune writes)"),
+    ("duration", "", "flight duration, s (default: the preset's)"),
+)
+
+
+def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gains: str = "",
+                 duration: str = "") -> list:
+    """The launch_ros ``Node`` arguments of the graph, from the same :func:`node_spec` as
+    ``./quad fly`` (which adds only what its recorder needs: autostart false, record_window).
+    Values are typed as rcl types a ``-p`` value (YAML)."""
+    import yaml
+    plant = {}
+    if mode:
+        plant["mode"] = mode
+    if duration:
+        plant["duration"] = duration
+    out = []
+    for package, executable in NODES:
+        spec = node_spec(package, config, plant if package == "quad_sim" else None,
+                         namespace, [gains] if gains and package == "quad_backstepping" else ())
+        out.append({"package": package, "executable": executable,
+                    "namespace": namespace or None, "output": "screen",
+                    "parameters": [*spec["params_files"],
+                                   {k: yaml.safe_load(v) for k, v in spec["params"].items()}],
+                    "remappings": spec["remappings"]})
+    return out
+
+
 def node_args(package: str, config: str | None, params: dict | None = None,
               namespace: str = "", params_files=()) -> list:
-    """``--ros-args`` for one node: its package's config, extra params files, ``-p`` values
-    and a namespace, the way ``ros2 run PKG EXE --ros-args ...`` takes them."""
-    args = ["--params-file", str(config_file(package, config))] if config else []
-    for f in params_files:
-        args += ["--params-file", str(Path(f).resolve())]
-    for k, v in (params or {}).items():
+    """``--ros-args`` for one node, the way ``ros2 run PKG EXE --ros-args ...`` takes them."""
+    spec = node_spec(package, config, params, namespace, params_files)
+    args = []
+    for f in spec["params_files"]:
+        args += ["--params-file", f]
+    for k, v in spec["params"].items():
         args += ["-p", f"{k}:={v}"]
     if namespace:
-        # /clock is global in ROS; vehicles sharing a graph each get their own clock
-        # (<ns>/clock, for the node itself and any use_sim_time node in that namespace).
-        args += ["-r", f"__ns:={namespace}", "-r", "/clock:=clock"]
+        args += ["-r", f"__ns:={namespace}"]
+    for a, b in spec["remappings"]:
+        args += ["-r", f"{a}:={b}"]
     return args
 
 

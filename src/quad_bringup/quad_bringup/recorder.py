@@ -34,7 +34,7 @@ from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, REPLAY_REQUEST_TOPI
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
 # Deep reliable queues: the recorder is off the lockstep path and may lag behind it.
-QOS_RECORD = QoSProfile(depth=2000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+QOS_RECORD = QoSProfile(depth=2000)
 # Replays come only when asked for: volatile.
 QOS_RECORD_REPLAY = QoSProfile(depth=2000)
 

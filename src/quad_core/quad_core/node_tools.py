@@ -17,27 +17,31 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# Timers that pace I/O or watch for silence run on the steady clock, also under
+# use_sim_time: they must fire while simulated time stands still (before the first step, a
+# plant waiting for its controllers, a flight that ended). What the nodes stamp
+# (/diagnostics) uses the node's clock: the plant's /clock under use_sim_time.
+STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 
 # Lockstep traffic: nothing may be lost, one message per topic is in flight at a time.
 QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                           reliability=ReliabilityPolicy.RELIABLE)
-# Publishers of lockstep topics keep their last 1000 samples (10 s of flight at 100 Hz) for
-# late joiners (transient-local) and for readers that fall behind: a recorder whose match
-# completes a few steps late still gets them, and so does one descheduled for a while on a
-# loaded machine (the lockstep waits for the controllers only; a sample a lagging reader
-# lost in transport is re-sent from this history, which must still hold it: 1000 covers a
-# ~1 s stall at 10x real time). So a run folder or a GA episode never misses a step. The
-# history is full after 10 s of flight (~1 MiB for state), flat from then on. The
-# controllers subscribe volatile (QOS_LOCKSTEP) and get no history.
+# Publishers of lockstep topics are volatile, as tools expect of sensor-style topics: a late
+# subscriber (ros2 topic echo, RViz, Foxglove) gets the current message and no history. The
+# writer keeps its last 1000 samples (10 s of flight at 100 Hz) only so the reliable
+# protocol can re-send to a matched reader that fell behind (descheduled on a loaded machine:
+# 1000 covers a ~1 s stall at 10x real time). A recorder's completeness comes from the
+# lockstep contract instead: the plant waits for its acknowledgement (record_window) and a
+# step it missed is sent again from the publisher's ReplayCache.
 QOS_LOCKSTEP_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                              reliability=ReliabilityPolicy.RELIABLE,
-                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Other published topics (path, markers, hand-made inputs in tests): the last 50 samples.
+                              reliability=ReliabilityPolicy.RELIABLE)
+# Other published topics (path, markers, hand-made inputs in tests): volatile too.
 QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                     reliability=ReliabilityPolicy.RELIABLE)
 # Latched status: a late joiner gets the last one.
 QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
@@ -385,7 +389,7 @@ class Refusals:
         self._last = -math.inf
         self._unreported = 0
         self._pub = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._timer = node.create_timer(period, self._flush)
+        self._timer = node.create_timer(period, self._flush, clock=STEADY)
 
     @property
     def total(self) -> int:
@@ -496,7 +500,7 @@ def run(node_factory, args=None) -> int:
         try:
             node = node_factory()
         except Exception as e:   # noqa: BLE001 (bad parameters; rcl: e.g. SROS2 Enforce)
-            if not isinstance(e, (ValueError, TypeError)) and type(e).__name__ != "RCLError":
+            if not _user_error(e):
                 raise                # a bug: its traceback belongs in the log
             print(f"[FATAL] cannot start: {_first_line(e)}", file=sys.stderr)
             code = 2                 # also the watchdog's, should the teardown hang
@@ -504,7 +508,15 @@ def run(node_factory, args=None) -> int:
         executor = make_executor()
         executor.add_node(node)
         spin(executor, stop=lambda: bool(stopping) or getattr(node, "done", False))
+        if hasattr(node, "on_shutdown"):
+            node.on_shutdown()       # work of its own threads (the tuner's GA) ends first
         code = getattr(node, "exit_code", 0)
+    except BaseException:
+        # The process ends with os._exit below, which would swallow the exception: a bug's
+        # traceback goes to the log here, and the exit code says it failed.
+        import traceback
+        traceback.print_exc()
+        code = 1
     finally:
         _teardown_watchdog(code)
         if executor is not None:
@@ -520,6 +532,14 @@ def run(node_factory, args=None) -> int:
         sys.stderr.flush()
         os._exit(code)
     return code
+
+
+def _user_error(e: Exception) -> bool:
+    """What a user can cause when starting a node: a bad value or type (our validation,
+    rclpy's parameter range and type checks), a bad name, an rcl refusal (e.g. SROS2)."""
+    from rclpy.exceptions import NameValidationException, ParameterException
+    return isinstance(e, (ValueError, TypeError, ParameterException, NameValidationException)) \
+        or type(e).__name__ == "RCLError"
 
 
 def _release(node) -> None:

@@ -59,8 +59,8 @@ from quad_sim import viz
 from quad_core import wire as W
 from quad_sim.deadlines import Deadlines
 from quad_sim.failsafe import Failsafe
-from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, Param,
-                                 Refusals, ReplayCache, StampSync, declare,
+from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, STEADY,
+                                 Param, Refusals, ReplayCache, StampSync, declare,
                                  guarded_subscription)
 from quad_sim.plant import Disturbances, Outcome, Plant
 from quad_sim.vehicle import PRESETS
@@ -232,11 +232,12 @@ class PlantNode(Node):
         if self.lockstep:
             self._wait_since = time.monotonic()
             self._last_send = time.monotonic()
-            self.create_timer(0.02, self._watchdog)
+            self.create_timer(0.02, self._watchdog, clock=STEADY)
         else:
             if self.values["autostart"]:
                 self._start_episode()
-            self.create_timer(self.values["control_period"], self._realtime_step)
+            self.create_timer(self.values["control_period"], self._realtime_step,
+                              clock=STEADY)
         self._publish_status("waiting for controllers" if self.lockstep else "running")
 
     # -- parameters ----------------------------------------------------------------------
