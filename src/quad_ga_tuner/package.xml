@@ -7,6 +7,7 @@
   <maintainer email="dev@example.com">Quad control team</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>quad_backstepping</exec_depend>
   <exec_depend>quad_bringup</exec_depend>
   <exec_depend>quad_core</exec_depend>

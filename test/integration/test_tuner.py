@@ -53,6 +53,61 @@ def run_tuner(out):
     return (out / next(out.iterdir()).name)
 
 
+def test_the_tuner_is_a_node_with_its_settings_as_parameters_and_its_progress_on_a_topic(
+        tmp_path):
+    """While it runs, /tuner lists its settings (read-only, described) and publishes its
+    progress; it ends on its own with exit code 0."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from harness import Graph, double_param, wait_for
+    from quad_core.node_tools import QOS_LATCHED
+    from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+    g = Graph(tmp_path / "logs")
+    progress = []
+    g.node.create_subscription(DiagnosticStatus, "/tuner/progress",
+                               lambda m: progress.append({kv.key: kv.value for kv in m.values}),
+                               QOS_LATCHED)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes", "2",
+           "--workers", "1", "--population", "4", "--episode-duration", "1.0",
+           "--output-dir", str(out), "--ros-args", "-p", "seed:=3"]
+    p = subprocess.Popen(cmd, env=g.env, stderr=subprocess.PIPE, stdout=subprocess.PIPE,
+                         text=True)
+    try:
+        got = g.call(GetParameters, "/tuner/get_parameters",
+                     GetParameters.Request(names=["episodes", "seed", "mode"]))
+        assert [v.integer_value for v in got.values[:2]] == [2, 3]
+        assert got.values[2].string_value == "per_axis"
+        desc = g.call(DescribeParameters, "/tuner/describe_parameters",
+                      DescribeParameters.Request(names=["episodes"])).descriptors[0]
+        assert desc.read_only and desc.integer_range[0].from_value == 1 and desc.description
+        res = g.call(SetParameters, "/tuner/set_parameters",
+                     SetParameters.Request(parameters=[double_param("gain_high", 5.0)]))
+        assert not res.results[0].successful and "read-only" in res.results[0].reason
+        wait_for(lambda: any(m.get("state") == "finished" for m in progress), 300,
+                 "the tuner's progress to say finished")
+        out_text, err = p.communicate(timeout=60)
+        assert p.returncode == 0, err
+    finally:
+        if p.poll() is None:
+            p.kill()
+        g.close()
+    states = [m["state"] for m in progress]
+    assert states[-1] == "finished" and "running" in states
+    last = progress[-1]
+    assert last["episode"] == "2" and float(last["best_fitness"]) > 0
+    assert last["output"] == out_text.strip()
+
+
+def test_bad_tuner_settings_fail_at_start_with_the_reason():
+    for args, why in ((["--mode", "both"], "mode must be per_axis or joint"),
+                      (["--ros-args", "-p", "nonsense:=1"], "unknown parameter 'nonsense'"),
+                      (["--episodes", "0"], "episodes")):
+        p = subprocess.run([sys.executable, "-m", "quad_ga_tuner.tuner_node", *args],
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2, (args, p.stderr)
+        assert why in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
+
+
 def test_same_seed_gives_bit_identical_gains_over_the_graph(tmp_path):
     a = run_tuner(tmp_path / "a")
     b = run_tuner(tmp_path / "b")
@@ -80,3 +135,30 @@ def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
     finally:
         w.close()
     assert set(graph.stop().values()) == {0}
+
+
+def test_ctrl_c_ends_the_tuning_after_the_episode_under_way(tmp_path):
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from harness import Graph, wait_for
+    from quad_core.node_tools import QOS_LATCHED
+    g = Graph(tmp_path / "logs")
+    progress = []
+    g.node.create_subscription(DiagnosticStatus, "/tuner/progress",
+                               lambda m: progress.append({kv.key: kv.value for kv in m.values}),
+                               QOS_LATCHED)
+    p = subprocess.Popen([sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes",
+                          "1000", "--workers", "1", "--episode-duration", "1.0",
+                          "--output-dir", str(tmp_path / "out")], env=g.env,
+                         stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: any(int(m.get("episode", 0)) >= 1 for m in progress), 120,
+                 "the first episode")
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 130, err
+        assert "Traceback" not in err, err
+        wait_for(lambda: progress[-1].get("state") == "interrupted", 10, "'interrupted'")
+    finally:
+        if p.poll() is None:
+            p.kill()
+        g.close()

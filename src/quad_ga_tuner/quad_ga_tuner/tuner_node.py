@@ -3,6 +3,12 @@
     ros2 run quad_ga_tuner tuner --ros-args -p episodes:=120 -p workers:=2
     ./quad tune --episodes 120 --workers 2          (the same parameters as options)
 
+The tuner is a node (``/tuner``): its settings are read-only declared parameters
+(``ros2 param list /tuner``, ``ros2 param describe /tuner episodes``), given with
+``--ros-args -p`` or a params file, and it publishes its progress, latched, on
+``/tuner/progress`` (diagnostic_msgs/DiagnosticStatus: episode, best and median fitness,
+episodes per minute, best gains), so ``ros2 topic echo /tuner/progress`` follows a run.
+
 Each worker is one graph of the four nodes in its own ROS domain (``workers`` of them run
 in parallel; ``attach`` names domains of graphs already running, e.g. on other machines).
 ``mode``: ``per_axis`` (the study: three GAs over (k1, k2), (k3, k4), (k5, k6), each scored
@@ -20,59 +26,76 @@ import datetime as dt
 import json
 from pathlib import Path
 import sys
+import threading
 import time
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+from rclpy.node import Node
 
 from quad_backstepping.backstepping import PAPER_GAINS
+from quad_core.node_tools import QOS_LATCHED, Param, declare
 from quad_ga_tuner.ga import GaConfig, SteadyStateGA
 
 AXES = (("z", (0, 1)), ("x", (2, 3)), ("y", (4, 5)))
-OPTIONS = {  # name: (default, help)
-    "episodes": (120, "episode budget (the paper baseline not counted)"),
-    "workers": (2, "parallel graphs spawned here"),
-    "attach": ("", "comma-separated ROS_DOMAIN_IDs of graphs already running"),
-    "population": (12, "GA population per sub-GA"),
-    "seed": (1, "seed of the GA (same seed -> same gains)"),
-    "mode": ("per_axis", "per_axis (the study) or joint"),
-    "episode_duration": (20.0, "s of helix per episode"),
-    "episode_timeout": (120.0, "s (wall) before an episode counts as hung"),
-    "gain_low": (0.5, "lower bound of every gain"),
-    "gain_high": (30.0, "upper bound of every gain"),
-    "config": ("tuned", "config the worker graphs load"),
-    "output_dir": ("runs", "where the tune-* folder goes"),
-}
+# The settings: read-only parameters of /tuner (a change mid-run would make no sense).
+PARAMS = (
+    Param("episodes", 120, "episode budget (the paper baseline not counted)", 1, 1_000_000,
+          read_only=True),
+    Param("workers", 2, "parallel graphs spawned here", 0, 64, read_only=True),
+    Param("attach", "", "comma-separated ROS_DOMAIN_IDs of graphs already running",
+          read_only=True),
+    Param("population", 12, "GA population per sub-GA", 4, 10_000, read_only=True),
+    Param("seed", 1, "seed of the GA (same seed -> same gains)", 0, 2**31 - 1,
+          read_only=True),
+    Param("mode", "per_axis", "per_axis (the study) or joint", read_only=True),
+    Param("episode_duration", 20.0, "s of helix per episode", 0.1, 3600.0, read_only=True),
+    Param("episode_timeout", 120.0, "s (wall) before an episode counts as hung", 1.0,
+          86400.0, read_only=True),
+    Param("gain_low", 0.5, "lower bound of every gain", 1e-6, 1e6, read_only=True),
+    Param("gain_high", 30.0, "upper bound of every gain", 1e-6, 1e6, read_only=True),
+    Param("config", "tuned", "config the worker graphs load", read_only=True),
+    Param("output_dir", "runs", "where the tune-* folder goes", read_only=True),
+)
+DEFAULTS = {p.name: p.default for p in PARAMS}
 
 
-def parse(argv) -> dict:
-    """Options from ``--name value`` and/or ``--ros-args -p name:=value`` (the same names)."""
+def options(argv) -> list:
+    """``--name value`` options (the parameters' names, ``-`` for ``_``) as the
+    ``--ros-args -p`` arguments they stand for, the ROS arguments given kept after them.
+    Unknown options and unknown parameters are refused (SystemExit 2 with usage)."""
     argv = list(argv)
     ros = []
     if "--ros-args" in argv:
         i = argv.index("--ros-args")
-        argv, ros = argv[:i], argv[i + 1:]
+        argv, ros = argv[:i], argv[i:]
     ap = argparse.ArgumentParser(prog="tuner", description=__doc__.splitlines()[0])
-    for name, (default, helptext) in OPTIONS.items():
-        ap.add_argument("--" + name.replace("_", "-"), dest=name, type=type(default),
-                        default=default, help=f"{helptext} [{default}]")
-    vals = vars(ap.parse_args(argv))
+    for p in PARAMS:
+        ap.add_argument("--" + p.name.replace("_", "-"), dest=p.name, type=type(p.default),
+                        default=None, help=f"{p.description} [{p.default}]")
+    given = {k: v for k, v in vars(ap.parse_args(argv)).items() if v is not None}
     it = iter(ros)
     for tok in it:
         if tok in ("-p", "--param"):
-            k, _, v = next(it, "").partition(":=")
-            if k not in OPTIONS:
-                raise SystemExit(f"tuner: unknown parameter {k!r}; known: {sorted(OPTIONS)}")
-            vals[k] = type(OPTIONS[k][0])(v)
-    return vals
+            name = next(it, "").partition(":=")[0]
+            if name not in DEFAULTS and name != "use_sim_time":
+                ap.error(f"unknown parameter {name!r}; known: {', '.join(DEFAULTS)}")
+    args = ["--ros-args"] if given else []
+    for k, v in given.items():
+        args += ["-p", f"{k}:={v}"]
+    return args + ros
 
 
 def validate(o: dict) -> None:
     if o["mode"] not in ("per_axis", "joint"):
-        raise SystemExit(f"tuner: mode must be per_axis or joint, got {o['mode']!r}")
+        raise ValueError(f"mode must be per_axis or joint, got {o['mode']!r}")
     if not (0.0 < o["gain_low"] < o["gain_high"]):
-        raise SystemExit("tuner: need 0 < gain_low < gain_high (gains must stay positive)")
-    if o["episodes"] < 1 or (o["workers"] < 1 and not o["attach"]):
-        raise SystemExit("tuner: need episodes >= 1 and at least one worker")
+        raise ValueError("need 0 < gain_low < gain_high (gains must stay positive)")
+    if o["workers"] < 1 and not o["attach"].strip():
+        raise ValueError("need at least one worker (workers >= 1 or attach)")
+    for d in (x for x in o["attach"].split(",") if x.strip()):
+        if not d.strip().isdigit() or not 0 <= int(d) <= 232:
+            raise ValueError(f"attach: {d!r} is not a ROS_DOMAIN_ID (0..232)")
 
 
 class Tuner:
@@ -162,9 +185,9 @@ def plot_history(path: Path, rows: list, paper: float) -> None:
     plt.close(fig)
 
 
-def main(argv=None) -> int:
-    o = parse(sys.argv[1:] if argv is None else argv)
-    validate(o)
+def tune(o: dict, report, stop) -> int:
+    """Run the GA; ``report(status dict)`` after every batch; ``stop()`` true ends it early
+    (exit code 130). Returns the exit code."""
     from quad_ga_tuner.episodes import Worker
     out = Path(o["output_dir"]) / (dt.datetime.now().strftime("tune-%Y%m%d-%H%M%S"))
     out.mkdir(parents=True, exist_ok=True)
@@ -174,7 +197,7 @@ def main(argv=None) -> int:
         for i in range(o["workers"]):
             workers.append(Worker(i, o["config"], o["episode_duration"], o["episode_timeout"],
                                   out / "logs"))
-        for j, d in enumerate(x for x in o["attach"].split(",") if x.strip()):
+        for d in (x for x in o["attach"].split(",") if x.strip()):
             workers.append(Worker(len(workers), domain=int(d), spawn=False,
                                   episode_duration=o["episode_duration"]))
         say(f"tuner: {len(workers)} worker graph(s), domains "
@@ -184,11 +207,17 @@ def main(argv=None) -> int:
         paper = workers[0].evaluate(PAPER_GAINS)
         say(f"tuner: paper gains {PAPER_GAINS}: fitness {paper['total']:.4g} "
             f"({paper['status']})")
+        report({"state": "running", "episode": 0, "episodes": o["episodes"],
+                "paper_fitness": paper["total"], "output": str(out)})
         tuner = Tuner(o)
         rows = []
         n = 0
         t_ga = time.monotonic()
         while n < o["episodes"]:
+            if stop():
+                say("tuner: interrupted")
+                report({"state": "interrupted", "episode": n, "episodes": o["episodes"]})
+                return 130
             batch = tuner.next_batch(min(len(workers), o["episodes"] - n))
             results = list(pool.map(lambda wg: wg[0].evaluate(wg[1]), zip(workers, batch)))
             for g, r in zip(batch, results):
@@ -203,6 +232,10 @@ def main(argv=None) -> int:
             rate = n / max(1e-9, (time.monotonic() - t_ga) / 60.0)
             say(f"  episode {n:4d}/{o['episodes']}  best {best_f:9.4g}  "
                 f"median {tuner.median():9.4g}  {rate:5.1f} episodes/min")
+            report({"state": "running", "episode": n, "episodes": o["episodes"],
+                    "best_fitness": best_f, "median_fitness": tuner.median(),
+                    "paper_fitness": paper["total"], "episodes_per_minute": rate,
+                    "best_gains": [round(float(v), 6) for v in best_g], "output": str(out)})
         wall = time.monotonic() - t0
         best_g, best_f = tuner.best()
         write_gains(out / "gains.yaml", best_g)
@@ -222,14 +255,66 @@ def main(argv=None) -> int:
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         say(f"tuner: best gains {[round(float(v), 3) for v in best_g]}  fitness {best_f:.4g} "
             f"(paper {paper['total']:.4g}); {n} episodes in {wall:.0f} s")
-        print(out / "gains.yaml")
+        report({"state": "finished", "episode": n, "episodes": o["episodes"],
+                "best_fitness": best_f, "median_fitness": tuner.median(),
+                "paper_fitness": paper["total"],
+                "best_gains": [round(float(v), 6) for v in best_g],
+                "output": str(out / "gains.yaml")})
+        print(out / "gains.yaml", flush=True)
         return 0
-    except KeyboardInterrupt:
-        say("tuner: interrupted")
-        return 130
     finally:
         for w in workers:
             w.close()
+
+
+class TunerNode(Node):
+    """/tuner: the settings as parameters, the GA in a thread of its own (the executor keeps
+    answering parameter requests), the progress on ~/progress."""
+
+    def __init__(self):
+        super().__init__("tuner")
+        self.values = declare(self, list(PARAMS), validate, lambda v: None)
+        self.done = False
+        self.exit_code = 0
+        self._stop = threading.Event()
+        self._pub = self.create_publisher(DiagnosticStatus, "~/progress", QOS_LATCHED)
+        self._thread = threading.Thread(target=self._run, name="tuner", daemon=True)
+        self._thread.start()
+
+    def _report(self, status: dict) -> None:
+        st = DiagnosticStatus(name=self.get_fully_qualified_name(), hardware_id="quad")
+        st.level = DiagnosticStatus.OK if status["state"] != "interrupted" \
+            else DiagnosticStatus.WARN
+        best = status.get("best_fitness")
+        st.message = (f"{status['state']}: episode {status['episode']}/{status['episodes']}"
+                      + (f", best fitness {best:.4g}" if best is not None else ""))
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in status.items()]
+        self._pub.publish(st)
+
+    def _run(self) -> None:
+        try:
+            self.exit_code = tune(dict(self.values), self._report, self._stop.is_set)
+        except Exception:        # noqa: BLE001 (a bug: its traceback belongs in the log)
+            import traceback
+            traceback.print_exc()
+            self.exit_code = 1
+        finally:
+            self.done = True
+
+    def on_shutdown(self) -> None:
+        """Ctrl-C: the GA stops after the episodes under way, the workers' graphs end."""
+        self._stop.set()
+        self._thread.join(timeout=300)
+        if self._thread.is_alive():
+            self.exit_code = 130
+        elif self.exit_code == 0 and not self.done:
+            self.exit_code = 130
+
+
+def main(argv=None) -> int:
+    from quad_core.node_tools import run
+    argv = sys.argv[1:] if argv is None else argv
+    return run(TunerNode, [sys.argv[0], *options(argv)])
 
 
 if __name__ == "__main__":

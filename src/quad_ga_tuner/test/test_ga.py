@@ -6,7 +6,7 @@ import pytest
 
 from quad_ga_tuner.fitness import FitnessSpec, score
 from quad_ga_tuner.ga import GaConfig, SteadyStateGA, minimise
-from quad_ga_tuner.tuner_node import OPTIONS, Tuner, parse
+from quad_ga_tuner.tuner_node import DEFAULTS, Tuner, options, validate
 from quad_bringup.metrics import COLUMNS, IDX
 
 TARGET = np.array([3.0, 7.5, 1.2, 5.0])
@@ -75,7 +75,7 @@ def per_axis_result(g):
 @pytest.mark.parametrize("mode, budget", [("per_axis", 900), ("joint", 3000)])
 def test_tuner_finds_the_optimum_of_an_analytic_episode(mode, budget):
     # Per axis, as the study does, needs far fewer episodes than one GA over all six.
-    o = {k: v for k, (v, _) in OPTIONS.items()}
+    o = dict(DEFAULTS)
     o.update(mode=mode, population=12, seed=4)
     t = Tuner(o)
     n = 0
@@ -88,11 +88,26 @@ def test_tuner_finds_the_optimum_of_an_analytic_episode(mode, budget):
     assert np.allclose(gains, [6, 4, 3, 9, 12, 2], atol=0.25)
 
 
-def test_tuner_options_from_flags_and_ros_params():
-    o = parse(["--episodes", "7", "--ros-args", "-p", "workers:=3", "-p", "mode:=joint"])
-    assert (o["episodes"], o["workers"], o["mode"]) == (7, 3, "joint")
-    with pytest.raises(SystemExit):
-        parse(["--ros-args", "-p", "nonsense:=1"])
+def test_tuner_options_are_the_parameters_on_the_ros_command_line():
+    assert options(["--episodes", "7", "--episode-duration", "1.5"]) == [
+        "--ros-args", "-p", "episodes:=7", "-p", "episode_duration:=1.5"]
+    assert options(["--ros-args", "-p", "workers:=3"]) == ["--ros-args", "-p", "workers:=3"]
+    for bad in (["--ros-args", "-p", "nonsense:=1"], ["--episodes", "many"], ["--frob"]):
+        with pytest.raises(SystemExit) as e:
+            options(bad)
+        assert e.value.code == 2
+
+
+@pytest.mark.parametrize("change, why", [
+    ({"mode": "both"}, "mode must be per_axis or joint"),
+    ({"gain_low": 5.0, "gain_high": 1.0}, "0 < gain_low < gain_high"),
+    ({"workers": 0}, "at least one worker"),
+    ({"workers": 0, "attach": "7,x"}, "'x' is not a ROS_DOMAIN_ID"),
+])
+def test_tuner_settings_are_refused_with_the_reason(change, why):
+    with pytest.raises(ValueError, match=why):
+        validate({**DEFAULTS, **change})
+    validate(DEFAULTS)
 
 
 def table(t, err, tilt_rad=0.0):
