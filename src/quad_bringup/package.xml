@@ -9,6 +9,8 @@
 
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>quad_backstepping</exec_depend>
   <exec_depend>quad_core</exec_depend>
   <exec_depend>quad_mpc</exec_depend>

@@ -20,7 +20,8 @@ SRC = Path(__file__).resolve().parents[2] / "src"
 PACKAGES = sorted(p.parent.name for p in SRC.glob("*/package.xml"))
 ROS = {"rclpy", "std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "trajectory_msgs",
        "visualization_msgs", "diagnostic_msgs", "rosgraph_msgs", "builtin_interfaces",
-       "rcl_interfaces", "std_srvs", "rosidl_parser", "ament_index_python"}
+       "rcl_interfaces", "std_srvs", "rosidl_parser", "ament_index_python", "launch",
+       "launch_ros"}
 PYTHON = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
           "matplotlib": "python3-matplotlib", "pytest": "python3-pytest",
           "osqp": "python3-osqp-pip", "mcap": "python3-mcap-pip",
@@ -73,7 +74,8 @@ def manifest(pkg: str) -> dict:
 
 
 def code_files(pkg: str):
-    return [f for f in (SRC / pkg / pkg).rglob("*.py")]
+    """The package's modules and its launch files."""
+    return [*(SRC / pkg / pkg).rglob("*.py"), *(SRC / pkg / "launch").glob("*.py")]
 
 
 @pytest.mark.parametrize("pkg", PACKAGES)
