@@ -3,7 +3,7 @@
 <package format="3">
   <name>quad_ros2cli</name>
   <version>0.1.0</version>
-  <description>A subset of ros2cli (run, topic, param, node, service) for installs from PyPI wheels that have no ros2cli; a ROS install leaves it out.</description>
+  <description>A subset of ros2cli (run, topic, param, node, service, pkg, interface) for installs from PyPI wheels that have no ros2cli; a ROS install leaves it out.</description>
   <maintainer email="dev@example.com">Quad control team</maintainer>
   <license>Apache-2.0</license>
 
@@ -16,6 +16,7 @@
   <test_depend>geometry_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>sensor_msgs</test_depend>
+  <test_depend>std_srvs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

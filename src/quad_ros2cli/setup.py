@@ -15,7 +15,7 @@ setup(
     zip_safe=True,
     maintainer='Quad control team',
     maintainer_email='dev@example.com',
-    description='A subset of ros2cli (run, topic, param, node, service) for installs from PyPI wheels that have no ros2cli; a ROS install leaves it out.',
+    description='A subset of ros2cli (run, topic, param, node, service, pkg, interface) for installs from PyPI wheels that have no ros2cli; a ROS install leaves it out.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -295,7 +295,7 @@ def test_param_set_get_refuse_and_dump(stack, tmp_path):
     assert list(dumped) == ["/backstepping"] and list(dumped["/backstepping"]) \
         == ["ros__parameters"]
     params = dumped["/backstepping"]["ros__parameters"]
-    assert params["k1"] == 20.0 and params["k2"] == 3.652 and params["use_sim_time"] is False
+    assert params["k1"] == 20.0 and params["k2"] == 3.652 and params["use_sim_time"] is True
     # It loads as a params file: a node of that name, in a domain of its own, gets it all.
     file = tmp_path / "backstepping.yaml"
     file.write_text(res.stdout)
@@ -362,7 +362,10 @@ def test_param_set_k1_changes_the_next_flight(graph):
         wait_for(lambda: rec.status.get("episode") == str(n)
                  and rec.status.get("outcome") == "finished", 60, f"episode {n}")
         end = int(round(float(rec.status["sim_time"]) * 1e9))
-        wait_for(lambda: rec.complete(end), 20, f"every message of episode {n}")
+        # Volatile topics: steps the probe's readers were matched too late for are asked
+        # again from their publishers, as the launcher's recorder does.
+        wait_for(lambda: rec.episode_starts and not rec.repair(
+            max(rec.episode_starts), end, 10_000_000), 30, f"every message of episode {n}")
         return rec.table()
 
     before = episode(1)

@@ -34,3 +34,15 @@ def test_the_wheels_packages_are_on_the_ament_index_after_the_readme_set_up():
     # Sourcing twice does not grow the path.
     r = shell("source .venv/bin/activate && echo $AMENT_PREFIX_PATH")
     assert r.stdout.strip().split(":").count(str(ROOT / ".venv")) == 1, r.stdout
+
+
+def test_ros2_interface_show_and_pkg_work_after_the_readme_set_up():
+    r = shell("ros2 interface show nav_msgs/msg/Odometry")
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("# This represents an estimate of a position and velocity")
+    assert "std_msgs/Header header" in r.stdout and "\tbuiltin_interfaces/Time stamp" in r.stdout
+    r = shell("ros2 pkg list")
+    assert r.returncode == 0 and {"nav_msgs", "quad_sim"} <= set(r.stdout.split()), r.stderr
+    r = shell("ros2 pkg executables quad_bringup")
+    assert r.stdout.split("\n")[:3] == ["quad_bringup fly", "quad_bringup plot",
+                                        "quad_bringup recover"], r.stdout

@@ -1,13 +1,9 @@
 """``ros2``: the everyday subset of ros2cli for a wheel-only ROS 2 Jazzy install.
 
 ROS 2 Jazzy from PyPI wheels has no ros2cli (nor rosidl_runtime_py), so quad_ros2cli ships the
-commands its users need, with ros2cli's command lines and output formats:
-
-    ros2 run PKG EXECUTABLE [args ...] [--ros-args ...]
-    ros2 topic list [-t] | echo TOPIC [--once] [--field F] | hz TOPIC [--window N]
-    ros2 param list [NODE] | get NODE NAME | set NODE NAME VALUE | dump NODE
-    ros2 node list
-    ros2 service list [-t]
+commands its users need, with ros2cli's command lines and output formats: run; topic list,
+info, echo, hz, bw; param list, get, set, describe, dump, load; node list, info; service
+list, type, call; pkg list, executables; interface show.
 
 Run as ``python -m quad_ros2cli``; ``./quad setup`` installs the ``ros2`` launcher
 (src/quad_ros2cli/scripts/ros2) into the virtual environment only when no real ros2cli is
@@ -31,12 +27,15 @@ This is NOT ros2cli: it is a {SUBSET}
 for these verbs only:
 
   ros2 run PKG EXECUTABLE [args ...] [--ros-args ...]
-  ros2 topic list [-t] [-c] [-v]
+  ros2 topic list [-t] [-c] [-v] | info TOPIC [-v] | bw TOPIC [--window N]
   ros2 topic echo TOPIC [TYPE] [--once] [--field F] [--qos-reliability R] [--qos-durability D]
   ros2 topic hz TOPIC [--window N]
-  ros2 param list [NODE] | get NODE NAME | set NODE NAME VALUE | dump NODE
-  ros2 node list [-a] [-c]
-  ros2 service list [-t] [-c]
+  ros2 param list [NODE] | get NODE NAME | set NODE NAME VALUE | describe NODE NAME ...
+  ros2 param dump NODE | load NODE FILE [--no-use-wildcard]
+  ros2 node list [-a] [-c] | info NODE [--include-hidden]
+  ros2 service list [-t] [-c] | type SERVICE | call SERVICE TYPE [VALUES] [-r N]
+  ros2 pkg list | executables [PKG] [--full-path]
+  ros2 interface show TYPE [--all-comments | --no-comments]
 
 There is no daemon: each call spins a short-lived hidden node until the graph shows what
 was asked (or --spin-time / --timeout passes)."""
@@ -63,7 +62,7 @@ def _command(sub, name, help_text, hidden_flag=None):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from quad_ros2cli import graph_lists, param, run, topic
+    from quad_ros2cli import graph_lists, interface, node, param, pkg, run, service, topic
 
     def lazy(module, fn):
         # Verbs import rclpy only when they run: help, usage errors and `run` stay fast.
@@ -78,17 +77,33 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(
         title="Commands", metavar="Call `ros2 <command> -h` for more detailed usage.")
 
+    verbs = _command(sub, "interface", "Show information about ROS interfaces")
+    _verb(verbs, "show", "Output the interface definition.", interface.add_show_arguments,
+          interface.show_main)
+
     verbs = _command(sub, "node", "Various node related sub-commands")
+    _verb(verbs, "info", "Output information about a node.", node.add_info_arguments,
+          lazy(node, "info_main"))
     _verb(verbs, "list", "Output a list of available nodes.",
           graph_lists.add_node_list_arguments, lazy(graph_lists, "node_list_main"))
 
     verbs = _command(sub, "param", "Various param related sub-commands")
+    _verb(verbs, "describe", "Show descriptive information about declared parameters.",
+          param.add_describe_arguments, lazy(param, "describe_main"))
     _verb(verbs, "dump", "Show all of the parameters of a node in a YAML file format.",
           param.add_dump_arguments, lazy(param, "dump_main"))
     _verb(verbs, "get", "Get parameter.", param.add_get_arguments, lazy(param, "get_main"))
     _verb(verbs, "list", "Output a list of available parameters.",
           param.add_list_arguments, lazy(param, "list_main"))
+    _verb(verbs, "load", "Load parameter file for a node.", param.add_load_arguments,
+          lazy(param, "load_main"))
     _verb(verbs, "set", "Set parameter.", param.add_set_arguments, lazy(param, "set_main"))
+
+    verbs = _command(sub, "pkg", "Various package related sub-commands")
+    _verb(verbs, "executables", "Output a list of package specific executables.",
+          pkg.add_executables_arguments, pkg.executables_main)
+    _verb(verbs, "list", "Output a list of available packages.", pkg.add_list_arguments,
+          pkg.list_main)
 
     p = sub.add_parser("run", help="Run a package specific executable",
                        description=f"Run a package specific executable.\n\n({SUBSET}.)",
@@ -98,15 +113,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     verbs = _command(sub, "service", "Various service related sub-commands",
                      ("--include-hidden-services", "Consider hidden services as well"))
+    _verb(verbs, "call", "Call a service.", service.add_call_arguments,
+          lazy(service, "call_main"))
     _verb(verbs, "list", "Output a list of available services.",
           graph_lists.add_service_list_arguments, lazy(graph_lists, "service_list_main"))
+    _verb(verbs, "type", "Output a service's type.", service.add_type_arguments,
+          lazy(service, "type_main"))
 
     verbs = _command(sub, "topic", "Various topic related sub-commands",
                      ("--include-hidden-topics", "Consider hidden topics as well"))
+    _verb(verbs, "bw", "Display bandwidth used by topic.", topic.add_bw_arguments,
+          lazy(topic, "bw_main"))
     _verb(verbs, "echo", "Output messages from a topic.", topic.add_echo_arguments,
           lazy(topic, "echo_main"))
     _verb(verbs, "hz", "Print the average publishing rate to screen.",
           topic.add_hz_arguments, lazy(topic, "hz_main"))
+    _verb(verbs, "info", "Print information about a topic.", topic.add_info_arguments,
+          lazy(topic, "info_main"))
     _verb(verbs, "list", "Output a list of available topics.", topic.add_list_arguments,
           lazy(topic, "list_main"))
     return parser

@@ -1,4 +1,5 @@
-"""Messages as ros2cli prints them: the YAML of rosidl_runtime_py.message_to_yaml.
+"""Messages as ros2cli prints and reads them: the YAML of rosidl_runtime_py.message_to_yaml,
+and its set_message_fields (a request filled from YAML).
 
 rosidl_runtime_py is not installable here, so this reimplements its behaviour (it is not
 imported): fields in the order of the message definition, nested messages as nested
@@ -10,6 +11,7 @@ string fields by a short description, numpy scalars as plain numbers, block styl
 from __future__ import annotations
 
 import array
+import importlib
 import sys
 from collections import OrderedDict
 
@@ -99,3 +101,40 @@ def message_to_yaml(msg, *, truncate_length=None, no_arr=False, no_str=False,
                                             no_arr=no_arr, no_str=no_str),
                      Dumper=_Dumper, allow_unicode=True, width=sys.maxsize,
                      default_flow_style=flow_style)
+
+
+def set_message_fields(msg, values) -> None:
+    """Fill ``msg`` from a dict (the YAML of a request), as rosidl_runtime_py's
+    set_message_fields does: a field takes ``type(field)(value)`` (arrays from lists,
+    nested messages from dicts, sequences of messages from lists of dicts)."""
+    try:
+        items = values.items()
+    except AttributeError:
+        raise TypeError(f"Value '{values}' is expected to be a dictionary but is a "
+                        f"{type(values).__name__}") from None
+    slot_types = dict(zip(msg.get_fields_and_field_types(), msg.SLOT_TYPES))
+    for field_name, field_value in items:
+        field = getattr(msg, field_name)
+        field_type = type(field)
+        if field_type is array.array:
+            value = field_type(field.typecode, field_value)
+        elif field_type is numpy.ndarray:
+            value = numpy.array(field_value, dtype=field.dtype)
+        elif type(field_value) is field_type:
+            value = field_value
+        else:
+            try:
+                value = field_type(field_value)
+            except TypeError:
+                value = field_type()
+                set_message_fields(value, field_value)
+        rosidl_type = slot_types[field_name]
+        if isinstance(rosidl_type, idl.AbstractNestedType) \
+                and isinstance(rosidl_type.value_type, idl.NamespacedType):
+            module = importlib.import_module(".".join(rosidl_type.value_type.namespaces))
+            element_type = getattr(module, rosidl_type.value_type.name)
+            for n in range(len(value)):
+                sub = element_type()
+                set_message_fields(sub, value[n])
+                value[n] = sub
+        setattr(msg, field_name, value)

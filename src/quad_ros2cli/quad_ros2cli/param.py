@@ -1,5 +1,6 @@
-"""``ros2 param list | get | set | dump`` through the node's rcl_interfaces services, with
-ros2param's output."""
+"""``ros2 param list | get | set | describe | dump | load`` through the node's
+rcl_interfaces services, with ros2param's output (ros2cli: ros2param/verb/*.py,
+ros2param/api/__init__.py; a params file read by rclpy's parameter_dict_from_yaml_file)."""
 from __future__ import annotations
 
 import re
@@ -51,6 +52,18 @@ def add_set_arguments(p) -> None:
 
 def add_dump_arguments(p) -> None:
     add_node_arguments(p)
+
+
+def add_describe_arguments(p) -> None:
+    add_node_arguments(p)
+    p.add_argument("parameter_names", nargs="+", help="Names of the parameters")
+
+
+def add_load_arguments(p) -> None:
+    add_node_arguments(p)
+    p.add_argument("parameter_file", help="Parameter file")
+    p.add_argument("--no-use-wildcard", action="store_true",
+                   help="Do not load parameters in the '/**' namespace into the node")
 
 
 # -- helpers ---------------------------------------------------------------------------
@@ -239,4 +252,90 @@ def dump_main(args):
     for name, pv in zip(names, values):
         insert_nested(params, name, value_of(pv))
     print(yaml.dump({node: {"ros__parameters": params}}, default_flow_style=False))
+    return 0
+
+
+def format_descriptor(d) -> str:
+    """ros2param's describe text of one rcl_interfaces/ParameterDescriptor."""
+    lines = [f"Parameter name: {d.name}", f"  Type: {TYPE_NAMES.get(d.type, 'unknown')}"]
+    if d.description:
+        lines.append(f"  Description: {d.description}")
+    lines.append("  Constraints:")
+    if d.read_only:
+        lines.append("    Read only: true")
+    ranges = list(d.floating_point_range) + list(d.integer_range)
+    if ranges:
+        r = ranges[0]
+        lines += [f"    Min value: {r.from_value}", f"    Max value: {r.to_value}"]
+        if r.step:
+            lines.append(f"    Step: {r.step}")
+    if d.additional_constraints:
+        lines.append(f"    Additional constraints: {d.additional_constraints}")
+    return "\n".join(lines) + "\n"
+
+
+def describe_main(args):
+    from rcl_interfaces.srv import DescribeParameters
+
+    from quad_ros2cli.session import Session
+    with Session() as s:
+        node = _require_node(s, args)
+        if node is None:
+            return "Node not found"
+        res = _call(s, DescribeParameters, f"{node}/describe_parameters",
+                    DescribeParameters.Request(names=list(args.parameter_names)))
+    for d in res.descriptors:
+        print(format_descriptor(d), end="")
+    return 0
+
+
+def parameters_from_file(path: str, use_wildcard: bool) -> list:
+    """The rcl_interfaces Parameters a params file gives, as rclpy's
+    parameter_dict_from_yaml_file reads it for ros2param's load (every node entry of the
+    file, the '/**' entry first when ``use_wildcard``); RuntimeError with the reason for a
+    file that is not a parameter file."""
+    import yaml
+    from rclpy.parameter import parameter_dict_from_yaml_file
+    try:
+        with open(path) as f:
+            content = yaml.safe_load(f)
+    except OSError as e:
+        raise RuntimeError(f"Cannot read parameter file '{path}': {e.strerror}") from None
+    except yaml.YAMLError as e:
+        raise RuntimeError(f"Cannot parse parameter file '{path}': {e}") from None
+    if not isinstance(content, dict):
+        raise RuntimeError("YAML file is not a valid ROS parameter file")
+    try:
+        return list(parameter_dict_from_yaml_file(path, use_wildcard).values())
+    except (AttributeError, TypeError, ValueError):   # e.g. `ros__parameters:` not a mapping
+        raise RuntimeError("YAML file is not a valid ROS parameter file") from None
+
+
+def load_lines(parameters, results) -> list:
+    """ros2param's load report: (stream, line) per parameter, in the file's order."""
+    if len(results) != len(parameters):
+        raise RuntimeError("Not all parameters set")
+    out = []
+    for p, r in zip(parameters, results):
+        reason = f": {r.reason}" if r.reason else ""
+        if r.successful:
+            out.append((sys.stdout, f"Set parameter {p.name} successful{reason}"))
+        else:
+            out.append((sys.stderr, f"Set parameter {p.name} failed{reason}"))
+    return out
+
+
+def load_main(args):
+    from rcl_interfaces.srv import SetParameters
+
+    from quad_ros2cli.session import Session
+    with Session() as s:
+        node = _require_node(s, args)
+        if node is None:
+            return "Node not found"
+        parameters = parameters_from_file(args.parameter_file, not args.no_use_wildcard)
+        res = _call(s, SetParameters, f"{node}/set_parameters",
+                    SetParameters.Request(parameters=parameters))
+    for stream, line in load_lines(parameters, res.results):
+        print(line, file=stream)
     return 0

@@ -7,7 +7,7 @@ import os
 import shlex
 import sys
 
-RESOURCE_INDEX = os.path.join("share", "ament_index", "resource_index", "packages")
+from quad_ros2cli.ament import executables, package_prefix
 
 
 def add_arguments(p) -> None:
@@ -19,26 +19,6 @@ def add_arguments(p) -> None:
     p.add_argument("executable_name", help="Name of the executable")
     p.add_argument("argv", nargs=argparse.REMAINDER,
                    help="Pass arbitrary arguments to the executable")
-
-
-def package_prefix(package: str):
-    """The first prefix of AMENT_PREFIX_PATH whose ament index marks ``package``."""
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep):
-        if prefix and os.path.isfile(os.path.join(prefix, RESOURCE_INDEX, package)):
-            return prefix
-    return None
-
-
-def executables(prefix: str, package: str) -> list:
-    """Executable files under <prefix>/lib/<package> (hidden folders skipped)."""
-    out = []
-    for dirpath, dirnames, filenames in os.walk(os.path.join(prefix, "lib", package)):
-        dirnames[:] = sorted(d for d in dirnames if not d.startswith("."))
-        for f in sorted(filenames):
-            path = os.path.join(dirpath, f)
-            if os.access(path, os.X_OK):
-                out.append(path)
-    return out
 
 
 def main(args):

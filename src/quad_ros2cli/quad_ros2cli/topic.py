@@ -1,4 +1,6 @@
-"""``ros2 topic list | echo | hz`` with ros2topic's options and output."""
+"""``ros2 topic list | info | echo | hz | bw`` with ros2topic's options and output
+(ros2cli: ros2topic/verb/{list,info,echo,hz,bw}.py; the endpoint text is rclpy's
+TopicEndpointInfo, which ros2topic's info prints)."""
 from __future__ import annotations
 
 import argparse
@@ -11,6 +13,7 @@ import time
 
 DEFAULT_TRUNCATE_LENGTH = 128
 DEFAULT_WINDOW_SIZE = 10000
+DEFAULT_BW_WINDOW_SIZE = 100
 DISCOVERY_TIMEOUT = 5.0
 # A participant that missed our first announcements shows up at its next periodic one:
 # Fast DDS announces every 3 s (measured here: up to 2.9 s), so a list spins that long.
@@ -25,6 +28,16 @@ def unsigned_int(text):
         value = -1
     if value < 0:
         raise argparse.ArgumentTypeError("value must be non-negative integer")
+    return value
+
+
+def positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value <= 0:
+        raise argparse.ArgumentTypeError("value must be a positive integer")
     return value
 
 
@@ -92,6 +105,24 @@ def add_list_arguments(p) -> None:
                    help="Consider hidden topics as well")
     p.add_argument("-v", "--verbose", action="store_true",
                    help="list full details about each topic")
+
+
+def add_info_arguments(p) -> None:
+    add_discovery_arguments(p)
+    p.add_argument("topic_name", help="Name of the ROS topic to get info (e.g. '/chatter')")
+    p.add_argument("--verbose", "-v", action="store_true",
+                   help="Prints detailed information like the node name, node namespace, "
+                        "topic type, topic type hash, GUID, and QoS Profile of the publishers "
+                        "and subscribers to this topic")
+
+
+def add_bw_arguments(p) -> None:
+    p.add_argument("topic", help="Topic name to monitor for bandwidth utilization")
+    p.add_argument("--window", "-w", type=positive_int, default=DEFAULT_BW_WINDOW_SIZE,
+                   metavar="WINDOW",
+                   help="maximum window size, in # of messages, for calculating rate "
+                        f"(default: {DEFAULT_BW_WINDOW_SIZE})")
+    add_discovery_arguments(p)
 
 
 def add_echo_arguments(p) -> None:
@@ -306,18 +337,70 @@ def list_main(args):
                 for n, t in topics]
     if args.count_topics:
         print(len(topics))
-    elif args.verbose:
+    elif info:
+        print(format_list(info, args.show_types, args.verbose), end="")
+    return 0
+
+
+def format_list(info, show_types: bool = False, verbose: bool = False) -> str:
+    """ros2topic's list text for [(name, types, publishers, subscribers)]; with
+    ``verbose`` the "Published topics:" and "Subscribed topics:" blocks, each after an
+    empty line, of the topics with at least one publisher / subscriber."""
+    lines = []
+    if verbose:
         for pub in (True, False):
-            print("\n" + ("Published" if pub else "Subscribed") + " topics:")
+            lines += ["", ("Published" if pub else "Subscribed") + " topics:"]
             for name, types, n_pub, n_sub in info:
                 cnt = n_pub if pub else n_sub
                 if cnt:
-                    kind = "publisher" if pub else "subscriber"
-                    print(f" * {name} [{', '.join(types)}] {cnt} {kind}"
-                          + ("s" if cnt > 1 else ""))
+                    kind = ("publisher" if pub else "subscriber") + ("s" if cnt > 1 else "")
+                    lines.append(f" * {name} [{', '.join(types)}] {cnt} {kind}")
     else:
         for name, types, _, _ in info:
-            print(f"{name} [{', '.join(types)}]" if args.show_types else name)
+            lines.append(f"{name} [{', '.join(types)}]" if show_types else name)
+    return "".join(line + "\n" for line in lines)
+
+
+def format_info(types, publishers, subscriptions, verbose: bool = False) -> str:
+    """ros2topic's info text: type, publisher count, subscription count; with ``verbose``
+    each line and each endpoint (rclpy's TopicEndpointInfo text) followed by an empty
+    line."""
+    end = "\n\n" if verbose else "\n"
+    type_str = types[0] if len(types) == 1 else types
+    out = f"Type: {type_str}{end}Publisher count: {len(publishers)}{end}"
+    if verbose:
+        out += "".join(f"{info}{end}" for info in publishers)
+    out += f"Subscription count: {len(subscriptions)}{end}"
+    if verbose:
+        out += "".join(f"{info}{end}" for info in subscriptions)
+    return out
+
+
+def info_main(args):
+    from quad_ros2cli.session import QUIET_PERIOD, Session
+    with Session() as s:
+        topic = args.topic_name
+        n = s.node
+
+        def endpoints():
+            types = topic_types(s, topic)
+            if types is None:
+                return None
+            return (tuple(types), tuple(n.get_publishers_info_by_topic(topic)),
+                    tuple(n.get_subscriptions_info_by_topic(topic)))
+
+        def fingerprint():
+            e = endpoints()
+            return e and (e[0], tuple(str(i) for i in e[1]), tuple(str(i) for i in e[2]))
+
+        if not s.wait_until(lambda: topic_types(s, topic), args.spin_time):
+            return f"Unknown topic '{topic}'"
+        # Endpoints of a topic are discovered one by one: wait until they settle.
+        s.settle(fingerprint, quiet=QUIET_PERIOD, at_most=QUIET_PERIOD + args.spin_time)
+        found = endpoints()
+    if found is None:
+        return f"Unknown topic '{topic}'"
+    print(format_info(*found, verbose=args.verbose), end="")
     return 0
 
 
@@ -492,3 +575,80 @@ def hz_main(args):
         except Interrupted:
             return 0
     return meter.error
+
+
+class Bandwidth:
+    """ros2topic's bw statistics: arrival time and serialized size of the last ``window``
+    messages; the rate is their total size over the time from the first of them to now."""
+
+    def __init__(self, window_size: int):
+        self.lock = threading.Lock()
+        self.window_size = window_size
+        self.times: list = []
+        self.sizes: list = []
+
+    def on_message(self, size: int, t: float) -> None:
+        with self.lock:
+            self.times.append(t)
+            self.sizes.append(size)
+            if len(self.times) > self.window_size:
+                self.times.pop(0)
+                self.sizes.pop(0)
+
+    def get_bw(self, now: float):
+        """(bytes/s, n, mean, min, max) of the window, or None below two messages."""
+        if len(self.times) < 2:
+            return None
+        with self.lock:
+            n = len(self.times)
+            t0 = self.times[0]
+            if now <= t0:
+                self.times, self.sizes = [], []
+                return None
+            total = sum(self.sizes)
+            return total / (now - t0), n, total / n, min(self.sizes), max(self.sizes)
+
+
+def format_bw(bytes_per_s, n, mean, min_s, max_s) -> str:
+    """ros2topic's bw report: B below 1000 B/s, else KB below 1e6 B/s, else MB (all four
+    numbers in the unit of the rate)."""
+    if bytes_per_s < 1000:
+        bw, mean, min_s, max_s = (f"{v:.0f} B" for v in (bytes_per_s, mean, min_s, max_s))
+    elif bytes_per_s < 1000000:
+        bw, mean, min_s, max_s = (f"{v / 1000:.2f} KB"
+                                  for v in (bytes_per_s, mean, min_s, max_s))
+    else:
+        bw, mean, min_s, max_s = (f"{v / 1000 / 1000:.2f} MB"
+                                  for v in (bytes_per_s, mean, min_s, max_s))
+    return f"{bw}/s from {n} messages\n\tMessage size mean: {mean} min: {min_s} max: {max_s}"
+
+
+def bw_main(args):
+    from rclpy.qos import qos_profile_sensor_data
+
+    from quad_ros2cli.session import Interrupted, Session
+    with Session() as s:
+        try:
+            topic = expand(s, args.topic)
+            types = discover_topic(s, topic, args.spin_time)
+            if types is None:
+                # ros2topic's bw waits for the topic to appear (until Ctrl-C).
+                print(f"WARNING: topic [{args.topic}] does not appear to be published yet")
+                types = s.wait_until(lambda: topic_types(s, topic), math.inf)
+            msg_class = msg_class_for(s, args.topic, topic, types)
+            meter = Bandwidth(args.window)
+            s.node.create_subscription(
+                msg_class, topic, lambda data: meter.on_message(len(data), time.monotonic()),
+                qos_profile_sensor_data, raw=True)
+            print(f"Subscribed to [{args.topic}]")
+            next_report = time.monotonic() + 1.0
+            while True:
+                s.spin_once(max(0.0, min(0.1, next_report - time.monotonic())))
+                now = time.monotonic()
+                if now >= next_report:
+                    next_report += 1.0
+                    r = meter.get_bw(now)
+                    if r is not None:
+                        print(format_bw(*r))
+        except Interrupted:
+            return 0
