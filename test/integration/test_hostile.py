@@ -73,6 +73,19 @@ def test_a_lockstep_record_under_two_cpu_hogs_is_complete_and_identical(tmp_path
     assert (run / "flight.csv").read_bytes() == (clean_60s / "flight.csv").read_bytes()
 
 
+def test_a_lockstep_table_without_the_mcap_recorder_is_complete_under_two_cpu_hogs(
+        tmp_path, clean_60s):
+    """--no-record: the flight table's own subscriptions acknowledge and ask for the steps
+    they miss (volatile topics give a reader matched late nothing of what went before)."""
+    with cpu_hogs(2):
+        p, run, s = fly(tmp_path, "loaded", "--duration", "20", "--no-plots", "--no-record")
+    assert p.returncode == 0, p.stderr
+    assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
+    assert s["record"]["rows"] == 2001 and not (run / "flight.mcap").exists()
+    clean = (clean_60s / "flight.csv").read_bytes().split(b"\n")
+    assert (run / "flight.csv").read_bytes().split(b"\n")[:2002] == clean[:2002]
+
+
 def _fly_with_intruder(tmp_path, name, *intruder_args):
     """A 60 s flight with a foreign node publishing on its topics for 2 s once it flies."""
     domain = pick_domain_id()

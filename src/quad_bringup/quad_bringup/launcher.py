@@ -174,7 +174,8 @@ def main(argv=None) -> int:
     ack = None
     if lockstep:
         # The plant runs at most RECORD_WINDOW steps ahead of what is recorded.
-        settled = graph_rec.settled_ns if graph_rec is not None else rec.settled_ns
+        settled = graph_rec.settled_ns if graph_rec is not None else \
+            (lambda: rec.held_ns(period_ns))
         ack = RecordAck(node, settled, every_ns=period_ns)
         node.create_timer(ACK_PERIOD, ack.update)
     ex = make_executor(ctx)
@@ -231,8 +232,15 @@ def main(argv=None) -> int:
                 cpu_first = _cpu(procs)
             if rss_start is None and _sim_time(st) >= RSS_WARMUP_S:
                 rss_start = _rss(procs)
-            settled = min(rec.last_stamp - TAKE_EVERY_NS, graph_rec.settled_ns()
-                          if graph_rec is not None and lockstep else rec.settled_ns())
+            if graph_rec is not None and lockstep:
+                held = graph_rec.settled_ns()
+            elif lockstep:
+                # No MCAP recorder: the table's own subscriptions ask for what they miss.
+                rec.repair_behind(period_ns)
+                held = rec.held_ns(period_ns)
+            else:
+                held = rec.settled_ns()
+            settled = min(rec.last_stamp - TAKE_EVERY_NS, held)
             if settled - taken_ns > TAKE_EVERY_NS:
                 # Hand the rows over as the flight goes, into flight.csv (the last second
                 # stays behind, and so does every stamp a topic has not passed yet).
@@ -264,8 +272,12 @@ def main(argv=None) -> int:
     # Let the recorder drain its queues up to the final state before stopping the nodes.
     final_ns = int(round(float(rec.status.get("sim_time", "0")) * 1e9))
     deadline = time.monotonic() + (15.0 if lockstep else 5.0)   # time for replays
-    while not (rec.complete(final_ns) and (graph_rec is None or graph_rec.complete(final_ns))) \
+    while not (rec.complete(final_ns) and (graph_rec is None or graph_rec.complete(final_ns))
+               and (graph_rec is not None or not lockstep
+                    or rec.held_ns(period_ns) >= final_ns)) \
             and time.monotonic() < deadline:
+        if graph_rec is None and lockstep:
+            rec.repair_behind(period_ns)
         time.sleep(0.02)
     rss_end = _rss(procs)
     cpu_end = _cpu(procs)

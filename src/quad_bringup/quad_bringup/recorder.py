@@ -25,7 +25,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from quad_bringup import bag
 from quad_core import wire as W
-from quad_bringup.flight_table import TOPICS as TABLE_TOPICS, FlightTable
+from quad_bringup.flight_table import LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS, FlightTable
 from quad_core import messages as M
 from quad_core.contract import TOPICS
 from quad_bringup.metrics import COLUMNS
@@ -73,8 +73,11 @@ class FlightRecorder(FlightTable):
                 self.subs[name], self.guards[name] = guarded_subscription(
                     node, msg_type, name, self.handler(topic), QOS_RECORD_REPLAY, raw=True)
             from std_msgs.msg import String
-            self._req = node.create_publisher(String, REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
+            # In the graph's namespace (a probe outside it records ``prefix``'s graph).
+            self._req = node.create_publisher(String, p + REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
         sub(DiagnosticStatus, "status", QOS_LATCHED)
+        self._held = None             # (episode start, last stamp held contiguously)
+        self._asked = 0.0
 
     KEY_TOPIC = {"state": "state", "ref": "reference", "sp": "attitude_setpoint",
                  "thrust": "thrust", "torque": "torque", "rotors": "rotor_speeds"}
@@ -90,6 +93,42 @@ class FlightRecorder(FlightTable):
             topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
             req.publish(String(data=f"{topic} {stamps[0]} {stamps[-1]}"))
         return gaps
+
+    def held_ns(self, period_ns: int) -> int:
+        """The stamp up to which every lockstep topic holds every step of the latest
+        episode (-1 before its start is known). What the recorder's own subscriptions
+        acknowledge on ``record_ack`` when there is no MCAP recorder."""
+        with self.lock:
+            if not self.episode_starts:
+                return -1
+            start = max(self.episode_starts)
+            if self._held is None or self._held[0] != start:
+                self._held = (start, start - period_ns)
+            ns = self._held[1]
+            while all(ns + period_ns in self.data[k] for k in LOCKSTEP_KEYS):
+                ns += period_ns
+            self._held = (start, ns)
+            return ns
+
+    def repair_behind(self, period_ns: int, every: float = 0.25) -> None:
+        """Ask again (at most every ``every`` s) for the steps each lockstep topic misses
+        between what is held and the newest stamp it has: a reader the publisher matched
+        late, or a step lost or refused."""
+        import time
+        now = time.monotonic()
+        held = self.held_ns(period_ns)
+        if not self.episode_starts or now - self._asked < every \
+                or getattr(self, "_req", None) is None:
+            return
+        self._asked = now
+        from std_msgs.msg import String
+        with self.lock:
+            newest = dict(self.newest)
+        for key in LOCKSTEP_KEYS:
+            gaps = self.missing(held + period_ns, newest[key], period_ns).get(key)
+            if gaps:
+                topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
+                self._req.publish(String(data=f"{topic} {gaps[0]} {gaps[-1]}"))
 
     def refused(self) -> dict:
         """Messages refused on this recorder's own subscriptions: topic -> count."""
