@@ -16,7 +16,7 @@ Writes runs/bench-<time>/bench.json and bench.md:
      (messages.*_to_msg + serialization, deserialization + *_from_msg) against the
      serialized CDR of quad_core.wire the nodes use, per lockstep message type;
   7. messages per control step over the graph, counted by a raw probe on every topic;
-  8. the Fast DDS profile (share/quad_sim/config/fastdds.xml), before/after in the same run:
+  8. the Fast DDS profile (share/quad_core/config/fastdds.xml), before/after in the same run:
      graph flights with Fast DDS's default reliability timing against the stack's profile,
      interleaved, with the graph's CPU per step (all processes).
 Options: --quick (shorter runs), --paper (also the paper-preset study), --only N,N.
@@ -436,7 +436,7 @@ def markdown(r: dict) -> str:
               "", "| Fast DDS profile | real-time factor | graph CPU ms per step |", "|---|---|---|",
               (f"| defaults (before) | {d['defaults_rtf']:.1f} | "
                f"{d['defaults_cpu_ms_per_step']:.2f} |"),
-              (f"| share/quad_sim/config/fastdds.xml (after) | {d['profile_rtf']:.1f} | "
+              (f"| share/quad_core/config/fastdds.xml (after) | {d['profile_rtf']:.1f} | "
                f"{d['profile_cpu_ms_per_step']:.2f} |"), "",
               "CPU s per process over one flight (after): " + ", ".join(
                   f"{k} {v:.2f}" for k, v in d["profile_cpu_s"].items()), ""]

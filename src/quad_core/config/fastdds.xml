@@ -16,8 +16,8 @@
   (100 ms here; 3 s by default), well inside the writers' 1000-sample lockstep history at
   10 x real time. The plant also re-sends an unanswered tick (resend_period).
 
-  Used by every node of the stack (quad_sim.node_tools.run) and by the launcher and the
-  tests (quad_sim.graph.graph_env) unless FASTRTPS_DEFAULT_PROFILES_FILE is already set:
+  Used by every node of the stack (quad_core.node_tools.run) and by the launcher and the
+  tests (quad_bringup.graph.graph_env) unless FASTRTPS_DEFAULT_PROFILES_FILE is already set:
   a profile of your own wins.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">

@@ -1,7 +1,7 @@
 """The lockstep topics as serialized CDR bytes, straight from and to the stack's plain types.
 
-Same messages on the wire as :mod:`quad_core.messages` describes (standard types, same
-fields, frames and stamps); only the Python side is cheaper. rclpy turns every received
+The messages of :mod:`quad_core.contract` (standard types, frames, stamps), as
+:mod:`quad_core.messages` builds them with rclpy; only the Python side is cheaper. rclpy turns every received
 message into a tree of Python objects (a nav_msgs/Odometry is ~20 of them with two numpy
 arrays: ~90 us) and builds one from every published message; a node that subscribes with
 ``raw=True`` and publishes ``bytes`` skips that, and these functions read and write the
@@ -17,8 +17,8 @@ though an empty one that ends the message may stop at its count).
 Padding is written as zeros; a reader never looks at it.
 
 Every ``decode_*`` returns ``(stamp_ns, value, None)`` or ``(stamp_ns, None, reason)``
-(``stamp_ns`` is None if the bytes are not even a message); the checks are the ones of
-``messages.*_from_msg``, which call the same ``check_*`` functions here.
+(``stamp_ns`` is None if the bytes are not even a message); the checks are
+quad_core.contract's, the ones ``messages.*_from_msg`` apply too.
 This module imports no ROS (tested against rclpy's own serialization).
 """
 from __future__ import annotations
