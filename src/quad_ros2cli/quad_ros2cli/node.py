@@ -2,7 +2,7 @@
 ros2node/api/__init__.py)."""
 from __future__ import annotations
 
-from quad_ros2cli.topic import add_discovery_arguments
+from quad_ros2cli.topic import LIST_SPIN_TIME, add_discovery_arguments
 
 SECTIONS = ("Subscribers", "Publishers", "Service Servers", "Service Clients",
             "Action Servers", "Action Clients")
@@ -77,7 +77,9 @@ def info_main(args):
             except Exception:  # noqa: BLE001 - rclpy: the node left the graph meanwhile
                 return None
         # The node's endpoints are discovered after the node itself: wait until they settle.
-        info = s.settle(sections, quiet=QUIET_PERIOD, at_most=QUIET_PERIOD + args.spin_time)
+        # As the list verbs: a late participant shows up at its next announcement (~3 s).
+        info = s.settle(sections, at_least=LIST_SPIN_TIME, quiet=QUIET_PERIOD,
+                        at_most=LIST_SPIN_TIME + args.spin_time)
         n = count()
     if info is None or not n:
         return missing

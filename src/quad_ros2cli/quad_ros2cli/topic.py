@@ -395,8 +395,11 @@ def info_main(args):
 
         if not s.wait_until(lambda: topic_types(s, topic), args.spin_time):
             return f"Unknown topic '{topic}'"
-        # Endpoints of a topic are discovered one by one: wait until they settle.
-        s.settle(fingerprint, quiet=QUIET_PERIOD, at_most=QUIET_PERIOD + args.spin_time)
+        # Endpoints of a topic are discovered one by one, and a participant that missed
+        # the first announcements shows up at its next periodic one (~3 s): spin as the
+        # list verbs do, then until they settle.
+        s.settle(fingerprint, at_least=LIST_SPIN_TIME, quiet=QUIET_PERIOD,
+                 at_most=LIST_SPIN_TIME + args.spin_time)
         found = endpoints()
     if found is None:
         return f"Unknown topic '{topic}'"
