@@ -41,6 +41,8 @@ def test_ros2_interface_show_and_pkg_work_after_the_readme_set_up():
     assert r.returncode == 0, r.stderr
     assert r.stdout.startswith("# This represents an estimate of a position and velocity")
     assert "std_msgs/Header header" in r.stdout and "\tbuiltin_interfaces/Time stamp" in r.stdout
+    r = shell("ros2 interface show nav_msgs/msg/Odometry | head -1")   # the reader leaves early
+    assert r.returncode == 0 and r.stderr == "" and r.stdout.count("\n") == 1, r.stderr
     r = shell("ros2 pkg list")
     assert r.returncode == 0 and {"nav_msgs", "quad_sim"} <= set(r.stdout.split()), r.stderr
     r = shell("ros2 pkg executables quad_bringup")

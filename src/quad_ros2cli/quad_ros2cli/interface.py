@@ -176,6 +176,8 @@ def show_main(args):
         for text in show_lines(args.type, show_comments=args.all_comments or not
                                args.no_comments, show_nested_comments=args.all_comments):
             print(text)
+    except BrokenPipeError:
+        raise                    # `| head`: main() ends quietly
     except (ValueError, LookupError, OSError) as e:
         return str(e)
     return 0
