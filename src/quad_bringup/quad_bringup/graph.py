@@ -48,8 +48,10 @@ def node_spec(package: str, config: str | None, params: dict | None = None,
     files = [str(config_file(package, config))] if config else []
     files += [str(Path(f).resolve()) for f in params_files]
     values = {k: str(v) for k, v in (params or {}).items()}
-    # Every node of the graph runs on the plant's clock (the plant's own /clock included).
-    values["use_sim_time"] = "true"
+    # Every node runs on the plant's clock. The plant is that clock: it stamps what it sends
+    # with its own simulated time and does not take its own /clock back (one callback per
+    # step saved on the lockstep's critical path).
+    values["use_sim_time"] = "false" if package == "quad_sim" else "true"
     # /clock is global in ROS; vehicles sharing a graph each get their own clock
     # (<ns>/clock, for the node itself and any use_sim_time node in that namespace).
     remap = [("/clock", "clock")] if namespace else []

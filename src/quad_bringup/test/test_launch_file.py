@@ -123,7 +123,8 @@ def test_the_launch_file_starts_the_nodes_of_quad_fly(arguments, overrides, name
     for node, (pkg, exe, args) in zip(nodes, specs):
         assert node["namespace"] == (namespace or None)
         assert typed(as_ros_args(node)) == typed(args), pkg
-        assert node["parameters"][-1]["use_sim_time"] is True
+        # On the plant's clock; the plant, which is that clock, does not take it back.
+        assert node["parameters"][-1]["use_sim_time"] is (pkg != "quad_sim")
 
 
 def test_a_bad_config_name_fails_before_any_node_starts():

@@ -381,8 +381,11 @@ class Refusals:
     The first refusal is reported at once; later ones at most once per ``period`` (wall
     time), and a timer reports the counts that came in since, so none goes unreported."""
 
-    def __init__(self, node, period: float = 2.0):
+    def __init__(self, node, period: float = 2.0, stamp=None):
+        """``stamp()``: the builtin_interfaces/Time the reports carry (default: the
+        node's clock, the plant's /clock under use_sim_time)."""
         self.node = node
+        self._stamp = stamp or (lambda: node.get_clock().now().to_msg())
         self.counts: dict = {}
         self.faults: dict = {}
         self.period = period
@@ -434,7 +437,7 @@ class Refusals:
         vals.update(extra or {})
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray()
-        arr.header.stamp = self.node.get_clock().now().to_msg()
+        arr.header.stamp = self._stamp()
         arr.status = [st]
         self._pub.publish(arr)
 

@@ -165,7 +165,8 @@ class PlantNode(Node):
         self.values = declare(self, PARAMS, build_plant, self._on_params)
         self.period_ns = int(round(self.values["control_period"] * 1e9))
         self.lockstep = self.values["mode"] == "lockstep"
-        self.refusals = Refusals(self)
+        # The plant is the clock: its reports carry its own simulated time.
+        self.refusals = Refusals(self, stamp=lambda: M.ns_to_stamp(getattr(self, "t_ns", 0)))
         self.exit_code = 0
 
         # Every lockstep message is kept for a recorder's replay requests (ReplayCache).
