@@ -4,7 +4,8 @@ sanity bounds and the checks a received message must pass.
 Both encodings of the contract use these definitions: :mod:`quad_core.messages` (rclpy
 message objects) and :mod:`quad_core.wire` (the same messages as serialized CDR, for the
 lockstep path). Their agreement, message by message and byte by byte, is tested against
-rclpy's own serialization (``src/quad_core/test/test_wire.py``, ``test_contract.py``). ROS-free.
+rclpy's own serialization (``src/quad_core/test/test_wire.py``, ``test_contract.py``).
+ROS-free.
 
 Topic names are relative, so a namespace such as /quad1 applies to all of them ("clock"
 too: /clock without a namespace).
