@@ -113,7 +113,7 @@ def test_every_key_outside_rosdep_is_in_the_repository_rosdep_source():
                 assert f"\n{name.lower()}==" in lock, f"{name} ({key}) is not pinned"
 
 
-CONTROLLERS = ("quad_trajectory", "quad_backstepping", "quad_mpc")
+CONTROLLERS = ("quad_trajectory", "quad_backstepping", "quad_mpc", "quad_se3")
 
 
 def closure(pkg: str) -> set:
