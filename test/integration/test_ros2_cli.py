@@ -1,4 +1,4 @@
-"""`ros2`, quad_sim's wheel-only subset of ros2cli, against real nodes over DDS.
+"""`ros2`, quad_ros2cli's wheel-only subset of ros2cli, against real nodes over DDS.
 
 Every command goes through the launcher a user runs (.venv/bin/ros2, or ./quad ros2) as a
 subprocess in the graph's own ROS domain. One graph for the module: a real-time plant (so
@@ -8,37 +8,21 @@ published once, long before any echo joins) and the backstepping controller (par
 from __future__ import annotations
 
 import re
-import signal
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import pytest
 import rclpy
 import yaml
+from cli import ROS2, Stream, only_with_the_subset, ros2
 from harness import Graph, wait_for
 from quad_bringup.graph import pick_domain_id, release_domain_id
 from rclpy.signals import SignalHandlerOptions
 
+pytestmark = only_with_the_subset
+
 ROOT = Path(__file__).resolve().parents[2]
-ROS2 = Path(sys.prefix) / "bin" / "ros2"          # installed by ./quad setup
-
-
-def is_subset(path: Path) -> bool:
-    return path.is_file() and "QUAD_ROS2_SUBSET" in path.read_text(errors="replace")
-
-
-pytestmark = pytest.mark.skipif(
-    not is_subset(ROS2), reason=f"{ROS2} is not quad_sim's launcher (a real ros2cli is "
-                                "installed, so ./quad setup did not install the subset)")
-
-
-def ros2(env, *args, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    res = subprocess.run([str(ROS2), *args], env=env, capture_output=True, text=True,
-                         timeout=timeout, stdin=subprocess.DEVNULL, check=False)
-    assert "Traceback" not in res.stderr, res.stderr
-    return res
 
 
 def listing(env, *args, expect=(), attempts: int = 4) -> list:
@@ -57,37 +41,6 @@ def listing(env, *args, expect=(), attempts: int = 4) -> list:
 def documents(text: str) -> list:
     """The YAML documents of an echo ('---' after each message)."""
     return [d for d in yaml.safe_load_all(text) if d is not None]
-
-
-class Stream:
-    """A long-running `ros2 ...` whose stdout is collected by a thread."""
-
-    def __init__(self, env, *args):
-        self.proc = subprocess.Popen([str(ROS2), *args], env=env, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True,
-                                     stdin=subprocess.DEVNULL)
-        self.out = []
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.out.append(line)
-
-    def text(self) -> str:
-        return "".join(self.out)
-
-    def interrupt(self, timeout: float = 20.0) -> tuple:
-        """SIGINT, as Ctrl-C does; (exit code, stderr)."""
-        self.proc.send_signal(signal.SIGINT)
-        code = self.proc.wait(timeout)
-        self._t.join(5)
-        return code, self.proc.stderr.read()
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(5)
 
 
 @pytest.fixture(scope="module")

@@ -10,107 +10,13 @@ what the test's own probe node reads from the graph.
 from __future__ import annotations
 
 import re
-import signal
-import subprocess
-import sys
-import threading
-from pathlib import Path
 
 import pytest
 import yaml
+from cli import Stream, only_with_the_subset, ros2
 from harness import Graph, wait_for
 
-ROS2 = Path(sys.prefix) / "bin" / "ros2"          # installed by ./quad setup
-
-ODOMETRY_DEFINITION = """\
-# This represents an estimate of a position and velocity in free space.
-# The pose in this message should be specified in the coordinate frame given by header.frame_id
-# The twist in this message should be specified in the coordinate frame given by the child_frame_id
-
-# Includes the frame id of the pose parent.
-std_msgs/Header header
-	builtin_interfaces/Time stamp
-		int32 sec
-		uint32 nanosec
-	string frame_id
-
-# Frame id the pose points to. The twist is in this coordinate frame.
-string child_frame_id
-
-# Estimated pose that is typically relative to a fixed world frame.
-geometry_msgs/PoseWithCovariance pose
-	Pose pose
-		Point position
-			float64 x
-			float64 y
-			float64 z
-		Quaternion orientation
-			float64 x 0
-			float64 y 0
-			float64 z 0
-			float64 w 1
-	float64[36] covariance
-
-# Estimated linear and angular velocity relative to child_frame_id.
-geometry_msgs/TwistWithCovariance twist
-	Twist twist
-		Vector3  linear
-			float64 x
-			float64 y
-			float64 z
-		Vector3  angular
-			float64 x
-			float64 y
-			float64 z
-	float64[36] covariance
-"""
-
-
-def is_subset(path: Path) -> bool:
-    return path.is_file() and "QUAD_ROS2_SUBSET" in path.read_text(errors="replace")
-
-
-pytestmark = pytest.mark.skipif(
-    not is_subset(ROS2), reason=f"{ROS2} is not quad_sim's launcher (a real ros2cli is "
-                                "installed, so ./quad setup did not install the subset)")
-
-
-def ros2(env, *args, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    res = subprocess.run([str(ROS2), *args], env=env, capture_output=True, text=True,
-                         timeout=timeout, stdin=subprocess.DEVNULL, check=False)
-    assert "Traceback" not in res.stderr, res.stderr
-    return res
-
-
-class Stream:
-    """A long-running `ros2 ...` whose stdout is collected by a thread."""
-
-    def __init__(self, env, *args):
-        self.proc = subprocess.Popen([str(ROS2), *args], env=env, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True,
-                                     stdin=subprocess.DEVNULL)
-        self.out: list = []
-        self._t = threading.Thread(target=self._read, daemon=True)
-        self._t.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.out.append(line)
-
-    def text(self) -> str:
-        return "".join(self.out)
-
-    def interrupt(self, timeout: float = 20.0) -> tuple:
-        """SIGINT, as Ctrl-C does; (exit code, stderr)."""
-        self.proc.send_signal(signal.SIGINT)
-        code = self.proc.wait(timeout)
-        self._t.join(5)
-        return code, self.proc.stderr.read()
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait(5)
+pytestmark = only_with_the_subset
 
 
 @pytest.fixture(scope="module")
@@ -157,8 +63,12 @@ def test_pkg_list_and_executables():
 
 
 def test_interface_show_odometry():
+    # The text itself is checked against jazzy's in src/quad_ros2cli/test/test_verbs.py.
+    from quad_ros2cli.interface import show_lines
+    expected = "".join(line + "\n" for line in show_lines("nav_msgs/msg/Odometry", True, False))
     res = ros2(None, "interface", "show", "nav_msgs/msg/Odometry")
-    assert (res.returncode, res.stdout) == (0, ODOMETRY_DEFINITION), res
+    assert (res.returncode, res.stdout) == (0, expected), res
+    assert res.stdout.startswith("# This represents an estimate of a position")
     res = ros2(None, "interface", "show", "std_srvs/srv/Trigger")
     assert res.stdout == ("---\nbool success   # indicate successful run of triggered service\n"
                           "string message # informational, e.g. for error messages\n"), res
