@@ -11,7 +11,8 @@ import rclpy
 from rclpy.signals import SignalHandlerOptions
 
 from quad_bringup.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
-                            release_domain_id, stop_all, use_dds_profile)
+                                release_domain_id, stop_all)
+from quad_core.dds import use_dds_profile
 from quad_core.node_tools import make_executor, spin
 
 

@@ -15,7 +15,7 @@ import threading
 import time
 from pathlib import Path
 
-from quad_core.dds import DDS_PROFILE_VAR, package_prefix, use_dds_profile  # noqa: F401
+from quad_core.dds import package_prefix, use_dds_profile
 
 # The graph of Figure 2: (package, executable), in the order they are started.
 NODES = (("quad_sim", "plant"), ("quad_trajectory", "reference"),

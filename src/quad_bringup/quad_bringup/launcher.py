@@ -26,8 +26,9 @@ import numpy as np
 
 from quad_bringup.metrics import COLUMNS
 
-from quad_bringup.graph import (DDS_PROFILE_VAR, NODES, Process, graph_env, node_args,
-                            cpu_s, pick_domain_id, release_domain_id, rss_mb, stop_all)
+from quad_bringup.graph import (NODES, Process, cpu_s, graph_env, node_args, pick_domain_id,
+                                release_domain_id, rss_mb, stop_all)
+from quad_core.dds import DDS_PROFILE_VAR
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted",
          "record_timeout")

@@ -86,13 +86,19 @@ class FlightRecorder(FlightTable):
         """Ask the publishers to send again the steps start..end that are missing (a
         message refused while a topic had a second publisher, or lost); returns what is
         missing now."""
-        from std_msgs.msg import String
         gaps = self.missing(start_ns, end_ns, period_ns)
-        req = getattr(self, "_req", None)        # (a tapped recorder has none of its own)
-        for key, stamps in (gaps.items() if req is not None else ()):
+        for key, stamps in gaps.items():
+            self._ask(key, stamps)
+        return gaps
+
+    def _ask(self, key: str, stamps: list) -> None:
+        """Request the steps ``stamps[0]..stamps[-1]`` of the table key's topic again
+        (a tapped recorder has no requests of its own: its MCAP recorder asks)."""
+        req = getattr(self, "_req", None)
+        if req is not None:
+            from std_msgs.msg import String
             topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
             req.publish(String(data=f"{topic} {stamps[0]} {stamps[-1]}"))
-        return gaps
 
     def held_ns(self, period_ns: int) -> int:
         """The stamp up to which every lockstep topic holds every step of the latest
@@ -121,14 +127,12 @@ class FlightRecorder(FlightTable):
                 or getattr(self, "_req", None) is None:
             return
         self._asked = now
-        from std_msgs.msg import String
         with self.lock:
             newest = dict(self.newest)
         for key in LOCKSTEP_KEYS:
             gaps = self.missing(held + period_ns, newest[key], period_ns).get(key)
             if gaps:
-                topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
-                self._req.publish(String(data=f"{topic} {gaps[0]} {gaps[-1]}"))
+                self._ask(key, gaps)
 
     def refused(self) -> dict:
         """Messages refused on this recorder's own subscriptions: topic -> count."""
