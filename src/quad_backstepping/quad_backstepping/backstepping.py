@@ -23,6 +23,17 @@ Limits, applied in this order (what the vehicle gets at each limit):
   3. thrust: U1 <= max_thrust: the horizontal part is scaled down first; if the vertical
      part alone needs more, U1 = max_thrust straight up.
 Each active limit is named in ``AttitudeCommand.saturated``.
+
+Offset-free option (``disturbance_observer=True``; off by default, and then the law above
+is computed exactly as without it): a disturbance observer estimates the unmodelled
+acceleration d of p_ddot = U1/m R e_z - g e_z + d (wind, a wrong mass, drag) from the
+measured velocity and attitude, through two first-order lags of bandwidth L in series
+(d1_dot = L (d - d1), d_hat_dot = L (d1 - d_hat)), and the law uses a - d_hat instead of a.
+With delta = d - d_hat, delta1 = d - d1 and V = (e1^2 + e2^2 + (delta^2 + delta1^2)/(kb L))/2,
+a constant d gives
+    V_dot = -ka e1^2 - kb (e2 - delta/(2 kb))^2 - 3/(4 kb) (delta - 2 delta1/3)^2
+            - 2/(3 kb) delta1^2 < 0
+(docs/offset_free.md: the argument, its limits and the measurements).
 """
 from __future__ import annotations
 
@@ -61,6 +72,44 @@ def validate_gains(gains) -> tuple:
     return tuple(float(k) for k in gains)
 
 
+OBSERVER_BANDWIDTH = 15.0     # rad/s, default L of the disturbance observer
+OBSERVER_MAX_ACCEL = 5.0      # m/s^2, default bound on each component of d_hat
+OBSERVER_MAX_DT = 0.5         # s: a longer gap between two steps restarts the difference
+
+
+@dataclass
+class ObserverConfig:
+    """Settings of the disturbance observer of the offset-free option (docs/offset_free.md).
+
+    enabled: subtract the estimate in the law (False: the paper's law, the observer idle);
+    bandwidth: L, rad/s, in [0.1, 100]: d_hat follows d as 1/(1 + s/L)^2;
+    max_accel: m/s^2, in [0.1, 50]: each component of d_hat is clipped to +-max_accel.
+    """
+
+    enabled: bool = False
+    bandwidth: float = OBSERVER_BANDWIDTH
+    max_accel: float = OBSERVER_MAX_ACCEL
+
+    def validate(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"disturbance_observer must be true or false, got "
+                             f"{self.enabled!r}")
+        for name, v, lo, hi, unit in (("observer_bandwidth", self.bandwidth, 0.1, 100.0,
+                                       "rad/s"),
+                                      ("observer_max_accel", self.max_accel, 0.1, 50.0,
+                                       "m/s^2")):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) and lo <= v <= hi):
+                raise ValueError(f"{name} must be a number in [{lo}, {hi}] {unit}, "
+                                 f"got {v!r}")
+
+
+def thrust_direction(quat) -> tuple:
+    """R e_z in the world frame for the unit quaternion (w, x, y, z) (body to world)."""
+    w, x, y, z = quat
+    return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+
+
 def axis_accel(ka: float, kb: float, r: float, rd: float, rdd: float, p: float,
                v: float) -> tuple:
     """Backstepping acceleration for one axis; returns (a, e1, e2)."""
@@ -74,13 +123,32 @@ class BacksteppingController:
     """The position-loop block of Figure 2: (state, reference) -> (phi_d, theta_d, psi_d, U1)."""
 
     def __init__(self, mass: float, gravity: float, gains=PAPER_GAINS,
-                 limits: BacksteppingLimits | None = None):
+                 limits: BacksteppingLimits | None = None, *,
+                 disturbance_observer: bool = False,
+                 observer_bandwidth: float = OBSERVER_BANDWIDTH,
+                 observer_max_accel: float = OBSERVER_MAX_ACCEL):
         if not (mass > 0.0 and gravity > 0.0):
             raise ValueError("mass and gravity must be positive")
         self.mass = mass
         self.gravity = gravity
         self.set_gains(gains)
         self.set_limits(limits or BacksteppingLimits())
+        observer = ObserverConfig(disturbance_observer, observer_bandwidth,
+                                  observer_max_accel)
+        observer.validate()
+        self.observer = ObserverConfig(observer.enabled, float(observer.bandwidth),
+                                       float(observer.max_accel))
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the disturbance estimate and the observer's last sample (a new episode).
+
+        With the option off there is nothing to forget: the law is memoryless. The
+        observer also resets itself when the reference time goes backwards.
+        """
+        self.d_hat = (0.0, 0.0, 0.0)   # m/s^2, world: estimated unmodelled acceleration
+        self._d1 = (0.0, 0.0, 0.0)     # m/s^2: the first of the two lags
+        self._last = None              # (t, v, R e_z, U1/m, limited) of the previous step
 
     def set_gains(self, gains) -> None:
         self.gains = validate_gains(gains)
@@ -111,7 +179,59 @@ class BacksteppingController:
                               p[1], v[1])
         az, _, _ = axis_accel(k1, k2, ref.position[2], ref.velocity[2], ref.acceleration[2],
                               p[2], v[2])
-        return self.attitude_from_accel(ax, ay, az, ref.yaw, ref.t)
+        if not self.observer.enabled:
+            return self.attitude_from_accel(ax, ay, az, ref.yaw, ref.t)
+        dx, dy, dz = self._observe(state, ref.t)
+        cmd = self.attitude_from_accel(ax - dx, ay - dy, az - dz, ref.yaw, ref.t)
+        self._last = (ref.t, tuple(state.velocity), thrust_direction(state.quat),
+                      cmd.thrust / self.mass, bool(cmd.saturated))
+        return cmd
+
+    def _observe(self, state: VehicleState, t: float) -> tuple:
+        """Advance the disturbance observer over [t0, t]; return d_hat (m/s^2, world).
+
+        The specific force applied over the interval is U1(t0)/m times the mean of the
+        thrust directions measured at t0 and t (the attitude measured, not commanded: the
+        attitude loop's lag is then no disturbance). The residual
+        r = (v - v0)/dt - (that - g e_z), held over the interval, drives the two lags,
+        integrated exactly: with x1 = d1 - r, x2 = d_hat - r and k = exp(-L dt),
+        x1 <- k x1 and x2 <- k (x2 + L dt x1). Both are clipped to +-max_accel.
+        After a step at a limit of the law (tilt, thrust, descent) the interval's residual
+        is not used: r = 0, so the estimate decays towards 0 at the same rate. The commands
+        at a limit jump, and the rotors' unmodelled lag would show up as a spurious force.
+        The second lag keeps the velocity noise, differentiated, out of the command (one
+        lag passes it through with gain L).
+        """
+        last = self._last
+        if last is None:
+            return self.d_hat
+        t0, v0, n0, f0, limited = last
+        dt = t - t0
+        if dt < 0.0:                          # the episode restarted
+            self.reset()
+            return self.d_hat
+        if dt == 0.0 or dt > OBSERVER_MAX_DT:  # a repeated stamp, or a gap: hold
+            return self.d_hat
+        cfg = self.observer
+        keep = math.exp(-cfg.bandwidth * dt)
+        ldt = cfg.bandwidth * dt
+        lim = cfg.max_accel
+        if limited:
+            r_in = (0.0, 0.0, 0.0)
+        else:
+            n1 = thrust_direction(state.quat)
+            v = state.velocity
+            r_in = tuple((v[i] - v0[i]) / dt - 0.5 * f0 * (n0[i] + n1[i])
+                         + (self.gravity if i == 2 else 0.0) for i in range(3))
+        d1, d_hat = [], []
+        for i in range(3):
+            r = r_in[i]
+            x1, x2 = self._d1[i] - r, self.d_hat[i] - r
+            d1.append(max(-lim, min(lim, r + keep * x1)))
+            d_hat.append(max(-lim, min(lim, r + keep * (x2 + ldt * x1))))
+        self._d1 = tuple(d1)
+        self.d_hat = tuple(d_hat)
+        return self.d_hat
 
     def attitude_from_accel(self, ax: float, ay: float, az: float, yaw: float,
                             t: float = 0.0) -> AttitudeCommand:
