@@ -14,6 +14,8 @@
   <exec_depend>quad_backstepping</exec_depend>
   <exec_depend>quad_core</exec_depend>
   <exec_depend>quad_mpc</exec_depend>
+  <exec_depend>quad_pid</exec_depend>
+  <exec_depend>quad_se3</exec_depend>
   <exec_depend>quad_sim</exec_depend>
   <exec_depend>quad_trajectory</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'quad_se3'
@@ -9,6 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['setuptools'],
     extras_require={'test': ['pytest']},
@@ -17,5 +20,10 @@ setup(
     maintainer_email='dev@example.com',
     description="Geometric tracking control on SE(3) (Lee, Leok and McClamroch 2010): a position loop and an attitude loop interchangeable with the study's.",
     license='Apache-2.0',
-    entry_points={'console_scripts': []},
+    entry_points={
+        'console_scripts': [
+            'position = quad_se3.position_node:main',
+            'attitude = quad_se3.attitude_node:main',
+        ],
+    },
 )

@@ -1,10 +1,14 @@
 """The GA's episode driver over DDS: scoring, refused gains, a dying node, reproducibility."""
 from __future__ import annotations
 
+import json
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
+
+import pytest
 
 from quad_backstepping.backstepping import PAPER_GAINS
 from quad_ga_tuner.episodes import Worker
@@ -162,3 +166,43 @@ def test_ctrl_c_ends_the_tuning_after_the_episode_under_way(tmp_path):
         if p.poll() is None:
             p.kill()
         g.close()
+
+
+def test_the_ga_tunes_any_loop_and_its_gains_file_flies(tmp_path):
+    """The SE(3) attitude loop's declared gains, tuned over the graph; the written file is
+    taken by ./quad fly for that node alone."""
+    import yaml
+    from flights import fly
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes", "3",
+                        "--workers", "1", "--population", "4", "--episode-duration", "1.5",
+                        "--position", "se3", "--attitude", "se3", "--tune", "attitude",
+                        "--mode", "joint", "--output-dir", str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    gains = Path(p.stdout.strip())
+    data = yaml.safe_load(gains.read_text())
+    assert list(data) == ["/**/se3_attitude"]
+    params = data["/**/se3_attitude"]["ros__parameters"]
+    assert set(params) == {f"k{k}_{a}" for k in "rw" for a in ("roll", "pitch", "yaw")}
+    summary = json.loads((gains.parent / "summary.json").read_text())
+    assert summary["gains"][0] == "se3_attitude.kr_roll"
+    assert summary["baseline_status"] == "finished"
+    f, run, s = fly(tmp_path, "tuned", "--position", "se3", "--attitude", "se3",
+                    "--gains", str(gains), "--duration", "3", "--no-plots")
+    assert f.returncode == 0, f.stderr[-2000:]
+    assert s["gains_file"] == str(gains)
+    log = (run / "logs" / "quad_se3_attitude.log").read_text()
+    assert "Traceback" not in log
+
+
+@pytest.mark.parametrize("args, why", [
+    (["--position", "se3", "--attitude", "se3", "--tune", "attitude"], "use mode joint"),
+    (["--tune", "wheels"], "tune must be position, attitude or both"),
+    (["--position", "lqr"], "no position loop 'lqr'"),
+])
+def test_a_tuning_the_loops_cannot_do_is_refused_at_start(args, why):
+    p = subprocess.run([sys.executable, "-m", "quad_ga_tuner.tuner_node", *args],
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2, (args, p.stderr)
+    assert why in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)

@@ -55,14 +55,11 @@ def keys(modules: set, own: str) -> set:
 
 def launched(pkg: str) -> set:
     """The packages whose nodes ``pkg`` starts (and whose node modules preflight loads):
-    quad_bringup's graph.NODES."""
+    quad_bringup starts the plant, the reference and any loop of quad_core.contract.LOOPS."""
     if pkg != "quad_bringup":
         return set()
-    tree = ast.parse((SRC / pkg / pkg / "graph.py").read_text())
-    for node in tree.body:
-        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "NODES":
-            return {p for p, _ in ast.literal_eval(node.value)}
-    raise AssertionError("quad_bringup.graph has no NODES")
+    from quad_core.contract import LOOPS
+    return {"quad_sim", "quad_trajectory"} | {lp.package for lp in LOOPS}
 
 
 def manifest(pkg: str) -> dict:

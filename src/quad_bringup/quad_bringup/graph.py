@@ -15,11 +15,22 @@ import threading
 import time
 from pathlib import Path
 
+from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, LOOPS, PLANT, POSITION_LOOP,
+                                REFERENCE, loop)
 from quad_core.dds import package_prefix, use_dds_profile
 
-# The graph of Figure 2: (package, executable), in the order they are started.
-NODES = (("quad_sim", "plant"), ("quad_trajectory", "reference"),
-         ("quad_backstepping", "controller"), ("quad_mpc", "controller"))
+
+def graph_nodes(position: str = DEFAULT_LOOPS[POSITION_LOOP],
+                attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> tuple:
+    """The graph of Figure 2 with the given loops: (package, executable, node name) of each
+    node, in the order they are started. ValueError for an unknown loop."""
+    p, a = loop(POSITION_LOOP, position), loop(ATTITUDE_LOOP, attitude)
+    return (("quad_sim", "plant", PLANT), ("quad_trajectory", "reference", REFERENCE),
+            (p.package, p.executable, p.node), (a.package, a.executable, a.node))
+
+
+NODES = graph_nodes()            # the study's graph: backstepping + LPV-MPC
+STUDY_PACKAGES = {"quad_sim", "quad_trajectory"} | {lp.package for lp in LOOPS if lp.study}
 
 
 def find_executable(package: str, executable: str) -> Path:
@@ -30,9 +41,12 @@ def find_executable(package: str, executable: str) -> Path:
 
 
 def config_file(package: str, name: str) -> Path:
-    """``share/<package>/config/<name>.yaml``, or ``name`` itself if it is a file path."""
+    """``share/<package>/config/<name>.yaml``, or ``name`` itself if it is a file path. A
+    loop that is not the study's has no ``paper`` preset: it flies its ``tuned`` one."""
     if name.endswith((".yaml", ".yml")) and Path(name).exists():
         return Path(name)
+    if name == "paper" and package not in STUDY_PACKAGES:
+        name = "tuned"
     path = package_prefix(package) / "share" / package / "config" / f"{name}.yaml"
     if not path.exists():
         raise LookupError(f"no config {name!r} for {package} ({path})")
@@ -64,13 +78,18 @@ LAUNCH_ARGUMENTS = (
     ("config", "tuned", "parameter preset of every node: tuned or paper (or a params file)"),
     ("mode", "", "the plant's mode: lockstep or realtime (default: the preset's)"),
     ("namespace", "", "namespace of the whole graph, e.g. /quad1"),
-    ("gains", "", "a gains params file for the position loop (what ./quad tune writes)"),
+    ("gains", "", "a gains params file for the loops (what ./quad tune writes)"),
     ("duration", "", "flight duration, s (default: the preset's)"),
+    ("position", DEFAULT_LOOPS[POSITION_LOOP], "position loop: "
+     + ", ".join(lp.name for lp in LOOPS if lp.role == POSITION_LOOP)),
+    ("attitude", DEFAULT_LOOPS[ATTITUDE_LOOP], "attitude loop: "
+     + ", ".join(lp.name for lp in LOOPS if lp.role == ATTITUDE_LOOP)),
 )
 
 
 def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gains: str = "",
-                 duration: str = "") -> list:
+                 duration: str = "", position: str = DEFAULT_LOOPS[POSITION_LOOP],
+                 attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> list:
     """The launch_ros ``Node`` arguments of the graph, from the same :func:`node_spec` as
     ``./quad fly`` (which adds only what its recorder needs: autostart false, record_window).
     Values are typed as rcl types a ``-p`` value (YAML)."""
@@ -81,15 +100,30 @@ def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gai
     if duration:
         plant["duration"] = duration
     out = []
-    for package, executable in NODES:
+    for i, (package, executable, node) in enumerate(graph_nodes(position, attitude)):
         spec = node_spec(package, config, plant if package == "quad_sim" else None,
-                         namespace, [gains] if gains and package == "quad_backstepping" else ())
+                         namespace, gains_files(gains, node, i == 2))
         out.append({"package": package, "executable": executable,
                     "namespace": namespace or None, "output": "screen",
                     "parameters": [*spec["params_files"],
                                    {k: yaml.safe_load(v) for k, v in spec["params"].items()}],
                     "remappings": spec["remappings"]})
     return out
+
+
+def gains_files(gains: str, node: str, position_loop: bool) -> list:
+    """[gains] if the gains params file ``gains`` is for ``node``: it has an entry for that
+    node's name, or a ``/**`` entry and the node is the position loop (a file of the study's
+    k1..k6 gains)."""
+    if not gains:
+        return []
+    import yaml
+    try:
+        keys = {str(k) for k in (yaml.safe_load(Path(gains).read_text()) or {})}
+    except (OSError, yaml.YAMLError, TypeError, AttributeError):
+        return [gains] if position_loop else []     # preflight says what is wrong with it
+    named = any(k in (node, "/" + node) or k.endswith("/" + node) for k in keys)
+    return [gains] if named or (position_loop and "/**" in keys) else []
 
 
 def node_args(package: str, config: str | None, params: dict | None = None,
@@ -180,10 +214,17 @@ def cpu_s(pid: int | None = None) -> float:
         return float("nan")
 
 
-def graph_env(domain_id: int, base: dict | None = None) -> dict:
+def graph_env(domain_id: int, base: dict | None = None,
+              discovery: str | None = "LOCALHOST") -> dict:
+    """The environment of a graph's processes. ``discovery``: the
+    ROS_AUTOMATIC_DISCOVERY_RANGE to use, or None to keep the environment's (and its
+    ROS_STATIC_PEERS), localhost only if it sets neither."""
     env = dict(base if base is not None else os.environ)
     env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if discovery is not None:
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery
+    elif not env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") and not env.get("ROS_STATIC_PEERS"):
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
     # One BLAS thread per node: the matrices are tiny, and idle OpenBLAS threads spinning

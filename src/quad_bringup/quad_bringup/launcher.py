@@ -2,8 +2,9 @@
 
     fly [--config tuned|paper|FILE-PREFIX] [--duration S] [--gains PARAMS.yaml] ...
 
-Starts plant, reference, backstepping and MPC controllers as separate processes (what
-``ros2 run`` would start) with ``share/<pkg>/config/<config>.yaml``, in a ROS domain of
+Starts plant, reference, a position loop (--position, the study's backstepping by default)
+and an attitude loop (--attitude, the study's LPV-MPC by default) as separate processes
+(what ``ros2 run`` would start) with ``share/<pkg>/config/<config>.yaml``, in a ROS domain of
 its own with localhost-only discovery, records what crosses the graph, stops every process
 with SIGINT at the end (or on Ctrl-C) and checks their exit codes. The run folder holds
 flight.csv (quad_bringup.metrics.COLUMNS), summary.json, the node logs, the figures and, with
@@ -26,8 +27,9 @@ import numpy as np
 
 from quad_bringup.metrics import COLUMNS
 
-from quad_bringup.graph import (NODES, Process, cpu_s, graph_env, node_args, pick_domain_id,
-                                release_domain_id, rss_mb, stop_all)
+from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
+                                node_args, pick_domain_id, release_domain_id, rss_mb,
+                                stop_all)
 from quad_core.dds import DDS_PROFILE_VAR
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted",
@@ -37,26 +39,35 @@ REALTIME_NICE = -10      # scheduling priority of the nodes in real-time mode
 ACK_PERIOD = 0.02        # s (wall) between the recorder's acknowledgements
 
 
-def node_specs(config: str, gains: str | None, overrides: dict, namespace: str) -> list:
-    """(package, executable, ros_args) for each node of the graph."""
-    return [(pkg, exe, node_args(pkg, config, overrides.get(pkg), namespace,
-                                 [gains] if gains and pkg == "quad_backstepping" else ()))
-            for pkg, exe in NODES]
+def node_specs(config: str, gains: str | None, overrides: dict, namespace: str,
+               nodes=NODES) -> list:
+    """(package, executable, ros_args) for each node of the graph; ``overrides`` by node
+    name."""
+    return [(pkg, exe, node_args(pkg, config, overrides.get(node), namespace,
+                                 gains_files(gains, node, i == 2)))
+            for i, (pkg, exe, node) in enumerate(nodes)]
 
 
-def parse_overrides(items) -> dict:
-    """["quad_sim.duration=30", ...] -> {"quad_sim": {"duration": "30"}}."""
-    from quad_bringup.preflight import NODE_PARAMS, PreflightError
+def parse_overrides(items, nodes=NODES) -> dict:
+    """["plant.duration=30", "quad_sim.duration=30", ...] -> {"plant": {"duration": "30"}}:
+    keyed by node name (a package name stands for its node in ``nodes``)."""
+    from quad_bringup.preflight import PreflightError
+    by_package: dict = {}
+    for pkg, _, node in nodes:
+        by_package.setdefault(pkg, []).append(node)
+    names = [n for _, _, n in nodes]
     out: dict = {}
     for it in items or []:
         key, sep, val = it.partition("=")
-        pkg, dot, name = key.partition(".")
+        who, dot, name = key.partition(".")
         if not sep or not dot or not name:
-            raise PreflightError(f"--set wants PACKAGE.PARAM=VALUE, got {it!r}")
-        if pkg not in NODE_PARAMS:
-            raise PreflightError(f"--set {it!r}: no node package {pkg!r} "
-                                 f"(one of {', '.join(NODE_PARAMS)})")
-        out.setdefault(pkg, {})[name] = val
+            raise PreflightError(f"--set wants NODE.PARAM=VALUE, got {it!r}")
+        if who in by_package and len(by_package[who]) == 1:
+            who = by_package[who][0]
+        if who not in names:
+            raise PreflightError(f"--set {it!r}: no node {who!r} in this graph "
+                                 f"(one of {', '.join(names)}, or its package)")
+        out.setdefault(who, {})[name] = val
     return out
 
 
@@ -65,6 +76,11 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _loops(role: str) -> list:
+    from quad_core.contract import LOOPS
+    return [lp.name for lp in LOOPS if lp.role == role]
 
 
 def _positive(text: str) -> float:
@@ -104,10 +120,15 @@ def main(argv=None) -> int:
                     help="config name in share/<pkg>/config (tuned, paper) [tuned]")
     ap.add_argument("--duration", type=_positive,
                     help="s of simulated flight (default: config)")
-    ap.add_argument("--gains", help="backstepping params YAML (e.g. from ./quad tune)")
+    ap.add_argument("--position", default="backstepping", choices=_loops("position"),
+                    help="position loop [backstepping, the study's]")
+    ap.add_argument("--attitude", default="mpc", choices=_loops("attitude"),
+                    help="attitude loop [mpc, the study's LPV-MPC]")
+    ap.add_argument("--gains", help="gains params YAML for the loops (e.g. from ./quad tune)")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), help="plant mode")
-    ap.add_argument("--set", action="append", metavar="PKG.PARAM=VALUE",
-                    help="override one parameter, e.g. quad_backstepping.k1=20.0")
+    ap.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE",
+                    help="override one parameter, e.g. backstepping.k1=20.0 (or "
+                         "quad_backstepping.k1=20.0: a package stands for its node)")
     ap.add_argument("--namespace", default="", help="namespace of the whole graph")
     ap.add_argument("--runs-dir", default=os.environ.get("QUAD_RUNS_DIR", "runs"))
     ap.add_argument("--name", help="run folder name (default: time stamp + config)")
@@ -125,7 +146,9 @@ def main(argv=None) -> int:
         print(f"fly: {e}", file=sys.stderr)
         return 2
     try:
-        run_dir = make_run_dir(a.runs_dir, a.name, Path(a.config).stem)
+        pair = "" if (a.position, a.attitude) == ("backstepping", "mpc") else \
+            f"-{a.position}-{a.attitude}"
+        run_dir = make_run_dir(a.runs_dir, a.name, Path(a.config).stem + pair)
         csv_file = open(run_dir / "flight.csv", "w")  # noqa: SIM115 (written as it flies)
         write_csv_header(csv_file)
     except FileExistsError:
@@ -158,7 +181,8 @@ def main(argv=None) -> int:
     summary_path = run_dir / "summary.json"
     # Written now and at the end: a launcher killed in between leaves "running" and its
     # pid, which ./quad recover and ./quad plot read as "killed".
-    _write_json(summary_path, {"config": a.config, "exit_status": "running",
+    _write_json(summary_path, {"config": a.config, "position_loop": a.position,
+                               "attitude_loop": a.attitude, "exit_status": "running",
                                "launcher_pid": os.getpid(), "ros_domain_id": domain,
                                "overrides": overrides, "gains_file": a.gains,
                                "started": dt.datetime.now().isoformat(timespec="seconds")})
@@ -169,8 +193,10 @@ def main(argv=None) -> int:
     # Recording: the MCAP recorder's subscriptions feed the flight table too (one delivery
     # per message to this process, not two).
     rec = FlightRecorder(node, subscribe=not a.record)
+    from quad_core.contract import publishers
     graph_rec = (GraphRecorder(node, run_dir / "flight.mcap", a.namespace, taps=rec.tap,
-                               period_ns=period_ns if lockstep else 0)
+                               period_ns=period_ns if lockstep else 0,
+                               publishers=publishers(a.position, a.attitude))
                  if a.record else None)
     ack = None
     if lockstep:
@@ -185,7 +211,8 @@ def main(argv=None) -> int:
     spin = threading.Thread(target=spin_until_shutdown, args=(ex, ctx), daemon=True)
     spin.start()
 
-    say(f"fly: config {a.config}, ROS_DOMAIN_ID={domain}, run folder {run_dir}")
+    say(f"fly: config {a.config}, loops {a.position} + {a.attitude}, "
+        f"ROS_DOMAIN_ID={domain}, run folder {run_dir}")
     # Real time: the nodes are the vehicle's loop and run before other work on the machine
     # (nice -10 where the user may raise priority; as they are, elsewhere).
     procs = [Process(pkg, exe, args, env, run_dir / "logs", nice=0 if lockstep else REALTIME_NICE)
@@ -308,7 +335,8 @@ def main(argv=None) -> int:
         status = "record_incomplete"
         message = record["problem"]
     summary.update({
-        "config": a.config, "exit_status": status, "flight_outcome": flight_status,
+        "config": a.config, "position_loop": a.position, "attitude_loop": a.attitude,
+        "exit_status": status, "flight_outcome": flight_status,
         "message": message, "wall_time_s": wall, "sim_time_s": sim_time,
         "steps": steps, "real_time_factor": sim_time / wall if wall else math.nan,
         "control_period_s": period_ns * 1e-9,
@@ -334,7 +362,7 @@ def main(argv=None) -> int:
     _write_json(summary_path, summary)
     if not a.no_plots and len(table) > 1:
         from quad_bringup.plots import plot_flight
-        plot_flight(table, run_dir, f"({a.config})")
+        plot_flight(table, run_dir, f"({a.config}, {a.position} + {a.attitude})")
     if died is not None:
         say(f"fly: {died.name} died; last lines of its log:\n{died.log_tail()}")
     bad_exit = {k: v for k, v in codes.items() if v not in (0,)}
@@ -400,25 +428,51 @@ def preflight(a):
     returns (overrides, the plant's values, node specs); LookupError / ValueError with
     the reason otherwise."""
     from quad_bringup.preflight import check_domain_id, check_namespace, merged_values
-    overrides = parse_overrides(a.set)
+    nodes = graph_nodes(a.position, a.attitude)
+    overrides = parse_overrides(a.set, nodes)
     if a.duration is not None:
-        overrides.setdefault("quad_sim", {})["duration"] = repr(float(a.duration))
+        overrides.setdefault("plant", {})["duration"] = repr(float(a.duration))
     # The plant waits until the recorder is connected, so the run folder has the whole flight.
-    overrides.setdefault("quad_sim", {}).setdefault("autostart", "false")
+    overrides.setdefault("plant", {}).setdefault("autostart", "false")
     if a.mode:
-        overrides.setdefault("quad_sim", {})["mode"] = a.mode
+        overrides.setdefault("plant", {})["mode"] = a.mode
     a.namespace = check_namespace(a.namespace)
     if a.domain_id is not None:
         check_domain_id(a.domain_id)
-    values = {pkg: merged_values(pkg, a.config,
-                                 [a.gains] if a.gains and pkg == "quad_backstepping" else (),
-                                 overrides.get(pkg))
-              for pkg, _ in NODES}
-    plant = values["quad_sim"]
-    if plant["mode"] == "lockstep" and "record_window" not in overrides["quad_sim"]:
-        overrides["quad_sim"]["record_window"] = str(RECORD_WINDOW)
+    values = {node: merged_values(node, a.config, gains_files(a.gains, node, i == 2),
+                                  overrides.get(node))
+              for i, (_, _, node) in enumerate(nodes)}
+    if a.gains and not any(gains_files(a.gains, n, i == 2) for i, (_, _, n) in
+                           enumerate(nodes)):
+        raise ValueError(f"--gains {a.gains}: the file has no entry for "
+                         f"{nodes[2][2]} or {nodes[3][2]} (nor /** for the position loop)")
+    # Each -p value as the type the node declares (a "16" for a double is sent as 16.0:
+    # rcl would read it as an integer, and the node would refuse it).
+    for node, given in overrides.items():
+        for k in given:
+            given[k] = rcl_text(values[node][k])
+    plant = values["plant"]
+    if plant["mode"] == "lockstep" and "record_window" not in overrides["plant"]:
+        overrides["plant"]["record_window"] = str(RECORD_WINDOW)
         plant["record_window"] = RECORD_WINDOW
-    return overrides, plant, node_specs(a.config, a.gains, overrides, a.namespace)
+    return overrides, plant, node_specs(a.config, a.gains, overrides, a.namespace, nodes)
+
+
+def rcl_text(v) -> str:
+    """A parameter value as a ``-p name:=value`` text rcl reads back as the same type."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, list):
+        return "[" + ", ".join(rcl_text(x) if not isinstance(x, str) else json.dumps(x)
+                               for x in v) + "]"
+    if isinstance(v, str):
+        import yaml
+        try:
+            plain = isinstance(yaml.safe_load(v), str)
+        except yaml.YAMLError:
+            plain = False
+        return v if plain else json.dumps(v)
+    return repr(v)
 
 
 def _write_json(path: Path, data: dict) -> None:

@@ -16,12 +16,13 @@ import yaml
 
 from quad_bringup.graph import config_file
 
-# package -> (module with PARAMS and the validation, validation's name, node name)
+from quad_core.contract import LOOPS, PLANT, REFERENCE
+
+# node name -> (package, module with PARAMS and the validation, validation's name)
 NODE_PARAMS = {
-    "quad_sim": ("quad_sim.plant_node", "build_plant", "plant"),
-    "quad_trajectory": ("quad_trajectory.trajectory_node", "build", "reference"),
-    "quad_backstepping": ("quad_backstepping.backstepping_node", "build", "backstepping"),
-    "quad_mpc": ("quad_mpc.mpc_node", "build", "mpc"),
+    PLANT: ("quad_sim", "quad_sim.plant_node", "build_plant"),
+    REFERENCE: ("quad_trajectory", "quad_trajectory.trajectory_node", "build"),
+    **{lp.node: (lp.package, lp.module, "build") for lp in LOOPS},
 }
 
 
@@ -29,11 +30,11 @@ class PreflightError(ValueError):
     """What is wrong, in one line."""
 
 
-def node_params(package: str):
-    """(PARAMS, validate, node name) of a package's node."""
-    mod_name, fn, node = NODE_PARAMS[package]
+def node_params(node: str):
+    """(PARAMS, validate, package) of a node of the graph."""
+    package, mod_name, fn = NODE_PARAMS[node]
     mod = importlib.import_module(mod_name)
-    return mod.PARAMS, getattr(mod, fn), node
+    return mod.PARAMS, getattr(mod, fn), package
 
 
 def read_params_file(path, node: str) -> dict:
@@ -127,9 +128,9 @@ def _range(param, value, name: str) -> None:
                              f"[{param.low:g}, {param.high:g}]")
 
 
-def merged_values(package: str, config: str | None, params_files=(), overrides=None) -> dict:
-    """The values ``package``'s node would start with; PreflightError if any is wrong."""
-    params, validate, node = node_params(package)
+def merged_values(node: str, config: str | None, params_files=(), overrides=None) -> dict:
+    """The values node ``node`` would start with; PreflightError if any is wrong."""
+    params, validate, package = node_params(node)
     by_name = {p.name: p for p in params}
     values = {p.name: p.default for p in params}
     files = ([config_file(package, config)] if config else []) + [Path(f) for f in
@@ -143,13 +144,13 @@ def merged_values(package: str, config: str | None, params_files=(), overrides=N
             values[k] = coerce(by_name[k], v, f"{f}: {node}.")
     for k, text in (overrides or {}).items():
         if k not in by_name:
-            raise PreflightError(f"--set {package}.{k}: {node} has no parameter {k!r} "
+            raise PreflightError(f"--set {node}.{k}: {node} has no parameter {k!r} "
                                  f"(it has {', '.join(sorted(by_name))})")
-        values[k] = coerce(by_name[k], parse_value(text), f"--set {package}.")
+        values[k] = coerce(by_name[k], parse_value(text), f"--set {node}.")
     try:
         validate(values)
     except (ValueError, TypeError) as e:
-        raise PreflightError(f"{package} ({node}): {e}") from None
+        raise PreflightError(f"{node} ({package}): {e}") from None
     return values
 
 

@@ -27,7 +27,7 @@ from quad_bringup import bag
 from quad_core import wire as W
 from quad_bringup.flight_table import LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS, FlightTable
 from quad_core import messages as M
-from quad_core.contract import TOPICS
+from quad_core.contract import publishers as contract_publishers
 from quad_bringup.metrics import COLUMNS
 from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, REPLAY_REQUEST_TOPIC, QoSProfile,
                                  SourceGuard, guarded_subscription, replay_topic)
@@ -190,8 +190,6 @@ def request_qos(profiles) -> QoSProfile:
                       else DurabilityPolicy.VOLATILE)
 
 
-# Who publishes each lockstep topic in a graph (node names, in the graph's namespace).
-PUBLISHER_NODE = {t.name: t.publisher for t in TOPICS}
 
 
 class GraphRecorder:
@@ -206,11 +204,15 @@ class GraphRecorder:
     stamp up to which every topic holds every step."""
 
     def __init__(self, node, path, namespace: str = "", period: float = 0.1, taps=None,
-                 period_ns: int = 0):
+                 period_ns: int = 0, publishers: dict | None = None):
         """``taps(topic)``: a callable also given each message of ``topic``, or None.
-        ``period_ns``: the plant's control period (0: no step grid, no repairs)."""
+        ``period_ns``: the plant's control period (0: no step grid, no repairs).
+        ``publishers``: topic -> the node that publishes it in this graph
+        (quad_core.contract.publishers of the flying pair of loops; the study's pair by
+        default)."""
         from std_msgs.msg import String
         self.node = node
+        self.publishers = publishers or contract_publishers()
         self.taps = taps or (lambda topic: None)
         self.namespace = namespace
         # Small chunks: a killed launcher loses at most the one being filled (recover).
@@ -374,7 +376,7 @@ class GraphRecorder:
             if not (t in subs and subs[t].get_publisher_count() == 1):
                 out.append(t)
                 continue
-            want = f"{ns}/{PUBLISHER_NODE[t.rsplit('/', 1)[-1]]}"
+            want = f"{ns}/{self.publishers[t.rsplit('/', 1)[-1]]}"
             names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
                      for i in self.node.get_publishers_info_by_topic(t)]
             if names != [want]:

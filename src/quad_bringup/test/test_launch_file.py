@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from quad_bringup.graph import NODES, package_prefix
+from quad_bringup.graph import graph_nodes, package_prefix
 from quad_bringup.launcher import node_specs
 
 LAUNCH_FILE = package_prefix("quad_bringup") / "share" / "quad_bringup" / "launch" / \
@@ -101,25 +101,30 @@ def test_the_launch_file_is_installed_and_declares_its_arguments():
     assert LAUNCH_FILE.is_file()
     declared, _ = launched({})
     assert declared == {"config": "tuned", "mode": "", "namespace": "", "gains": "",
-                        "duration": ""}
+                        "duration": "", "position": "backstepping", "attitude": "mpc"}
 
 
 @pytest.mark.parametrize("arguments, overrides, namespace, gains", [
     ({}, {}, "", None),
     ({"config": "paper", "mode": "realtime", "duration": "30.0"},
-     {"quad_sim": {"mode": "realtime", "duration": "30.0"}}, "", None),
+     {"plant": {"mode": "realtime", "duration": "30.0"}}, "", None),
     ({"namespace": "/quad1", "gains": "GAINS"}, {}, "/quad1", "GAINS"),
+    ({"position": "se3", "attitude": "mpc", "config": "paper"}, {}, "", None),
+    ({"position": "pid", "attitude": "se3", "gains": "GAINS"}, {}, "", "GAINS"),
 ])
 def test_the_launch_file_starts_the_nodes_of_quad_fly(arguments, overrides, namespace, gains,
                                                       tmp_path):
     if gains:
         g = tmp_path / "gains.yaml"
-        g.write_text("/**:\n  ros__parameters:\n    k1: 20.0\n")
+        g.write_text("/**:\n  ros__parameters:\n    k1: 20.0\n"
+                     "/**/se3_attitude:\n  ros__parameters:\n    kr_roll: 1.0\n")
         arguments = {**arguments, "gains": str(g)}
         gains = str(g)
     _, nodes = launched(arguments)
-    specs = node_specs(arguments.get("config", "tuned"), gains, overrides, namespace)
-    assert [(n["package"], n["executable"]) for n in nodes] == list(NODES)
+    graph = graph_nodes(arguments.get("position", "backstepping"),
+                        arguments.get("attitude", "mpc"))
+    specs = node_specs(arguments.get("config", "tuned"), gains, overrides, namespace, graph)
+    assert [(n["package"], n["executable"]) for n in nodes] == [g[:2] for g in graph]
     for node, (pkg, exe, args) in zip(nodes, specs):
         assert node["namespace"] == (namespace or None)
         assert typed(as_ros_args(node)) == typed(args), pkg

@@ -41,9 +41,59 @@ class Topic:
     doc: str = ""
 
 
-# Node names of the graph (Figure 2 of the study).
-PLANT, REFERENCE, POSITION_LOOP, ATTITUDE_LOOP = "plant", "reference", "backstepping", "mpc"
+# Node names of the graph (Figure 2 of the study). The two loops are roles: any position
+# loop of LOOPS publishes the position loop's topics, any attitude loop the attitude loop's.
+PLANT, REFERENCE, POSITION_LOOP, ATTITUDE_LOOP = "plant", "reference", "position", "attitude"
 RECORDER = "flight_recorder"      # the launcher's node (./quad fly), or a tuner worker
+
+
+@dataclass(frozen=True)
+class Loop:
+    """One control law that can fill a role of the graph: its package, executable, node
+    name and the module that holds its declared parameters (PARAMS), their validation
+    (build) and the gains the GA may tune (TUNING)."""
+
+    role: str          # POSITION_LOOP or ATTITUDE_LOOP
+    name: str          # what ./quad fly --position / --attitude takes
+    package: str
+    executable: str
+    node: str
+    module: str
+    study: bool = False    # one of the study's two loops (it has a paper preset)
+
+
+LOOPS = (
+    Loop(POSITION_LOOP, "backstepping", "quad_backstepping", "controller", "backstepping",
+         "quad_backstepping.backstepping_node", study=True),
+    Loop(POSITION_LOOP, "se3", "quad_se3", "position", "se3_position",
+         "quad_se3.position_node"),
+    Loop(POSITION_LOOP, "pid", "quad_pid", "position", "pid_position",
+         "quad_pid.position_node"),
+    Loop(ATTITUDE_LOOP, "mpc", "quad_mpc", "controller", "mpc", "quad_mpc.mpc_node",
+         study=True),
+    Loop(ATTITUDE_LOOP, "se3", "quad_se3", "attitude", "se3_attitude",
+         "quad_se3.attitude_node"),
+    Loop(ATTITUDE_LOOP, "pid", "quad_pid", "attitude", "pid_attitude",
+         "quad_pid.attitude_node"),
+)
+DEFAULT_LOOPS = {POSITION_LOOP: "backstepping", ATTITUDE_LOOP: "mpc"}   # the study's pair
+
+
+def loop(role: str, name: str) -> Loop:
+    """The loop ``name`` of ``role``; ValueError naming the choices otherwise."""
+    for lp in LOOPS:
+        if lp.role == role and lp.name == name:
+            return lp
+    names = ", ".join(lp.name for lp in LOOPS if lp.role == role)
+    raise ValueError(f"no {role} loop {name!r} (one of {names})")
+
+
+def publishers(position: str = "backstepping", attitude: str = "mpc") -> dict:
+    """Topic name -> the node that publishes it in a graph flying this pair of loops."""
+    nodes = {PLANT: PLANT, REFERENCE: REFERENCE, RECORDER: RECORDER,
+             POSITION_LOOP: loop(POSITION_LOOP, position).node,
+             ATTITUDE_LOOP: loop(ATTITUDE_LOOP, attitude).node}
+    return {t.name: nodes[t.publisher] for t in TOPICS}
 
 TOPICS = (
     Topic("clock", "rosgraph_msgs/msg/Clock", PLANT, stepped=True,

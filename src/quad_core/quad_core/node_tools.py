@@ -62,6 +62,23 @@ class Param:
     read_only: bool = False
 
 
+@dataclass(frozen=True)
+class Gain:
+    """A gain the GA may tune: a declared double parameter (or elements ``index`` of a
+    declared double array, all set to the same value), searched in [low, high] (inside the
+    parameter's declared range); ``axis`` (x, y or z) when it acts on one axis only."""
+
+    param: str
+    low: float
+    high: float
+    axis: str = ""
+    index: tuple = ()
+
+    @property
+    def name(self) -> str:
+        return self.param + (f"[{','.join(map(str, self.index))}]" if self.index else "")
+
+
 def declare(node, params: list, validate, apply) -> dict:
     """Declare ``params`` on ``node`` and install an all-or-nothing validation.
 

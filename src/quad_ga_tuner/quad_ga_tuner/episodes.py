@@ -1,13 +1,14 @@
-"""Episodes over DDS: a worker owns one graph (plant, reference, backstepping, MPC) in a
-ROS domain of its own and scores gain vectors on it through the nodes' services.
+"""Episodes over DDS: a worker owns one graph (plant, reference, a position loop, an
+attitude loop) in a ROS domain of its own and scores gain vectors on it through the nodes'
+services.
 
-One episode: set k1..k6 on the backstepping node with ``set_parameters_atomically`` (what
-``ros2 param set`` uses, all six or none), clear the MPC's warm start (``/mpc/reset``),
-restart the plant (``/plant/reset``: initial state, new episode on a monotonic clock), wait
-for the plant's status to name the episode's outcome, and score what the worker's recorder
-saw. Any failure -- refused gains, a node that died, an episode that did not end within
-``episode_timeout`` -- is a failed candidate with its reason; the worker then restarts its
-graph and goes on.
+One episode: set the gains on the tuned loop nodes with ``set_parameters_atomically``
+(what ``ros2 param set`` uses: all of a node's gains or none), clear both loops' memory
+(``<loop>/reset``: integrators, warm starts), restart the plant (``/plant/reset``:
+initial state, new episode on a monotonic clock), wait for the plant's status to name the
+episode's outcome, and score what the worker's recorder saw. Any failure -- refused gains,
+a node that died, an episode that did not end within ``episode_timeout`` -- is a failed
+candidate with its reason; the worker then restarts its graph and goes on.
 
 A worker can also attach to a graph somebody else started (another machine, since DDS
 carries it): ``Worker(domain=N, spawn=False)``.
@@ -26,12 +27,28 @@ from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from quad_ga_tuner.fitness import FitnessSpec, score
-from quad_bringup.graph import (NODES, Process, graph_env, node_args, pick_domain_id,
-                            release_domain_id, stop_all)
+from quad_ga_tuner.space import GeneSpace
+from quad_bringup.graph import (Process, graph_env, graph_nodes, node_args, pick_domain_id,
+                                release_domain_id, stop_all)
 from quad_core.node_tools import make_executor, spin
 from quad_bringup.recorder import FlightRecorder
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted")
+
+
+def _value(v) -> ParameterValue:
+    """A Python value as the rcl parameter of its type (lists of numbers: doubles)."""
+    T = ParameterType
+    if isinstance(v, bool):
+        return ParameterValue(type=T.PARAMETER_BOOL, bool_value=v)
+    if isinstance(v, int):
+        return ParameterValue(type=T.PARAMETER_INTEGER, integer_value=v)
+    if isinstance(v, str):
+        return ParameterValue(type=T.PARAMETER_STRING, string_value=v)
+    if isinstance(v, (list, tuple)):
+        return ParameterValue(type=T.PARAMETER_DOUBLE_ARRAY,
+                              double_array_value=[float(x) for x in v])
+    return ParameterValue(type=T.PARAMETER_DOUBLE, double_value=float(v))
 
 
 class EpisodeError(Exception):
@@ -42,7 +59,12 @@ class Worker:
     def __init__(self, index: int, config: str = "tuned", episode_duration: float = 20.0,
                  episode_timeout: float = 120.0, log_dir: Path | None = None,
                  domain: int | None = None, spawn: bool = True, namespace: str = "",
-                 spec: FitnessSpec | None = None, plant_params: dict | None = None):
+                 spec: FitnessSpec | None = None, plant_params: dict | None = None,
+                 position: str = "backstepping", attitude: str = "mpc",
+                 space: GeneSpace | None = None, node_params: dict | None = None):
+        """``space``: what a gain vector means (default: the position loop's gains).
+        ``node_params``: node -> {parameter: value} given to the graph's nodes at start
+        (plant_params are the plant's)."""
         self.index = index
         self.config = config
         self.duration = episode_duration
@@ -52,6 +74,9 @@ class Worker:
         self.ns = namespace.rstrip("/") + "/" if namespace else ""
         self.spec = spec or FitnessSpec()
         self.plant_params = plant_params or {}
+        self.node_params = node_params or {}
+        self.nodes = graph_nodes(position, attitude)
+        self.space = space or GeneSpace.of(position, attitude, "position", config)
         self.own_domain = domain is None
         self.domain = pick_domain_id() if domain is None else domain
         self.procs: list = []
@@ -62,9 +87,12 @@ class Worker:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f"tuner_worker_{index}", context=self.ctx)
         self.rec = FlightRecorder(self.node, self.ns)
-        self.cli_params = self.node.create_client(
-            SetParametersAtomically, f"/{self.ns}backstepping/set_parameters_atomically")
-        self.cli_mpc = self.node.create_client(Trigger, f"/{self.ns}mpc/reset")
+        loops = [n for _, _, n in self.nodes[2:]]
+        self.cli_params = {n: self.node.create_client(
+            SetParametersAtomically, f"/{self.ns}{n}/set_parameters_atomically")
+            for _, _, n in self.nodes}
+        self.cli_reset = {n: self.node.create_client(Trigger, f"/{self.ns}{n}/reset")
+                          for n in loops}
         self.cli_plant = self.node.create_client(Trigger, f"/{self.ns}plant/reset")
         self.executor = make_executor(self.ctx)
         self.executor.add_node(self.node)
@@ -81,8 +109,9 @@ class Worker:
                  "command_timeout": "10.0", **self.plant_params}
         logs = self.log_dir / f"worker{self.index}" if self.log_dir else None
         self.procs = []
-        for pkg, exe in NODES:
-            args = node_args(pkg, self.config, plant if pkg == "quad_sim" else None)
+        for pkg, exe, node in self.nodes:
+            args = node_args(pkg, self.config, plant if node == "plant" else
+                             self.node_params.get(node))
             self.procs.append(Process(pkg, exe, args, env, logs, name=f"{pkg}_{exe}"))
 
     def restart_graph(self) -> None:
@@ -141,16 +170,40 @@ class Worker:
         return res
 
     def _episode(self, gains) -> dict:
+        st, table = self.run_episode(gains)
+        out = score(table, st["outcome"], self.duration, int(st.get("saturated_steps", 0)),
+                    self.spec)
+        out["reason"] = st.get("message", "")
+        return out
+
+    def set_params(self, values: dict, what: str = "parameters") -> None:
+        """node -> {parameter: value}, each node's set all or nothing; EpisodeError with
+        the node's reason if one is refused."""
+        for node, params in values.items():
+            if not params:
+                continue
+            req = SetParametersAtomically.Request(parameters=[
+                Parameter(name=k, value=_value(v)) for k, v in params.items()])
+            r = self._call(self.cli_params[node], req, f"{node} set_parameters_atomically")
+            if not r.result.successful:
+                raise EpisodeError(f"{what} refused by {node}: {r.result.reason}")
+
+    def run_episode(self, gains=None, params: dict | None = None) -> tuple:
+        """Fly one episode with ``gains`` (a vector of ``space``; None: as the graph is) and
+        ``params`` (node -> {parameter: value}, e.g. the plant's seed or the reference's
+        trajectory): (the plant's final status, the flight table). EpisodeError when it
+        could not be flown."""
         self._wait(self.rec.connected, 60.0, "graph connected")
-        params = [Parameter(name=f"k{i + 1}", value=ParameterValue(
-            type=ParameterType.PARAMETER_DOUBLE, double_value=float(g)))
-            for i, g in enumerate(gains)]
-        r = self._call(self.cli_params, SetParametersAtomically.Request(parameters=params),
-                       "set_parameters_atomically")
-        if not r.result.successful:
-            raise EpisodeError(f"gains refused: {r.result.reason}")
-        if not self._call(self.cli_mpc, Trigger.Request(), "mpc reset").success:
-            raise EpisodeError("mpc reset failed")
+        if gains is not None:
+            try:
+                values = self.space.values(gains)
+            except ValueError as e:
+                raise EpisodeError(f"gains refused: {e}") from None
+            self.set_params(values, "gains")
+        self.set_params(params or {})
+        for node, cli in self.cli_reset.items():
+            if not self._call(cli, Trigger.Request(), f"{node} reset").success:
+                raise EpisodeError(f"{node} reset failed")
         self.rec.clear()
         r = self._call(self.cli_plant, Trigger.Request(), "plant reset")
         m = re.match(r"episode (\d+) started at t=([0-9.]+)", r.message)
@@ -183,11 +236,7 @@ class Worker:
         except EpisodeError as e:
             what = {k: f"{len(v)} from t={v[0] * 1e-9:.2f} s" for k, v in gaps[0].items()}
             raise EpisodeError(f"{e}: missing {what}") from None
-        table = self.rec.table(start_ns)
-        out = score(table, st["outcome"], self.duration, int(st.get("saturated_steps", 0)),
-                    self.spec)
-        out["reason"] = st.get("message", "")
-        return out
+        return st, self.rec.table(start_ns)
 
     def close(self) -> None:
         stop_all(self.procs, timeout=5.0)

@@ -1,7 +1,8 @@
-"""``tuner``: tune the backstepping gains k1..k6 with the steady-state GA over DDS episodes.
+"""``tuner``: tune a loop's gains with the steady-state GA over DDS episodes.
 
     ros2 run quad_ga_tuner tuner --ros-args -p episodes:=120 -p workers:=2
     ./quad tune --episodes 120 --workers 2          (the same parameters as options)
+    ./quad tune --position se3 --attitude se3 --tune both --mode joint
 
 The tuner is a node (``/tuner``): its settings are read-only declared parameters
 (``ros2 param list /tuner``, ``ros2 param describe /tuner episodes``), given with
@@ -11,10 +12,13 @@ episodes per minute, best gains), so ``ros2 topic echo /tuner/progress`` follows
 
 Each worker is one graph of the four nodes in its own ROS domain (``workers`` of them run
 in parallel; ``attach`` names domains of graphs already running, e.g. on other machines).
-``mode``: ``per_axis`` (the study: three GAs over (k1, k2), (k3, k4), (k5, k6), each scored
-by its own axis' fitness, all three served by one episode) or ``joint`` (one GA over all
-six, scored by the total). Fitness: quad_ga_tuner.fitness. The paper's gains are scored
-first as the baseline. Output folder: gains.yaml (load with ``--params-file`` or
+What is tuned: the gains each loop declares (its ``TUNING``, quad_ga_tuner.space) of the
+``tune`` loop(s) of the pair (``position``, ``attitude``). ``mode``: ``per_axis`` (the
+study: one GA per axis over the gains acting on it -- (k1, k2), (k3, k4), (k5, k6) for the
+backstepping loop -- each scored by its own axis' fitness, all served by one episode) or
+``joint`` (one GA over all, scored by the total). Fitness: quad_ga_tuner.fitness. The
+baseline is scored first and joins the population (the result is never worse than it): the
+study's Table 1 for the backstepping gains, otherwise the values the config gives. Output folder: gains.yaml (load with ``--params-file`` or
 ``./quad fly --gains``), history.csv, convergence.png, summary.json.
 """
 from __future__ import annotations
@@ -34,13 +38,19 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from quad_backstepping.backstepping import PAPER_GAINS
+from quad_core.contract import LOOPS
 from quad_core.node_tools import QOS_LATCHED, Param, declare
 from quad_ga_tuner.ga import GaConfig, SteadyStateGA
+from quad_ga_tuner.space import TUNED, GeneSpace
 
-AXES = (("z", (0, 1)), ("x", (2, 3)), ("y", (4, 5)))
+
+def _names(role: str) -> str:
+    return ", ".join(lp.name for lp in LOOPS if lp.role == role)
+
+
 # The settings: read-only parameters of /tuner (a change mid-run would make no sense).
 PARAMS = (
-    Param("episodes", 120, "episode budget (the paper baseline not counted)", 1, 1_000_000,
+    Param("episodes", 120, "episode budget (the baseline not counted)", 1, 1_000_000,
           read_only=True),
     Param("workers", 2, "parallel graphs spawned here", 0, 64, read_only=True),
     Param("attach", "", "comma-separated ROS_DOMAIN_IDs of graphs already running",
@@ -49,11 +59,18 @@ PARAMS = (
     Param("seed", 1, "seed of the GA (same seed -> same gains)", 0, 2**31 - 1,
           read_only=True),
     Param("mode", "per_axis", "per_axis (the study) or joint", read_only=True),
+    Param("position", "backstepping", f"position loop of the graph: {_names('position')}",
+          read_only=True),
+    Param("attitude", "mpc", f"attitude loop of the graph: {_names('attitude')}",
+          read_only=True),
+    Param("tune", "position", "whose gains: position, attitude or both", read_only=True),
     Param("episode_duration", 20.0, "s of helix per episode", 0.1, 3600.0, read_only=True),
     Param("episode_timeout", 120.0, "s (wall) before an episode counts as hung", 1.0,
           86400.0, read_only=True),
-    Param("gain_low", 0.5, "lower bound of every gain", 1e-6, 1e6, read_only=True),
-    Param("gain_high", 30.0, "upper bound of every gain", 1e-6, 1e6, read_only=True),
+    Param("gain_low", 0.0, "lower bound of every gain (0 and gain_high 0: each gain's "
+          "declared tuning range)", 0.0, 1e6, read_only=True),
+    Param("gain_high", 0.0, "upper bound of every gain (0: declared ranges)", 0.0, 1e6,
+          read_only=True),
     Param("config", "tuned", "config the worker graphs load", read_only=True),
     Param("output_dir", "runs", "where the tune-* folder goes", read_only=True),
 )
@@ -89,84 +106,101 @@ def options(argv) -> list:
 def validate(o: dict) -> None:
     if o["mode"] not in ("per_axis", "joint"):
         raise ValueError(f"mode must be per_axis or joint, got {o['mode']!r}")
-    if not (0.0 < o["gain_low"] < o["gain_high"]):
-        raise ValueError("need 0 < gain_low < gain_high (gains must stay positive)")
+    if o["tune"] not in TUNED:
+        raise ValueError(f"tune must be position, attitude or both, got {o['tune']!r}")
+    if (o["gain_low"], o["gain_high"]) != (0.0, 0.0) and \
+            not (0.0 < o["gain_low"] < o["gain_high"]):
+        raise ValueError("need 0 < gain_low < gain_high (gains must stay positive), or "
+                         "both 0 for the gains' declared ranges")
     if o["workers"] < 1 and not o["attach"].strip():
         raise ValueError("need at least one worker (workers >= 1 or attach)")
     for d in (x for x in o["attach"].split(",") if x.strip()):
         if not d.strip().isdigit() or not 0 <= int(d) <= 232:
             raise ValueError(f"attach: {d!r} is not a ROS_DOMAIN_ID (0..232)")
+    space = GeneSpace.of(o["position"], o["attitude"], o["tune"], config=None)
+    if o["mode"] == "per_axis" and space.axes() is None:
+        raise ValueError(f"mode per_axis needs gains that each act on one axis; "
+                         f"{', '.join(space.names())} do not all: use mode joint")
+
+
+def space_of(o: dict, config: str | None = None) -> GeneSpace:
+    return GeneSpace.of(o["position"], o["attitude"], o["tune"], config)
+
+
+def baseline(space: GeneSpace) -> np.ndarray:
+    """The study's Table 1 for the backstepping gains, else the config's values."""
+    if space.names() == [f"backstepping.k{i}" for i in range(1, 7)]:
+        return np.array(PAPER_GAINS, dtype=float)
+    return space.baseline()
 
 
 class Tuner:
     """The GA bookkeeping, separate from the workers so a test can drive it in-process."""
 
-    def __init__(self, o: dict):
+    def __init__(self, o: dict, space: GeneSpace | None = None):
         self.o = o
-        cfg = GaConfig(population=o["population"], seed=o["seed"])
-        lo, hi = o["gain_low"], o["gain_high"]
-        if o["mode"] == "joint":
-            self.gas = {"all": SteadyStateGA([lo] * 6, [hi] * 6, cfg)}
+        self.space = space or space_of(o)
+        self.n = len(self.space)
+        lo, hi = (np.array(b, dtype=float) for b in self.space.bounds())
+        if (o["gain_low"], o["gain_high"]) != (0.0, 0.0):
+            lo, hi = np.full(self.n, o["gain_low"]), np.full(self.n, o["gain_high"])
+        self.axes = None if o["mode"] == "joint" else self.space.axes()
+        if o["mode"] != "joint" and self.axes is None:
+            raise ValueError("mode per_axis needs gains that each act on one axis")
+        if self.axes is None:
+            self.gas = {"all": SteadyStateGA(lo, hi, GaConfig(population=o["population"],
+                                                                seed=o["seed"]))}
         else:
             # One generator per sub-GA, derived from the seed (independent streams).
-            self.gas = {ax: SteadyStateGA([lo] * 2, [hi] * 2,
+            self.gas = {ax: SteadyStateGA(lo[idx], hi[idx],
                                           GaConfig(population=o["population"],
                                                    seed=o["seed"] * 1000 + k))
-                        for k, (ax, _) in enumerate(AXES)}
+                        for k, (ax, idx) in enumerate(self.axes.items())}
         self.pending_initial = self._initial()
 
     def _initial(self) -> list:
-        if "all" in self.gas:
+        if self.axes is None:
             return [g for g in self.gas["all"].initial()]
-        parts = {ax: self.gas[ax].initial() for ax, _ in AXES}
-        return [self._join({ax: parts[ax][i] for ax, _ in AXES})
+        parts = {ax: self.gas[ax].initial() for ax in self.axes}
+        return [self._join({ax: parts[ax][i] for ax in self.axes})
                 for i in range(self.o["population"])]
 
-    @staticmethod
-    def _join(parts: dict) -> np.ndarray:
-        g = np.zeros(6)
-        for ax, idx in AXES:
-            g[list(idx)] = parts[ax]
+    def _join(self, parts: dict) -> np.ndarray:
+        g = np.zeros(self.n)
+        for ax, idx in self.axes.items():
+            g[idx] = parts[ax]
         return g
 
     def next_batch(self, n: int) -> list:
         if self.pending_initial:
             batch, self.pending_initial = self.pending_initial[:n], self.pending_initial[n:]
             return batch
-        if "all" in self.gas:
+        if self.axes is None:
             return self.gas["all"].offspring(n)
-        parts = {ax: self.gas[ax].offspring(n) for ax, _ in AXES}
-        return [self._join({ax: parts[ax][i] for ax, _ in AXES}) for i in range(n)]
+        parts = {ax: self.gas[ax].offspring(n) for ax in self.axes}
+        return [self._join({ax: parts[ax][i] for ax in self.axes}) for i in range(n)]
 
     def tell(self, genes: np.ndarray, result: dict) -> None:
-        if "all" in self.gas:
+        if self.axes is None:
             self.gas["all"].insert(genes, result["total"], result)
             return
-        for ax, idx in AXES:
-            self.gas[ax].insert(genes[list(idx)], result[ax], result)
+        for ax, idx in self.axes.items():
+            self.gas[ax].insert(np.asarray(genes)[idx], result[ax], result)
 
     def best(self) -> tuple:
-        """(gains, per-axis fitness) of the best combination found."""
-        if "all" in self.gas:
+        """(gains, fitness) of the best combination found."""
+        if self.axes is None:
             b = self.gas["all"].best()
             return b.genes, b.fitness
-        parts = {ax: self.gas[ax].best() for ax, _ in AXES}
-        return (self._join({ax: parts[ax].genes for ax, _ in AXES}),
+        parts = {ax: self.gas[ax].best() for ax in self.axes}
+        return (self._join({ax: parts[ax].genes for ax in self.axes}),
                 sum(p.fitness for p in parts.values()))
 
     def median(self) -> float:
         return float(sum(ga.median_fitness() for ga in self.gas.values()))
 
 
-def write_gains(path: Path, gains) -> None:
-    lines = ["# Backstepping gains found by quad_ga_tuner; load with",
-             "#   --ros-args --params-file THIS_FILE   or   ./quad fly --gains THIS_FILE",
-             "/**:", "  ros__parameters:"]
-    lines += [f"    k{i + 1}: {float(g)!r}" for i, g in enumerate(gains)]
-    path.write_text("\n".join(lines) + "\n")
-
-
-def plot_history(path: Path, rows: list, paper: float) -> None:
+def plot_history(path: Path, rows: list, base: float) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -175,7 +209,7 @@ def plot_history(path: Path, rows: list, paper: float) -> None:
     ax.semilogy(ep, [r["total"] for r in rows], ".", color="0.6", label="episode")
     ax.semilogy(ep, [r["best_total"] for r in rows], "b-", label="best so far")
     ax.semilogy(ep, [r["median_total"] for r in rows], "g--", label="population median")
-    ax.axhline(paper, color="r", ls=":", label="paper gains (Table 1)")
+    ax.axhline(base, color="r", ls=":", label="baseline gains")
     ax.set_xlabel("episode")
     ax.set_ylabel("fitness (ITAE + penalties)")
     ax.legend()
@@ -185,31 +219,46 @@ def plot_history(path: Path, rows: list, paper: float) -> None:
     plt.close(fig)
 
 
+def make_workers(o: dict, space: GeneSpace, log_dir: Path | None, plant_params=None,
+                 node_params=None) -> list:
+    """``workers`` graphs spawned here, then one per domain of ``attach``."""
+    from quad_ga_tuner.episodes import Worker
+    common = dict(episode_duration=o["episode_duration"], episode_timeout=o["episode_timeout"],
+                  position=o["position"], attitude=o["attitude"], space=space,
+                  plant_params=plant_params, node_params=node_params)
+    workers = []
+    for i in range(o["workers"]):
+        workers.append(Worker(i, o["config"], log_dir=log_dir, **common))
+    for d in (x for x in o["attach"].split(",") if x.strip()):
+        workers.append(Worker(len(workers), o["config"], domain=int(d), spawn=False,
+                              **common))
+    return workers
+
+
 def tune(o: dict, report, stop) -> int:
     """Run the GA; ``report(status dict)`` after every batch; ``stop()`` true ends it early
     (exit code 130). Returns the exit code."""
-    from quad_ga_tuner.episodes import Worker
     out = Path(o["output_dir"]) / (dt.datetime.now().strftime("tune-%Y%m%d-%H%M%S"))
     out.mkdir(parents=True, exist_ok=True)
     say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
+    space = space_of(o, o["config"])
+    names = space.names()
     workers = []
     try:
-        for i in range(o["workers"]):
-            workers.append(Worker(i, o["config"], o["episode_duration"], o["episode_timeout"],
-                                  out / "logs"))
-        for d in (x for x in o["attach"].split(",") if x.strip()):
-            workers.append(Worker(len(workers), domain=int(d), spawn=False,
-                                  episode_duration=o["episode_duration"]))
+        workers = make_workers(o, space, out / "logs")
         say(f"tuner: {len(workers)} worker graph(s), domains "
-            f"{[w.domain for w in workers]}, output {out}")
+            f"{[w.domain for w in workers]}, {o['position']} + {o['attitude']}, tuning "
+            f"{', '.join(names)}; output {out}")
         pool = ThreadPoolExecutor(len(workers))
         t0 = time.monotonic()
-        paper = workers[0].evaluate(PAPER_GAINS)
-        say(f"tuner: paper gains {PAPER_GAINS}: fitness {paper['total']:.4g} "
-            f"({paper['status']})")
+        base_g = baseline(space)
+        base = workers[0].evaluate(base_g)
+        say(f"tuner: baseline gains {[round(float(v), 4) for v in base_g]}: fitness "
+            f"{base['total']:.4g} ({base['status']})")
         report({"state": "running", "episode": 0, "episodes": o["episodes"],
-                "paper_fitness": paper["total"], "output": str(out)})
-        tuner = Tuner(o)
+                "baseline_fitness": base["total"], "output": str(out)})
+        tuner = Tuner(o, space)
+        tuner.tell(base_g, base)           # the baseline joins the population
         rows = []
         n = 0
         t_ga = time.monotonic()
@@ -224,7 +273,7 @@ def tune(o: dict, report, stop) -> int:
                 n += 1
                 tuner.tell(g, r)
                 best_g, best_f = tuner.best()
-                rows.append({"episode": n, **{f"k{i + 1}": float(v) for i, v in enumerate(g)},
+                rows.append({"episode": n, **{k: float(v) for k, v in zip(names, g)},
                              "total": r["total"], "x": r["x"], "y": r["y"], "z": r["z"],
                              "status": r["status"], "reason": r.get("reason", ""),
                              "worker": r["worker"], "wall_s": r["wall_s"],
@@ -234,30 +283,30 @@ def tune(o: dict, report, stop) -> int:
                 f"median {tuner.median():9.4g}  {rate:5.1f} episodes/min")
             report({"state": "running", "episode": n, "episodes": o["episodes"],
                     "best_fitness": best_f, "median_fitness": tuner.median(),
-                    "paper_fitness": paper["total"], "episodes_per_minute": rate,
+                    "baseline_fitness": base["total"], "episodes_per_minute": rate,
                     "best_gains": [round(float(v), 6) for v in best_g], "output": str(out)})
         wall = time.monotonic() - t0
         best_g, best_f = tuner.best()
-        write_gains(out / "gains.yaml", best_g)
+        space.write(out / "gains.yaml", best_g)
         with open(out / "history.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-        plot_history(out / "convergence.png", rows, paper["total"])
+        plot_history(out / "convergence.png", rows, base["total"])
         summary = {"episodes": n, "wall_time_s": wall,
                    "episodes_per_minute": n / ((time.monotonic() - t_ga) / 60.0),
-                   "best_gains": [float(v) for v in best_g], "best_fitness": best_f,
-                   "paper_gains": list(PAPER_GAINS), "paper_fitness": paper["total"],
-                   "paper_status": paper["status"],
+                   "gains": names, "best_gains": [float(v) for v in best_g],
+                   "best_fitness": best_f, "baseline_gains": [float(v) for v in base_g],
+                   "baseline_fitness": base["total"], "baseline_status": base["status"],
                    "failed_episodes": sum(r["status"] != "finished" for r in rows),
                    "worker_restarts": sum(w.restarts for w in workers),
                    "options": o}
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         say(f"tuner: best gains {[round(float(v), 3) for v in best_g]}  fitness {best_f:.4g} "
-            f"(paper {paper['total']:.4g}); {n} episodes in {wall:.0f} s")
+            f"(baseline {base['total']:.4g}); {n} episodes in {wall:.0f} s")
         report({"state": "finished", "episode": n, "episodes": o["episodes"],
                 "best_fitness": best_f, "median_fitness": tuner.median(),
-                "paper_fitness": paper["total"],
+                "baseline_fitness": base["total"],
                 "best_gains": [round(float(v), 6) for v in best_g],
                 "output": str(out / "gains.yaml")})
         print(out / "gains.yaml", flush=True)

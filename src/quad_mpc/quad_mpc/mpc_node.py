@@ -23,8 +23,8 @@ from std_srvs.srv import Trigger
 from quad_mpc.mpc import LpvMpc, MpcConfig
 from quad_core import wire as W
 from quad_core.contract import omega_d
-from quad_core.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Param, Refusals,
-                                 ReplayCache, declare)
+from quad_core.node_tools import (QOS_LOCKSTEP_PUB, Gain, LockstepInputs, Param, Refusals,
+                                  ReplayCache, declare)
 
 D = MpcConfig()
 PARAMS = [
@@ -50,6 +50,11 @@ PARAMS = [
 ]
 
 
+# What the GA may tune: the stage weights and the rate weights, roll and pitch together.
+TUNING = (Gain("q", 1e3, 1e6, index=(0, 1)), Gain("q", 1e3, 1e6, index=(2,)),
+          Gain("q_rate", 1.0, 3000.0, index=(0, 1)), Gain("q_rate", 1.0, 3000.0, index=(2,)))
+
+
 def build(v: dict) -> MpcConfig:
     cfg = MpcConfig(
         ts=v["ts"], horizon=v["horizon"], control_horizon=v["control_horizon"],
@@ -60,6 +65,17 @@ def build(v: dict) -> MpcConfig:
         condensed=v["condensed"])
     cfg.validate()
     return cfg
+
+
+def make_law(v: dict) -> LpvMpc:
+    """The law these values make (``build`` returns its checked configuration)."""
+    return LpvMpc(build(v))
+
+
+def torque(law: LpvMpc, t: float, state, setpoint, omega_d) -> tuple:
+    """The attitude loop's answer, as quad_core.loop_nodes.AttitudeLoopNode asks every
+    attitude law for it (the in-process stack uses it the same way)."""
+    return law.update(state.euler(), state.euler_rates(), setpoint, omega_d).torque
 
 
 def step_time_ms(cfg, steps: int = 5) -> float:

@@ -80,3 +80,43 @@ def fly(plant: Plant, trajectory, position_ctrl: BacksteppingController, attitud
         log.outcome = Outcome.FINISHED
     log.mpc_failures = attitude_ctrl.failures
     return log
+
+
+def fly_pair(plant: Plant, trajectory, position_law, attitude_law, torque, duration: float,
+             period: float, initial_position=(0.0, 0.0, -1.0),
+             initial_euler=(0.0, 0.0, 0.0)) -> FlightLog:
+    """Like :func:`fly` for any pair of loops: ``position_law.update(state, ref)`` ->
+    AttitudeCommand, ``torque(attitude_law, t, state, setpoint, omega_d)`` -> (U2, U3, U4)
+    (the ``torque`` of the attitude loop's node module, what its node calls). The attitude
+    setpoint goes through its quaternion, as on the wire."""
+    from quad_core.contract import check_attitude
+    from quad_core.rotation import euler_to_quat
+    plant.reset(position=initial_position, euler=initial_euler)
+    for law in (position_law, attitude_law):
+        if hasattr(law, "reset"):
+            law.reset()
+    log = FlightLog()
+    steps = int(round(duration / period))
+    period_ns = int(round(period * 1e9))
+    for k in range(steps + 1):
+        t = (k * period_ns) * 1e-9
+        meas = plant.measure()
+        ref = trajectory.sample(t)
+        cmd = position_law.update(meas, ref)
+        setpoint, _ = check_attitude(euler_to_quat(cmd.roll, cmd.pitch, cmd.yaw))
+        tau = tuple(torque(attitude_law, t, meas, setpoint, omega_d(plant.omega)))
+        log.t.append(t)
+        log.pos.append(plant.s[0:3])
+        log.ref.append(ref.position)
+        log.euler.append(plant.state().euler())
+        log.att_sp.append(setpoint)
+        log.u.append((cmd.thrust, *tau))
+        if k == steps:
+            break
+        out = plant.step((cmd.thrust, *tau), period)
+        if out != Outcome.RUNNING:
+            log.outcome = out
+            break
+    if log.outcome == Outcome.RUNNING:
+        log.outcome = Outcome.FINISHED
+    return log

@@ -1,0 +1,97 @@
+"""The two controller roles of the graph as nodes: a position loop and an attitude loop.
+
+A law package gives its declared parameters (``PARAMS``), a ``build(values)`` that
+validates them and returns the law, and, for an attitude loop, how the law turns the
+inputs into torques; these classes do the rest the same way for every law:
+
+- position loop: ``state`` (nav_msgs/Odometry) + ``reference``
+  (trajectory_msgs/MultiDOFJointTrajectory), paired by identical stamps ->
+  ``attitude_setpoint`` (geometry_msgs/QuaternionStamped) + ``thrust``
+  (geometry_msgs/WrenchStamped, force.z = U1), with the same stamp;
+- attitude loop: ``state`` + ``attitude_setpoint`` + ``rotor_speeds``
+  (sensor_msgs/JointState) -> ``torque`` (geometry_msgs/WrenchStamped, torque = U2..U4).
+
+Both answer ``~/reset`` (std_srvs/Trigger: clear the law's memory -- integrators, rate
+estimates, warm starts -- for reproducible episodes), count refused input in
+/diagnostics, and keep their answers for recorders' replays (quad_core.node_tools).
+A parameter change rebuilds the law after ``build`` accepted the whole new set.
+"""
+from __future__ import annotations
+
+from geometry_msgs.msg import QuaternionStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from quad_core import wire as W
+from quad_core.contract import omega_d
+from quad_core.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Refusals, ReplayCache,
+                                  declare)
+
+
+class _LoopNode(Node):
+    def __init__(self, name: str, params, build):
+        super().__init__(name)
+        self.refusals = Refusals(self)
+        self.law = None
+        self._build = build
+        declare(self, params, build, self._apply)
+        self.replay = ReplayCache(self)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+
+    def _apply(self, values: dict) -> None:
+        self.law = self._build(values)
+
+    def _on_reset(self, request, response):
+        reset = getattr(self.law, "reset", None)
+        if reset is not None:
+            reset()
+        self.inputs.reset()
+        response.success = True
+        response.message = "state cleared" if reset is not None else "stateless"
+        return response
+
+
+class PositionLoopNode(_LoopNode):
+    """``build(values)`` returns a law with ``update(VehicleState, Reference) ->
+    AttitudeCommand`` (and optionally ``reset()``)."""
+
+    def __init__(self, name: str, params, build):
+        super().__init__(name, params, build)
+        self.pub_att = self.replay.add(self.create_publisher(
+            QuaternionStamped, "attitude_setpoint", QOS_LOCKSTEP_PUB))
+        self.pub_thrust = self.replay.add(self.create_publisher(WrenchStamped, "thrust",
+                                                                QOS_LOCKSTEP_PUB))
+        self.inputs = LockstepInputs(self, self.refusals, [
+            ("state", Odometry, "state", W.decode_state),
+            ("reference", MultiDOFJointTrajectory, "reference", W.decode_reference),
+        ], self._on_pair, self.replay)
+
+    def _on_pair(self, stamp: int, m: dict) -> None:
+        cmd = self.law.update(m["state"], m["reference"])
+        att = W.encode_attitude(stamp, cmd.roll, cmd.pitch, cmd.yaw)
+        thr = W.encode_wrench(stamp, force=(0.0, 0.0, cmd.thrust))
+        self.inputs.publish((self.pub_att, att), (self.pub_thrust, thr))
+
+
+class AttitudeLoopNode(_LoopNode):
+    """``torque(law, t, state, setpoint, omega_d) -> (U2, U3, U4)``: t the step's time (s),
+    setpoint the desired (roll, pitch, yaw), omega_d the residual rotor speed of eq. (11)."""
+
+    def __init__(self, name: str, params, build, torque):
+        super().__init__(name, params, build)
+        self._torque = torque
+        self.pub = self.replay.add(self.create_publisher(WrenchStamped, "torque",
+                                                         QOS_LOCKSTEP_PUB))
+        self.inputs = LockstepInputs(self, self.refusals, [
+            ("state", Odometry, "state", W.decode_state),
+            ("setpoint", QuaternionStamped, "attitude_setpoint", W.decode_attitude),
+            ("rotors", JointState, "rotor_speeds", W.decode_rotors),
+        ], self._on_inputs, self.replay)
+
+    def _on_inputs(self, stamp: int, m: dict) -> None:
+        tau = self._torque(self.law, stamp * 1e-9, m["state"], m["setpoint"],
+                           omega_d(m["rotors"]))
+        self.inputs.publish((self.pub, W.encode_wrench(stamp, torque=tuple(tau))))

@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>quad_pid</name>
+  <version>0.1.0</version>
+  <description>PX4-style cascaded PID control: a position loop and an attitude loop interchangeable with the study&apos;s.</description>
+  <maintainer email="dev@example.com">Quad control team</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>quad_core</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,96 @@
+"""The PID loops (quad_pid) fly the study's vehicle in one process (the plant's own dynamics,
+rotors and mixer): hover from an offset and the paper helix, PID over PID and in mixed
+pairs with the study's LPV-MPC attitude loop and the SE(3) loops (quad_se3)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quad_core.contract import omega_d
+from quad_core.rotation import body_rates_to_euler_rates, quat_to_matrix, rotation_matrix
+from quad_mpc.mpc import LpvMpc
+from quad_pid.pid import PidAttitudeController, PidPositionController
+from quad_se3.geometric import (SE3AttitudeController, SE3PositionController,
+                                SE3PositionGains)
+from quad_sim.plant import Disturbances, Outcome, Plant
+from quad_sim.vehicle import PAPER
+from quad_trajectory.trajectories import Helix, make_trajectory
+from stack_config import tuned_mpc
+
+PERIOD = 0.01
+PAIRS = [("pid", "pid"), ("pid", "mpc"), ("pid", "se3"), ("se3", "pid")]
+
+
+def fly(trajectory, position, attitude, duration=25.0, start=(0.0, 0.0, -1.0),
+        disturbances=None):
+    """(max |p - p_d| per axis after 5 s, max tilt in deg) of one flight."""
+    plant = Plant(PAPER, disturbances)
+    plant.reset(position=start)
+    pos = (PidPositionController if position == "pid" else SE3PositionController)(
+        PAPER.mass, PAPER.gravity)
+    att = {"pid": PidAttitudeController, "se3": SE3AttitudeController,
+           "mpc": lambda: LpvMpc(tuned_mpc())}[attitude]()
+    err, tilt = [], []
+    for k in range(int(round(duration / PERIOD)) + 1):
+        t = k * PERIOD
+        meas = plant.measure()
+        ref = trajectory.sample(t)
+        cmd = pos.update(meas, ref)
+        if attitude == "mpc":
+            e = meas.euler()
+            torque = att.update(e, body_rates_to_euler_rates(e[0], e[1], *meas.omega),
+                                (cmd.roll, cmd.pitch, cmd.yaw), omega_d(plant.omega)).torque
+        else:
+            R = np.array(quat_to_matrix(*meas.quat))
+            Rd = np.array(rotation_matrix(cmd.roll, cmd.pitch, cmd.yaw))
+            torque = att.update(t, R, meas.omega, Rd)
+        if t >= 5.0:
+            err.append(np.abs(np.subtract(plant.s[0:3], ref.position)))
+        phi, theta, _ = plant.state().euler()
+        tilt.append(math.degrees(math.acos(math.cos(phi) * math.cos(theta))))
+        out = plant.step((cmd.thrust, *torque), PERIOD)
+        assert out == Outcome.RUNNING, (t, out)
+    return np.max(err, axis=0), max(tilt)
+
+
+def tilt_bound(attitude):
+    # The setpoint's tilt is limited to 35 deg. The PID attitude loop (rate-limited) and the
+    # MPC (angle_max) hold the vehicle within a degree of it; the SE(3) attitude law has no
+    # such limit and overshoots it by up to ~6 deg in the saturated start.
+    return 42.0 if attitude == "se3" else 36.0
+
+
+@pytest.mark.parametrize("position, attitude", PAIRS)
+def test_hover_from_an_offset(position, attitude):
+    hover = make_trajectory("hover", position=(1.0, -1.0, 2.0), step_position=(1.0, -1.0, 2.0))
+    err, tilt = fly(hover, position, attitude, duration=15.0, start=(0.0, 0.0, 1.0))
+    print(f"{position} position + {attitude} attitude, hover: max error after 5 s "
+          f"{err * 1e3} mm, max tilt {tilt:.1f} deg")
+    # Measured: at most 0.17 mm on any axis and pair.
+    assert np.all(err < 2e-3), err
+    assert tilt < tilt_bound(attitude), tilt
+
+
+@pytest.mark.parametrize("position, attitude", PAIRS)
+def test_the_paper_helix(position, attitude):
+    err, tilt = fly(Helix(), position, attitude)
+    print(f"{position} position + {attitude} attitude, helix: max error after 5 s "
+          f"{err * 1e3} mm, max tilt {tilt:.1f} deg")
+    # Measured (x / y / z, mm): PID + PID 0.002 / 0.05 / 0.29, PID + MPC 0.14 / 0.11 / 0.28,
+    # PID + SE(3) 0.88 / 0.54 / 0.29, SE(3) + PID 0.45 / 0.07 / 0.02.
+    assert np.all(err < 2e-3), err
+    assert tilt < tilt_bound(attitude), tilt
+
+
+def test_the_integrators_hold_a_constant_wind():
+    # A constant 1 N wind load on every axis: the velocity integrators take it up and no
+    # offset remains, where the SE(3) law, without integral action, settles at F / (m kx).
+    wind = Disturbances(wind_force=(1.0, -1.0, 1.0))
+    err, _ = fly(Helix(), "pid", "pid", disturbances=wind)
+    err_se3, _ = fly(Helix(), "se3", "se3", disturbances=wind)
+    # Measured: 0.16 / 0.09 / 0.27 mm against 93 / 93 / 69 mm.
+    assert np.all(err < 2e-3), err
+    np.testing.assert_allclose(err_se3, 1.0 / (PAPER.mass * np.array(SE3PositionGains().kx)),
+                               rtol=0.02)
