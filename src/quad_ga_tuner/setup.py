@@ -20,6 +20,8 @@ setup(
     entry_points={
         'console_scripts': [
             'tuner = quad_ga_tuner.tuner_node:main',
+            'compare = quad_ga_tuner.compare:main',
+            'worker_graph = quad_ga_tuner.worker_graph:main',
         ],
     },
 )

@@ -213,8 +213,13 @@ BAD_COMMAND_LINES = {
     "set_not_a_number": (["--set", "quad_backstepping.k1=abc"], "k1: expected double"),
     "set_negative_gain": (["--set", "quad_backstepping.k1=-3"], "k1"),
     "set_unknown_parameter": (["--set", "quad_backstepping.k9=1.0"], "no parameter 'k9'"),
-    "set_unknown_package": (["--set", "quad_nothing.k1=1.0"], "no node package"),
-    "set_without_value": (["--set", "quad_backstepping.k1"], "PACKAGE.PARAM=VALUE"),
+    "set_unknown_package": (["--set", "quad_nothing.k1=1.0"], "no node 'quad_nothing'"),
+    "set_node_not_in_the_graph": (["--set", "se3_position.kx_x=2.0"],
+                                  "no node 'se3_position' in this graph"),
+    "set_without_value": (["--set", "quad_backstepping.k1"], "NODE.PARAM=VALUE"),
+    "unknown_position_loop": (["--position", "lqr"], "invalid choice: 'lqr'"),
+    "se3_gain_refused": (["--position", "se3", "--set", "se3_position.kv_z=0"], "kv"),
+    "pid_gains_not_for_this_graph": (["--gains", "@pid"], "no entry for backstepping or mpc"),
     "negative_duration": (["--duration", "-1"], "positive"),
     "gains_negative": (["--gains", "@k1: -3.0"], "k1"),
     "gains_missing": (["--gains", "/nonexistent/gains.yaml"], "does not exist"),
@@ -233,7 +238,8 @@ def test_a_bad_command_line_gets_one_line_exit_2_and_no_run_folder(tmp_path, cas
     if args[0] == "--gains" and args[1].startswith("@"):
         body = args[1][1:]
         text = (f"/**:\n  ros__parameters:\n    {body}\n" if case == "gains_negative"
-                else f"/**:\n  {body}\n")
+                else "/**/pid_position:\n  ros__parameters:\n    kp_xy: 1.0\n"
+                if body == "pid" else f"/**:\n  {body}\n")
         args[1] = _gains(tmp_path, text)
     runs = tmp_path / "runs"
     p = subprocess.run([sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(runs),
@@ -330,6 +336,10 @@ def test_sros2_enforce_fails_closed_on_the_wheels(tmp_path):
     ("quad_trajectory", "reference", ["-p", "trajectory:=spiral"], "trajectory"),
     ("quad_ga_tuner", "tuner", ["-p", "episodes:=0"], "Parameter episodes out of range"),
     ("quad_sim", "plant", ["-r", "__node:=bad name"], "cannot start"),
+    ("quad_se3", "position", ["-p", "kx_x:=0.0"], "kx"),
+    ("quad_se3", "attitude", ["-p", "torque_max:=[1.0, 2.0]"], "torque_max"),
+    ("quad_pid", "position", ["-p", "kp_xy:=-1.0"], "kp_xy"),
+    ("quad_pid", "attitude", ["-p", "yaw_weight:=0.0"], "yaw_weight"),
 ])
 def test_a_bad_value_on_the_ros_command_line_is_one_line_and_exit_2(package, executable,
                                                                     args, why):
@@ -346,6 +356,41 @@ def test_a_bad_value_on_the_ros_command_line_is_one_line_and_exit_2(package, exe
     assert p.returncode == 2, (p.returncode, p.stderr)
     assert "[FATAL] cannot start" in p.stderr and why in p.stderr, p.stderr
     assert "Traceback" not in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize("executable, args, why", [
+    ("compare", ["--pairs", "se3"], "POSITION+ATTITUDE"),
+    ("compare", ["--pairs", "se3+lqr"], "no attitude loop 'lqr'"),
+    ("compare", ["--conditions", "windy"], "unknown condition windy"),
+    ("compare", ["--seeds", "0"], "--seeds >= 1"),
+    ("compare", ["--attach", "42,x"], "'x' is not a ROS_DOMAIN_ID"),
+    ("compare", ["--workers", "0"], "need --workers >= 1 or --attach"),
+    ("worker_graph", ["--domain-id", "999"], "ROS_DOMAIN_ID is 0..232"),
+    ("worker_graph", ["--domain-id", "5", "--attitude", "lqr"], "invalid choice: 'lqr'"),
+    ("worker_graph", [], "--domain-id"),
+])
+def test_a_campaign_name_taken_is_refused_and_left_alone(tmp_path):
+    from quad_bringup.graph import find_executable
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "taken" / "mine").write_text("keep")
+    p = subprocess.run([str(find_executable("quad_ga_tuner", "compare")), "--output-dir",
+                        str(tmp_path), "--name", "taken"], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and "exists already" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr
+    assert [x.name for x in (tmp_path / "taken").iterdir()] == ["mine"]
+
+
+def test_a_bad_campaign_or_worker_command_line_is_one_line_and_exit_2(tmp_path, executable,
+                                                                      args, why):
+    from quad_bringup.graph import find_executable
+    p = subprocess.run([str(find_executable("quad_ga_tuner", executable)), *args,
+                        "--output-dir" if executable == "compare" else "--log-dir",
+                        str(tmp_path / "out")], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert why in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert len([x for x in p.stderr.splitlines() if x.strip()]) <= 3, p.stderr
+    assert not (tmp_path / "out").exists()
 
 
 def test_refused_parameter_sets_during_a_flight_cost_no_step(tmp_path):

@@ -1,0 +1,305 @@
+"""``compare``: fly a matrix of controller pairs x trajectories x conditions x seeds over
+DDS worker graphs and write a comparison table (quad_ga_tuner.campaign).
+
+    ./quad compare --pairs backstepping+mpc,se3+se3,pid+pid --trajectories helix,figure8 \\
+        --conditions nominal,disturbed --seeds 10 --tune-episodes 60
+
+Each pair is flown on worker graphs of that pair: ``--workers`` spawned here, each in a ROS
+domain of its own, plus graphs already running (``--attach`` DOMAIN[,DOMAIN...]: started
+with ``ros2 run quad_ga_tuner worker_graph``, here or on another machine; the pair a graph
+flies is read from its node names). An episode sets the plant's seed, condition and
+initial state and the reference's trajectory through the nodes' parameter services, then
+flies as the tuner's episodes do. An episode that could not be flown (a node died, a worker
+graph was lost) is flown again on another worker; a worker lost mid-campaign costs only its
+episode. With ``--tune-episodes N`` every pair's gains (both loops) are first tuned by the
+GA with the same budget and fitness (joint mode, helix, nominal).
+
+Run folder: comparison.md and comparison.json (the table; same options, same bytes),
+episodes.json (every episode's metrics), gains.json, figures (errors.png, paths.png),
+timing.json (wall times, retries, lost workers) and the tuning runs.
+"""
+from __future__ import annotations
+
+import argparse
+from collections import deque
+import datetime as dt
+import json
+from pathlib import Path
+import sys
+import threading
+import time
+
+from quad_ga_tuner import campaign as C
+
+
+def options(argv=None):
+    from quad_bringup.launcher import OneLineParser
+    ap = OneLineParser(prog="compare", description=__doc__.splitlines()[0])
+    ap.add_argument("--pairs", default="backstepping+mpc,se3+se3,pid+pid",
+                    help="POSITION+ATTITUDE loops, comma-separated [%(default)s]")
+    ap.add_argument("--trajectories", default="helix,figure8",
+                    help=f"of {', '.join(C.TRAJECTORIES)} [%(default)s]")
+    ap.add_argument("--conditions", default="nominal,disturbed",
+                    help=f"of {', '.join(C.CONDITIONS)} [%(default)s]")
+    ap.add_argument("--seeds", type=int, default=10, help="seeds per cell [%(default)s]")
+    ap.add_argument("--first-seed", type=int, default=1, help="[%(default)s]")
+    ap.add_argument("--duration", type=float, default=20.0, help="s per episode [%(default)s]")
+    ap.add_argument("--workers", type=int, default=2, help="graphs spawned here [%(default)s]")
+    ap.add_argument("--attach", default="", help="ROS_DOMAIN_IDs of running worker graphs")
+    ap.add_argument("--tune-episodes", type=int, default=0,
+                    help="GA budget per pair before the campaign; 0: the configs' gains")
+    ap.add_argument("--tune-duration", type=float, default=10.0,
+                    help="s of helix per tuning episode [%(default)s]")
+    ap.add_argument("--tune-seed", type=int, default=1, help="[%(default)s]")
+    ap.add_argument("--config", default="tuned", help="config of the graphs [%(default)s]")
+    ap.add_argument("--episode-timeout", type=float, default=120.0,
+                    help="s (wall) before an episode counts as hung [%(default)s]")
+    ap.add_argument("--retries", type=int, default=2,
+                    help="times an episode that could not be flown is flown again")
+    ap.add_argument("--output-dir", default="runs", help="[%(default)s]")
+    ap.add_argument("--name", help="run folder name (default: compare-<time stamp>)")
+    ap.add_argument("--no-plots", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        a.pair_list = C.parse_pairs(a.pairs)
+        a.trajectory_list = C.parse_names(a.trajectories, C.TRAJECTORIES, "trajectory")
+        a.condition_list = C.parse_names(a.conditions, C.CONDITIONS, "condition")
+        if a.seeds < 1 or a.first_seed < 0:
+            raise ValueError("need --seeds >= 1 and --first-seed >= 0")
+        if not (0.5 <= a.duration <= 3600.0) or not (0.5 <= a.tune_duration <= 3600.0):
+            raise ValueError("episode durations must be in [0.5, 3600] s")
+        if a.workers < 0 or a.tune_episodes < 0 or a.retries < 0:
+            raise ValueError("--workers, --tune-episodes and --retries must be >= 0")
+        a.attach_list = []
+        for d in (x.strip() for x in a.attach.split(",")):
+            if d and not (d.isdigit() and int(d) <= 232):
+                raise ValueError(f"--attach: {d!r} is not a ROS_DOMAIN_ID (0..232)")
+            if d:
+                a.attach_list.append(int(d))
+        if a.workers == 0 and not a.attach_list:
+            raise ValueError("need --workers >= 1 or --attach")
+        if a.tune_episodes and a.workers == 0:
+            raise ValueError("--tune-episodes tunes on spawned workers: need --workers >= 1")
+    except ValueError as e:
+        ap.error(str(e))
+    return a
+
+
+def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
+    """(position, attitude) of the worker graph running in ``domain``, from its node names;
+    LookupError if none shows up within ``timeout``."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from quad_core.contract import ATTITUDE_LOOP, LOOPS, POSITION_LOOP
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("compare_probe", context=ctx)
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            names = set(node.get_node_names())
+            pos = [lp.name for lp in LOOPS if lp.role == POSITION_LOOP and lp.node in names]
+            att = [lp.name for lp in LOOPS if lp.role == ATTITUDE_LOOP and lp.node in names]
+            if "plant" in names and len(pos) == 1 and len(att) == 1:
+                return pos[0], att[0]
+            time.sleep(0.1)
+        raise LookupError(f"no worker graph (plant and one loop of each role) in domain "
+                          f"{domain} within {timeout:.0f} s")
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+
+
+def tune_pairs(a, out: Path, say, stop) -> dict:
+    """pair -> {node: {parameter: value}}: the GA's best gains of both loops of each pair
+    (the same budget, fitness, seed and episode for all)."""
+    from quad_ga_tuner.tuner_node import DEFAULTS, space_of, tune
+    gains = {}
+    for pos, att in a.pair_list:
+        o = dict(DEFAULTS, position=pos, attitude=att, tune="both", mode="joint",
+                 episodes=a.tune_episodes, workers=a.workers, seed=a.tune_seed,
+                 episode_duration=a.tune_duration, episode_timeout=a.episode_timeout,
+                 config=a.config, output_dir=str(out / "tune" / f"{pos}+{att}"))
+        say(f"compare: tuning {pos}+{att} ({a.tune_episodes} episodes)")
+        code = tune(o, lambda status: None, stop)
+        if code != 0:
+            raise RuntimeError(f"tuning {pos}+{att} ended with exit code {code}")
+        folder = next(iter(sorted((out / "tune" / f"{pos}+{att}").iterdir())))
+        best = json.loads((folder / "summary.json").read_text())["best_gains"]
+        gains[f"{pos}+{att}"] = space_of(o, a.config).values(best)
+    return gains
+
+
+def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop) -> tuple:
+    """Fly ``episodes``; (results: key -> metrics, kept tables, timing)."""
+    from quad_ga_tuner.episodes import EpisodeError, Worker
+    remote = [(d, graph_pair(d)) for d in a.attach_list]
+    for d, (p, t) in remote:
+        say(f"compare: domain {d} flies {p}+{t}")
+    results, tables, lost, retried = {}, {}, [], 0
+    per_worker: dict = {}
+    lock = threading.Lock()
+    by_pair: dict = {}
+    for ep in episodes:
+        by_pair.setdefault((ep.position, ep.attitude), []).append(ep)
+    for (pos, att), eps in by_pair.items():
+        if stop():
+            break
+        pair = f"{pos}+{att}"
+        common = dict(episode_duration=a.duration, episode_timeout=a.episode_timeout,
+                      position=pos, attitude=att)
+        workers = [Worker(i, a.config, log_dir=log_dir / pair, **common)
+                   for i in range(a.workers)]
+        workers += [Worker(len(workers) + j, a.config, domain=d, spawn=False, **common)
+                    for j, (d, p) in enumerate(remote) if p == (pos, att)]
+        for w in workers:
+            w.alive = True
+        if not workers:
+            say(f"compare: no worker graph flies {pair}; its episodes are not flown")
+        queue = deque(eps)
+        tries: dict = {}
+        say(f"compare: {pair}: {len(eps)} episodes on {len(workers)} graph(s)")
+
+        flying = [0]             # episodes in flight: one may yet come back to the queue
+
+        def serve(w):
+            nonlocal retried
+            while not stop():
+                with lock:
+                    ep = queue.popleft() if queue else None
+                    if ep is None and not flying[0]:
+                        return
+                    flying[0] += ep is not None
+                if ep is None:
+                    time.sleep(0.05)
+                    continue
+                try:
+                    fly_one(w, ep)
+                finally:
+                    with lock:
+                        flying[0] -= 1
+                if not w.alive:
+                    return
+
+        def fly_one(w, ep):
+            nonlocal retried
+            params = C.episode_params(ep, a.duration)
+            params.update(gains.get(pair, {}))
+            try:
+                st, table = w.run_episode(None, params)
+            except EpisodeError as e:
+                with lock:
+                    tries[ep] = tries.get(ep, 0) + 1
+                    if tries[ep] <= a.retries:
+                        queue.append(ep)
+                        retried += 1
+                    else:
+                        results[ep.key()] = {"outcome": "not_flown", "reason": str(e)}
+                say(f"compare: {ep.key()} not flown on worker {w.index} "
+                    f"(domain {w.domain}): {e}")
+                if w.spawn:
+                    w.restart_graph()
+                    return
+                with lock:
+                    lost.append({"domain": w.domain, "episode": ep.key(),
+                                 "reason": str(e)})
+                w.alive = False
+                return
+            m = C.episode_metrics(table, st, C.error_window(ep.trajectory))
+            with lock:
+                results[ep.key()] = m
+                key = f"{pair} domain {w.domain}" if not w.spawn else f"{pair} local"
+                per_worker[key] = per_worker.get(key, 0) + 1
+                if ep.condition == a.condition_list[0] and ep.seed == a.first_seed:
+                    tables[(ep.pair, ep.trajectory)] = table    # for paths.png
+                n = len(results)
+            say(f"  {n:4d}/{len(episodes)}  {ep.key():40s} {m['outcome']:10s} "
+                f"max error {1e3 * m.get('max_error', float('nan')):8.2f} mm  "
+                f"(domain {w.domain})")
+        threads = [threading.Thread(target=serve, args=(w,), daemon=True) for w in workers]
+        try:
+            for th in threads:
+                th.start()
+            for th in threads:
+                while th.is_alive():
+                    th.join(0.2)
+        finally:
+            for w in workers:
+                w.close()
+        for ep in queue:                    # left over: no worker could fly them
+            results.setdefault(ep.key(), {"outcome": "not_flown",
+                                          "reason": "no worker graph left for this pair"})
+    return results, tables, {"lost_workers": lost, "retried_episodes": retried,
+                             "episodes_per_worker": per_worker}
+
+
+def run(a, say, stop) -> int:
+    from quad_bringup.launcher import make_run_dir
+    try:
+        out = make_run_dir(a.output_dir, a.name, "compare")
+    except FileExistsError:
+        say(f"compare: run folder {Path(a.output_dir) / a.name} exists already; pick "
+            f"another --name")
+        return 2
+    except OSError as e:
+        say(f"compare: cannot write the run folder under {a.output_dir}: {e.strerror or e}")
+        return 2
+    say(f"compare: run folder {out}")
+    t0 = time.monotonic()
+    gains = tune_pairs(a, out, say, stop) if a.tune_episodes else {}
+    t_tuned = time.monotonic()
+    episodes = C.matrix(a.pair_list, a.trajectory_list, a.condition_list, a.seeds,
+                        a.first_seed)
+    results, tables, timing = fly_matrix(a, episodes, gains, out / "logs", say, stop)
+    wall = time.monotonic() - t0
+    rows = C.aggregate(results)
+    meta = {"pairs": [f"{p}+{t}" for p, t in a.pair_list], "trajectories": a.trajectory_list,
+            "conditions": a.condition_list, "seeds": a.seeds, "first_seed": a.first_seed,
+            "duration": a.duration, "config": a.config, "tune_episodes": a.tune_episodes,
+            "tune_duration": a.tune_duration, "tune_seed": a.tune_seed,
+            "gains": {k: {n: v for n, v in g.items()} for k, g in gains.items()}}
+    (out / "comparison.json").write_text(C.dumps({"meta": meta, "rows": rows}))
+    (out / "episodes.json").write_text(C.dumps(results))
+    (out / "gains.json").write_text(C.dumps(meta["gains"]))
+    (out / "comparison.md").write_text(C.markdown(rows, {**meta, "gains": {}}))
+    flown = sum(r["outcome"] != "not_flown" for r in results.values())
+    (out / "timing.json").write_text(json.dumps({
+        "wall_time_s": wall, "tuning_s": t_tuned - t0, "campaign_s": wall - (t_tuned - t0),
+        "episodes": len(episodes), "flown": flown,
+        "episodes_per_minute": flown / max(1e-9, (wall - (t_tuned - t0)) / 60.0),
+        **timing, "finished": dt.datetime.now().isoformat(timespec="seconds")}, indent=1))
+    if not a.no_plots and rows:
+        from quad_ga_tuner.compare_plots import plot_errors, plot_paths
+        plot_errors(out / "errors.png", results, meta)
+        plot_paths(out / "paths.png", tables, meta)
+    say((out / "comparison.md").read_text())
+    missing = len(episodes) - flown
+    if missing:
+        say(f"compare: {missing} of {len(episodes)} episodes NOT FLOWN (episodes.json says "
+            f"why); the table covers the rest")
+    if stop():
+        say("compare: interrupted")
+        return 130
+    print(out, flush=True)
+    return 0 if not missing else 1
+
+
+def main(argv=None) -> int:
+    a = options(sys.argv[1:] if argv is None else argv)
+    import signal
+    stopping = threading.Event()
+
+    def on_signal(signum, frame):
+        stopping.set()
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
+    try:
+        return run(a, say, stopping.is_set)
+    except (LookupError, RuntimeError) as e:
+        print(f"compare: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,70 @@
+"""``worker_graph``: keep one graph (plant, reference, a position loop, an attitude loop)
+running for coordinators to attach to (``./quad compare --attach N``,
+``./quad tune --attach N``), here or on another machine.
+
+    ros2 run quad_ga_tuner worker_graph --domain-id 42 --position se3 --attitude se3
+
+The plant waits for episodes (autostart false); a coordinator drives it through the
+nodes' services. Discovery: the environment's ROS_AUTOMATIC_DISCOVERY_RANGE /
+ROS_STATIC_PEERS when set (across machines: ROS_STATIC_PEERS=<the coordinator's address>
+on either side), else localhost only. Ctrl-C (or SIGTERM) stops the nodes with SIGINT;
+if a node dies the graph stops and the exit code is 1 (the coordinator re-runs the
+episode it was flying elsewhere).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+
+
+def main(argv=None) -> int:
+    from quad_bringup.graph import Process, graph_env, graph_nodes, node_args, stop_all
+    from quad_bringup.launcher import OneLineParser, _loops
+    from quad_bringup.preflight import PreflightError, check_domain_id, merged_values
+    ap = OneLineParser(prog="worker_graph", description=__doc__.splitlines()[0])
+    ap.add_argument("--domain-id", type=int, required=True, help="ROS_DOMAIN_ID to serve in")
+    ap.add_argument("--position", default="backstepping", choices=_loops("position"))
+    ap.add_argument("--attitude", default="mpc", choices=_loops("attitude"))
+    ap.add_argument("--config", default="tuned")
+    ap.add_argument("--log-dir", help="node logs (default: none)")
+    a = ap.parse_args(sys.argv[1:] if argv is None else argv)
+    nodes = graph_nodes(a.position, a.attitude)
+    try:
+        check_domain_id(a.domain_id)
+        for _, _, node in nodes:
+            merged_values(node, a.config)
+    except (PreflightError, LookupError) as e:
+        print(f"worker_graph: {e}", file=sys.stderr)
+        return 2
+    env = graph_env(a.domain_id, discovery=None)
+    from pathlib import Path
+    logs = Path(a.log_dir) if a.log_dir else None
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    procs = [Process(pkg, exe, node_args(pkg, a.config, {"autostart": "false"}
+                                         if node == "plant" else None), env, logs,
+                     name=f"{pkg}_{exe}") for pkg, exe, node in nodes]
+    print(f"worker_graph: {a.position}+{a.attitude} in ROS_DOMAIN_ID {a.domain_id} "
+          f"(pid {os.getpid()})", flush=True)
+    died = None
+    while not stop.wait(0.2):
+        dead = [p for p in procs if not p.alive()]
+        if dead:
+            died = dead[0]
+            break
+    codes = stop_all(procs)
+    if died is not None:
+        print(f"worker_graph: {died.name} exited with {died.proc.returncode}; stopped",
+              file=sys.stderr)
+        return 1
+    bad = {k: v for k, v in codes.items() if v != 0}
+    if bad:
+        print(f"worker_graph: nodes that did not exit cleanly: {bad}", file=sys.stderr)
+    return 0 if not bad else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,170 @@
+"""The comparison campaign's matrix, metrics and tables; what a GA gene vector means."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from quad_bringup.metrics import COLUMNS, IDX
+from quad_ga_tuner import campaign as C
+from quad_ga_tuner.space import GeneSpace
+
+
+def test_the_matrix_is_every_pair_trajectory_condition_and_seed():
+    pairs = C.parse_pairs("backstepping+mpc,se3+mpc")
+    eps = C.matrix(pairs, ["helix", "figure8"], ["nominal", "disturbed"], 3, first_seed=5)
+    assert len(eps) == 2 * 2 * 2 * 3
+    assert len({e.key() for e in eps}) == len(eps)
+    assert eps[0].key() == "backstepping+mpc/helix/nominal/5"
+    assert {e.seed for e in eps} == {5, 6, 7}
+
+
+@pytest.mark.parametrize("text, why", [
+    ("backstepping", r"POSITION\+ATTITUDE"), ("nope+mpc", "no position loop 'nope'"),
+    ("se3+nope", "no attitude loop 'nope'"), ("se3+se3,se3+se3", "twice")])
+def test_a_bad_pair_is_refused_with_the_reason(text, why):
+    with pytest.raises(ValueError, match=why):
+        C.parse_pairs(text)
+
+
+def test_unknown_trajectories_and_conditions_are_named():
+    with pytest.raises(ValueError, match="unknown condition windy"):
+        C.parse_names("nominal,windy", C.CONDITIONS, "condition")
+
+
+def test_the_seed_draws_the_initial_state_within_its_bounds_and_the_same_each_time():
+    draws = [C.initial_state(s) for s in range(200)]
+    assert C.initial_state(7) == C.initial_state(7)
+    assert C.initial_state(7) != C.initial_state(8)
+    pos = np.array([d[0] for d in draws])
+    ang = np.array([d[1] for d in draws])
+    assert np.all(np.abs(pos - C.START) <= C.START_OFFSET)
+    assert np.all(np.abs(ang[:, :2]) <= C.START_ANGLE) and np.all(ang[:, 2] == 0.0)
+    # a uniform draw uses its range
+    assert np.ptp(pos, axis=0).min() > 1.5 * C.START_OFFSET
+
+
+def test_every_episode_sets_the_same_parameters_so_order_does_not_matter():
+    keys = None
+    for traj in C.TRAJECTORIES:
+        for cond in C.CONDITIONS:
+            p = C.episode_params(C.Episode("se3", "se3", traj, cond, 3), 20.0)
+            k = (set(p["plant"]), set(p["reference"]))
+            keys = keys or k
+            assert k == keys, (traj, cond)
+            assert p["plant"]["seed"] == 3 and p["plant"]["duration"] == 20.0
+    nominal = C.episode_params(C.Episode("se3", "se3", "helix", "nominal", 1), 20.0)
+    assert nominal["plant"]["mass_scale"] == 1.0 and nominal["plant"]["gust_std"] == 0.0
+
+
+def test_the_parameters_are_what_the_nodes_accept():
+    from quad_bringup.preflight import merged_values
+    for traj in C.TRAJECTORIES:
+        for cond in C.CONDITIONS:
+            p = C.episode_params(C.Episode("pid", "mpc", traj, cond, 2), 12.0)
+            merged_values("plant", "tuned", overrides={k: yaml.safe_dump(v).strip()
+                                                       if not isinstance(v, str) else v
+                                                       for k, v in p["plant"].items()})
+            merged_values("reference", "tuned", overrides={
+                k: yaml.safe_dump(v).strip() if not isinstance(v, str) else v
+                for k, v in p["reference"].items()})
+
+
+def table(t, err, u1=17.658, tau=(0.0, 0.0, 0.0), roll=0.0):
+    tab = np.zeros((len(t), len(COLUMNS)))
+    tab[:, IDX["t"]] = t
+    tab[:, IDX["x_ref"]] = err[:, 0]
+    tab[:, IDX["y_ref"]] = err[:, 1]
+    tab[:, IDX["z_ref"]] = err[:, 2]
+    tab[:, IDX["u1"]] = u1
+    tab[:, IDX["u2"]], tab[:, IDX["u3"]], tab[:, IDX["u4"]] = tau
+    tab[:, IDX["roll"]] = roll
+    return tab
+
+
+def test_episode_metrics_of_a_known_flight():
+    t = np.arange(0, 1001) * 0.01                      # 10 s
+    err = np.zeros((len(t), 3))
+    err[:, 0] = np.where(t < 5.0, 1.0, 0.003)          # 1 m before 5 s, 3 mm after
+    err[:, 1] = np.where(t < 5.0, 0.0, -0.004)         # 4 mm after: |e| = 5 mm
+    m = C.episode_metrics(table(t, err, u1=17.658 + 2.0, tau=(0.3, 0.4, 0.0),
+                                roll=math.radians(20.0)),
+                          {"outcome": "finished", "steps": "1000", "saturated_steps": "100"})
+    assert m["max_error"] == pytest.approx(0.005)
+    assert m["rms_error"] == pytest.approx(0.005)
+    assert m["max_error_x"] == pytest.approx(0.003) and m["max_error_y"] == pytest.approx(0.004)
+    n_before = int(np.sum(t < 5.0))
+    assert m["rms_error_all"] == pytest.approx(
+        math.sqrt((n_before * 1.0 + (len(t) - n_before) * 0.005 ** 2) / len(t)))
+    assert m["effort_thrust"] == pytest.approx(2.0, abs=1e-6)
+    assert m["effort_torque"] == pytest.approx(0.5)
+    assert m["max_tilt_deg"] == pytest.approx(20.0)
+    assert m["saturated_fraction"] == pytest.approx(0.1)
+    late = C.episode_metrics(table(t, err), {"outcome": "finished"}, transient=8.0)
+    assert late["max_error"] == pytest.approx(0.005)
+    assert C.error_window("step") == C.TRANSIENT + C.TRAJECTORIES["step"]["step_time"]
+
+
+def test_the_table_gives_the_spread_over_seeds_and_counts_every_outcome():
+    res = {f"se3+se3/helix/nominal/{s}": {"outcome": "finished", "max_error": 0.001 * s,
+                                          "rms_error": 0.0, "rms_error_all": 0.0,
+                                          "max_tilt_deg": 30.0, "effort_thrust": 1.0,
+                                          "effort_torque": 0.1, "saturated_fraction": 0.0}
+           for s in range(1, 6)}
+    res["se3+se3/helix/nominal/6"] = {"outcome": "tumbled", "max_error": 99.0}
+    rows = C.aggregate(res)
+    assert len(rows) == 1
+    r = rows[0]
+    assert r["seeds"] == 6 and r["outcomes"] == {"finished": 5, "tumbled": 1}
+    assert r["max_error"]["median"] == pytest.approx(0.003)
+    assert (r["max_error"]["min"], r["max_error"]["max"]) == (0.001, 0.005)
+    md = C.markdown(rows, {"seeds": 6, "duration": 20.0})
+    assert "| se3+se3 | helix | nominal | 3.00 [1.00, 5.00] |" in md
+    assert "finished 5, tumbled 1" in md
+    # the same results in another order: the same bytes
+    again = C.aggregate(dict(reversed(list(res.items()))))
+    assert C.dumps(again) == C.dumps(rows)
+
+
+def test_a_gene_vector_is_the_loops_declared_gains():
+    space = GeneSpace.of("backstepping", "mpc", "both", config="tuned")
+    names = space.names()
+    assert names[:6] == [f"backstepping.k{i}" for i in range(1, 7)]
+    assert names[6:] == ["mpc.q[0,1]", "mpc.q[2]", "mpc.q_rate[0,1]", "mpc.q_rate[2]"]
+    v = space.values([1, 2, 3, 4, 5, 6, 7e4, 8e4, 90.0, 100.0])
+    assert v["backstepping"] == {f"k{i}": float(i) for i in range(1, 7)}
+    assert v["mpc"] == {"q": [7e4, 7e4, 8e4], "q_rate": [90.0, 90.0, 100.0]}
+    # the declared search ranges lie inside the parameters' declared ranges
+    import importlib
+    from quad_core.contract import LOOPS
+    for lp in LOOPS:
+        mod = importlib.import_module(lp.module)
+        params = {p.name: p for p in mod.PARAMS}
+        for g in mod.TUNING:
+            p = params[g.param]
+            assert 0.0 <= g.low < g.high, (lp.name, g)
+            if p.low is not None:
+                assert p.low <= g.low and g.high <= p.high, (lp.name, g)
+
+
+def test_per_axis_tuning_groups_the_gains_by_the_axis_they_act_on():
+    assert GeneSpace.of("backstepping", "mpc", "position", None).axes() == \
+        {"z": [0, 1], "x": [2, 3], "y": [4, 5]}
+    assert GeneSpace.of("se3", "mpc", "position", None).axes() == \
+        {"x": [0, 3], "y": [1, 4], "z": [2, 5]}
+    assert GeneSpace.of("se3", "se3", "attitude", None).axes() is None
+
+
+def test_the_written_gains_file_goes_to_the_nodes_it_names(tmp_path):
+    from quad_bringup.graph import gains_files
+    space = GeneSpace.of("se3", "se3", "both", config="tuned")
+    path = tmp_path / "gains.yaml"
+    space.write(path, [float(i + 1) for i in range(len(space))])
+    data = yaml.safe_load(path.read_text())
+    assert set(data) == {"/**/se3_position", "/**/se3_attitude"}
+    assert data["/**/se3_position"]["ros__parameters"]["kx_x"] == 1.0
+    assert gains_files(str(path), "se3_position", True) == [str(path)]
+    assert gains_files(str(path), "se3_attitude", False) == [str(path)]
+    assert gains_files(str(path), "mpc", False) == []
