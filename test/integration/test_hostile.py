@@ -358,17 +358,6 @@ def test_a_bad_value_on_the_ros_command_line_is_one_line_and_exit_2(package, exe
     assert "Traceback" not in p.stderr, p.stderr
 
 
-@pytest.mark.parametrize("executable, args, why", [
-    ("compare", ["--pairs", "se3"], "POSITION+ATTITUDE"),
-    ("compare", ["--pairs", "se3+lqr"], "no attitude loop 'lqr'"),
-    ("compare", ["--conditions", "windy"], "unknown condition windy"),
-    ("compare", ["--seeds", "0"], "--seeds >= 1"),
-    ("compare", ["--attach", "42,x"], "'x' is not a ROS_DOMAIN_ID"),
-    ("compare", ["--workers", "0"], "need --workers >= 1 or --attach"),
-    ("worker_graph", ["--domain-id", "999"], "ROS_DOMAIN_ID is 0..232"),
-    ("worker_graph", ["--domain-id", "5", "--attitude", "lqr"], "invalid choice: 'lqr'"),
-    ("worker_graph", [], "--domain-id"),
-])
 def test_a_campaign_name_taken_is_refused_and_left_alone(tmp_path):
     from quad_bringup.graph import find_executable
     (tmp_path / "taken").mkdir()
@@ -381,6 +370,17 @@ def test_a_campaign_name_taken_is_refused_and_left_alone(tmp_path):
     assert [x.name for x in (tmp_path / "taken").iterdir()] == ["mine"]
 
 
+@pytest.mark.parametrize("executable, args, why", [
+    ("compare", ["--pairs", "se3"], "POSITION+ATTITUDE"),
+    ("compare", ["--pairs", "se3+lqr"], "no attitude loop 'lqr'"),
+    ("compare", ["--conditions", "windy"], "unknown condition windy"),
+    ("compare", ["--seeds", "0"], "--seeds >= 1"),
+    ("compare", ["--attach", "42,x"], "'x' is not a ROS_DOMAIN_ID"),
+    ("compare", ["--workers", "0"], "need --workers >= 1 or --attach"),
+    ("worker_graph", ["--domain-id", "999"], "ROS_DOMAIN_ID is 0..232"),
+    ("worker_graph", ["--domain-id", "5", "--attitude", "lqr"], "invalid choice: 'lqr'"),
+    ("worker_graph", [], "--domain-id"),
+])
 def test_a_bad_campaign_or_worker_command_line_is_one_line_and_exit_2(tmp_path, executable,
                                                                       args, why):
     from quad_bringup.graph import find_executable
