@@ -69,9 +69,8 @@ class Graph:
                     reference: dict | None = None, namespace: str = "") -> dict:
         params = {"quad_sim": plant, "quad_trajectory": reference,
                   "quad_backstepping": backstepping, "quad_mpc": mpc}
-        return {role: self.start(pkg, exe, params[pkg], config, namespace=namespace)
-                for role, (pkg, exe) in zip(("plant", "reference", "backstepping", "mpc"),
-                                            NODES)}
+        return {node: self.start(pkg, exe, params[pkg], config, namespace=namespace)
+                for pkg, exe, node in NODES}
 
     def call(self, srv_type, name: str, request, timeout: float = 20.0, attempts: int = 4):
         """Call a service and return its response. A request is sent again if no answer
