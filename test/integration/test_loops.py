@@ -1,6 +1,6 @@
 """Every position loop with every attitude loop over DDS (``./quad fly --position P
 --attitude A``): each pair's lockstep flight is the flight of the same laws composed in one
-process (quad_sim.inprocess.fly_pair, the node modules' own ``build`` and ``torque`` on the
+process (quad_sim.inprocess.fly, with the laws the node modules' own ``build`` makes of the
 configs' values), the record is whole and the nodes are the pair's; and each new law holds
 a hover from an offset."""
 from __future__ import annotations
@@ -10,12 +10,12 @@ import importlib
 import numpy as np
 import pytest
 
-from flights import fly
+from flights import fly as fly_graph
 from quad_bringup.metrics import IDX
 from quad_bringup.preflight import merged_values
 from quad_bringup.recorder import read_csv
 from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, loop
-from quad_sim.inprocess import fly_pair
+from quad_sim.inprocess import fly
 from quad_sim.plant_node import build_plant
 from quad_trajectory.trajectory_node import build as build_reference
 
@@ -28,15 +28,13 @@ def in_process(position: str, attitude: str, duration: float, sets: dict) -> np.
         lp = loop(role, name)
         mod = importlib.import_module(lp.module)
         make = getattr(mod, "make_law", mod.build)      # the MPC's build gives its config
-        return mod, make(merged_values(lp.node, "tuned", overrides=sets.get(lp.node, {})))
-    _, pos = law(POSITION_LOOP, position)
-    att_mod, att = law(ATTITUDE_LOOP, attitude)
+        return make(merged_values(lp.node, "tuned", overrides=sets.get(lp.node, {})))
+    pos, att = law(POSITION_LOOP, position), law(ATTITUDE_LOOP, attitude)
     plant_v = merged_values("plant", "tuned", overrides={"duration": str(duration),
                                                          **sets.get("plant", {})})
     ref_v = merged_values("reference", "tuned", overrides=sets.get("reference", {}))
-    log = fly_pair(build_plant(plant_v), build_reference(ref_v), pos, att, att_mod.torque,
-                   duration, PERIOD, tuple(plant_v["initial_position"]),
-                   tuple(plant_v["initial_euler"]))
+    log = fly(build_plant(plant_v), build_reference(ref_v), pos, att, duration, PERIOD,
+              tuple(plant_v["initial_position"]), tuple(plant_v["initial_euler"]))
     assert log.outcome == "finished"
     return np.asarray(log.pos)
 
@@ -44,7 +42,7 @@ def in_process(position: str, attitude: str, duration: float, sets: dict) -> np.
 @pytest.mark.parametrize("position, attitude", [
     ("se3", "se3"), ("pid", "pid"), ("se3", "mpc"), ("pid", "se3"), ("backstepping", "pid")])
 def test_a_pair_over_dds_flies_as_its_laws_do_in_one_process(tmp_path, position, attitude):
-    p, run, s = fly(tmp_path, "f", "--position", position, "--attitude", attitude,
+    p, run, s = fly_graph(tmp_path, "f", "--position", position, "--attitude", attitude,
                     "--duration", "8", "--no-plots")
     assert p.returncode == 0, p.stderr[-3000:]
     assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
@@ -61,7 +59,7 @@ def test_a_pair_over_dds_flies_as_its_laws_do_in_one_process(tmp_path, position,
 
 @pytest.mark.parametrize("position, attitude", [("se3", "se3"), ("pid", "pid")])
 def test_a_new_pair_holds_a_hover_from_an_offset(tmp_path, position, attitude):
-    p, run, s = fly(tmp_path, "h", "--position", position, "--attitude", attitude,
+    p, run, s = fly_graph(tmp_path, "h", "--position", position, "--attitude", attitude,
                     "--duration", "12", "--no-plots", "--set", "reference.trajectory=hover",
                     "--set", "reference.position=[1.0, -1.0, 2.0]",
                     "--set", "reference.step_position=[1.0, -1.0, 2.0]")
@@ -82,7 +80,7 @@ def test_the_offset_free_option_over_dds_holds_the_disturbance_set_within_1_cm(t
     +20 % mass and inertia."""
     sets = {"plant": DISTURBED, "backstepping": {"disturbance_observer": "true"}}
     args = [a for k, v in DISTURBED.items() for a in ("--set", f"plant.{k}={v}")]
-    p, run, s = fly(tmp_path, "o", "--duration", "12", "--no-plots", *args,
+    p, run, s = fly_graph(tmp_path, "o", "--duration", "12", "--no-plots", *args,
                     "--set", "backstepping.disturbance_observer=true")
     assert p.returncode == 0, p.stderr[-3000:]
     assert s["record"]["complete"]

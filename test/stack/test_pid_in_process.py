@@ -3,56 +3,22 @@ rotors and mixer): hover from an offset and the paper helix, PID over PID and in
 pairs with the study's LPV-MPC attitude loop and the SE(3) loops (quad_se3)."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from quad_core.contract import omega_d
-from quad_core.rotation import body_rates_to_euler_rates, quat_to_matrix, rotation_matrix
-from quad_mpc.mpc import LpvMpc
-from quad_pid.pid import PidAttitudeController, PidPositionController
-from quad_se3.geometric import (SE3AttitudeController, SE3PositionController,
-                                SE3PositionGains)
-from quad_sim.plant import Disturbances, Outcome, Plant
+from quad_se3.geometric import SE3PositionGains
+from quad_sim.plant import Disturbances
 from quad_sim.vehicle import PAPER
 from quad_trajectory.trajectories import Helix, make_trajectory
-from stack_config import tuned_mpc
+from stack_config import pair_flight
 
-PERIOD = 0.01
 PAIRS = [("pid", "pid"), ("pid", "mpc"), ("pid", "se3"), ("se3", "pid")]
 
 
 def fly(trajectory, position, attitude, duration=25.0, start=(0.0, 0.0, -1.0),
         disturbances=None):
     """(max |p - p_d| per axis after 5 s, max tilt in deg) of one flight."""
-    plant = Plant(PAPER, disturbances)
-    plant.reset(position=start)
-    pos = (PidPositionController if position == "pid" else SE3PositionController)(
-        PAPER.mass, PAPER.gravity)
-    att = {"pid": PidAttitudeController, "se3": SE3AttitudeController,
-           "mpc": lambda: LpvMpc(tuned_mpc())}[attitude]()
-    err, tilt = [], []
-    for k in range(int(round(duration / PERIOD)) + 1):
-        t = k * PERIOD
-        meas = plant.measure()
-        ref = trajectory.sample(t)
-        cmd = pos.update(meas, ref)
-        if attitude == "mpc":
-            e = meas.euler()
-            torque = att.update(e, body_rates_to_euler_rates(e[0], e[1], *meas.omega),
-                                (cmd.roll, cmd.pitch, cmd.yaw), omega_d(plant.omega)).torque
-        else:
-            R = np.array(quat_to_matrix(*meas.quat))
-            Rd = np.array(rotation_matrix(cmd.roll, cmd.pitch, cmd.yaw))
-            torque = att.update(t, R, meas.omega, Rd)
-        if t >= 5.0:
-            err.append(np.abs(np.subtract(plant.s[0:3], ref.position)))
-        phi, theta, _ = plant.state().euler()
-        tilt.append(math.degrees(math.acos(math.cos(phi) * math.cos(theta))))
-        out = plant.step((cmd.thrust, *torque), PERIOD)
-        assert out == Outcome.RUNNING, (t, out)
-    return np.max(err, axis=0), max(tilt)
+    return pair_flight(trajectory, position, attitude, duration, start, disturbances)
 
 
 def tilt_bound(attitude):

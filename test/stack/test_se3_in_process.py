@@ -3,48 +3,15 @@ dynamics, rotors and mixer): hover from an offset and the paper helix, alone and
 SE(3) position loop over the study's LPV-MPC attitude loop (a mixed pair)."""
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
-from quad_core.contract import omega_d
-from quad_core.rotation import body_rates_to_euler_rates, quat_to_matrix
-from quad_mpc.mpc import LpvMpc
-from quad_se3.geometric import SE3AttitudeController, SE3PositionController, matrix_zyx
-from quad_sim.plant import Outcome, Plant
-from quad_sim.vehicle import PAPER
 from quad_trajectory.trajectories import Helix, make_trajectory
-from stack_config import tuned_mpc
-
-PERIOD = 0.01
+from stack_config import pair_flight
 
 
 def fly(trajectory, attitude="se3", duration=25.0, start=(0.0, 0.0, -1.0)):
-    plant = Plant(PAPER)
-    plant.reset(position=start)
-    pos = SE3PositionController(PAPER.mass, PAPER.gravity)
-    att = SE3AttitudeController() if attitude == "se3" else LpvMpc(tuned_mpc())
-    err, tilt = [], []
-    for k in range(int(round(duration / PERIOD)) + 1):
-        t = k * PERIOD
-        meas = plant.measure()
-        ref = trajectory.sample(t)
-        cmd = pos.update(meas, ref)
-        if attitude == "se3":
-            R = np.array(quat_to_matrix(*meas.quat))
-            torque = att.update(t, R, meas.omega, matrix_zyx(cmd.roll, cmd.pitch, cmd.yaw))
-        else:
-            e = meas.euler()
-            torque = att.update(e, body_rates_to_euler_rates(e[0], e[1], *meas.omega),
-                                (cmd.roll, cmd.pitch, cmd.yaw), omega_d(plant.omega)).torque
-        if t >= 5.0:
-            err.append(np.abs(np.subtract(plant.s[0:3], ref.position)))
-        phi, theta, _ = plant.state().euler()
-        tilt.append(math.degrees(math.acos(math.cos(phi) * math.cos(theta))))
-        out = plant.step((cmd.thrust, *torque), PERIOD)
-        assert out == Outcome.RUNNING, (t, out)
-    return np.max(err, axis=0), max(tilt)
+    return pair_flight(trajectory, "se3", attitude, duration, start)
 
 
 @pytest.mark.parametrize("attitude", ["se3", "mpc"])

@@ -73,7 +73,9 @@ def validate_gains(gains) -> tuple:
 
 
 OBSERVER_BANDWIDTH = 15.0     # rad/s, default L of the disturbance observer
+OBSERVER_BANDWIDTH_RANGE = (0.1, 100.0)
 OBSERVER_MAX_ACCEL = 5.0      # m/s^2, default bound on each component of d_hat
+OBSERVER_MAX_ACCEL_RANGE = (0.1, 50.0)
 OBSERVER_MAX_DT = 0.5         # s: a longer gap between two steps restarts the difference
 
 
@@ -94,10 +96,9 @@ class ObserverConfig:
         if not isinstance(self.enabled, bool):
             raise ValueError(f"disturbance_observer must be true or false, got "
                              f"{self.enabled!r}")
-        for name, v, lo, hi, unit in (("observer_bandwidth", self.bandwidth, 0.1, 100.0,
-                                       "rad/s"),
-                                      ("observer_max_accel", self.max_accel, 0.1, 50.0,
-                                       "m/s^2")):
+        for name, v, (lo, hi), unit in (
+                ("observer_bandwidth", self.bandwidth, OBSERVER_BANDWIDTH_RANGE, "rad/s"),
+                ("observer_max_accel", self.max_accel, OBSERVER_MAX_ACCEL_RANGE, "m/s^2")):
             if not (isinstance(v, (int, float)) and not isinstance(v, bool)
                     and math.isfinite(v) and lo <= v <= hi):
                 raise ValueError(f"{name} must be a number in [{lo}, {hi}] {unit}, "
@@ -133,11 +134,10 @@ class BacksteppingController:
         self.gravity = gravity
         self.set_gains(gains)
         self.set_limits(limits or BacksteppingLimits())
-        observer = ObserverConfig(disturbance_observer, observer_bandwidth,
-                                  observer_max_accel)
-        observer.validate()
-        self.observer = ObserverConfig(observer.enabled, float(observer.bandwidth),
-                                       float(observer.max_accel))
+        obs = ObserverConfig(disturbance_observer, observer_bandwidth, observer_max_accel)
+        obs.validate()
+        obs.bandwidth, obs.max_accel = float(obs.bandwidth), float(obs.max_accel)
+        self.observer = obs
         self.reset()
 
     def reset(self) -> None:
@@ -181,14 +181,16 @@ class BacksteppingController:
                               p[2], v[2])
         if not self.observer.enabled:
             return self.attitude_from_accel(ax, ay, az, ref.yaw, ref.t)
-        dx, dy, dz = self._observe(state, ref.t)
+        n = thrust_direction(state.quat)
+        dx, dy, dz = self._observe(state, ref.t, n)
         cmd = self.attitude_from_accel(ax - dx, ay - dy, az - dz, ref.yaw, ref.t)
-        self._last = (ref.t, tuple(state.velocity), thrust_direction(state.quat),
-                      cmd.thrust / self.mass, bool(cmd.saturated))
+        self._last = (ref.t, tuple(state.velocity), n, cmd.thrust / self.mass,
+                      bool(cmd.saturated))
         return cmd
 
-    def _observe(self, state: VehicleState, t: float) -> tuple:
+    def _observe(self, state: VehicleState, t: float, n1: tuple) -> tuple:
         """Advance the disturbance observer over [t0, t]; return d_hat (m/s^2, world).
+        ``n1``: R e_z of ``state``.
 
         The specific force applied over the interval is U1(t0)/m times the mean of the
         thrust directions measured at t0 and t (the attitude measured, not commanded: the
@@ -219,7 +221,6 @@ class BacksteppingController:
         if limited:
             r_in = (0.0, 0.0, 0.0)
         else:
-            n1 = thrust_direction(state.quat)
             v = state.velocity
             r_in = tuple((v[i] - v0[i]) / dt - 0.5 * f0 * (n0[i] + n1[i])
                          + (self.gravity if i == 2 else 0.0) for i in range(3))

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import math
 
-from quad_backstepping.backstepping import (PAPER_GAINS, BacksteppingController,
+from quad_backstepping.backstepping import (OBSERVER_BANDWIDTH, OBSERVER_BANDWIDTH_RANGE,
+                                            OBSERVER_MAX_ACCEL, OBSERVER_MAX_ACCEL_RANGE,
+                                            PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
-from quad_core.loop_nodes import PositionLoopNode
+from quad_core.loop_nodes import loop_main
 from quad_core.node_tools import Gain, Param
 
 GAIN_DOC = {1: "z position", 2: "z velocity", 3: "x position", 4: "x velocity",
@@ -30,12 +32,12 @@ PARAMS = [Param(f"k{i}", float(PAPER_GAINS[i - 1]),
     Param("max_thrust", 33.9, "N, thrust limit (0.9 of the rotors' maximum)", 0.01, 1e4),
     Param("min_vertical_accel", 0.5, "m/s^2, lower bound on the commanded A_z", 0.01, 100.0),
     Param("disturbance_observer", False, "offset-free option: subtract the disturbance "
-          "observer's estimate in the backstepping law (false: the paper's law, unchanged; "
+          "observer's estimate in the backstepping law (false: the paper's law; "
           "docs/offset_free.md)"),
-    Param("observer_bandwidth", 15.0, "rad/s, bandwidth L of the disturbance observer (two "
-          "first-order lags in series)", 0.1, 100.0),
-    Param("observer_max_accel", 5.0, "m/s^2, bound on each component of the estimated "
-          "disturbance acceleration", 0.1, 50.0),
+    Param("observer_bandwidth", OBSERVER_BANDWIDTH, "rad/s, bandwidth L of the disturbance "
+          "observer (two first-order lags in series)", *OBSERVER_BANDWIDTH_RANGE),
+    Param("observer_max_accel", OBSERVER_MAX_ACCEL, "m/s^2, bound on each component of the "
+          "estimated disturbance acceleration", *OBSERVER_MAX_ACCEL_RANGE),
 ]
 
 
@@ -55,14 +57,7 @@ def build(v: dict) -> BacksteppingController:
                                   observer_max_accel=v["observer_max_accel"])
 
 
-class BacksteppingNode(PositionLoopNode):
-    def __init__(self):
-        super().__init__("backstepping", PARAMS, build)
-
-
-def main(args=None):
-    from quad_core.node_tools import run
-    raise SystemExit(run(BacksteppingNode, args))
+main = loop_main(__name__, PARAMS, build)
 
 
 if __name__ == "__main__":

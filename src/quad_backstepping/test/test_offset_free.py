@@ -100,7 +100,7 @@ def random_inputs(rng, n):
 
 
 def paper_law(ctrl, st, ref):
-    """What update() computed before the option existed: eq. (30) per axis, then the limits."""
+    """The paper's law, written out: eq. (30) per axis, then the limits."""
     k1, k2, k3, k4, k5, k6 = ctrl.gains
     a = [axis_accel(ka, kb, ref.position[i], ref.velocity[i], ref.acceleration[i],
                     st.position[i], st.velocity[i])[0]

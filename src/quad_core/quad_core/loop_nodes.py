@@ -1,8 +1,7 @@
 """The two controller roles of the graph as nodes: a position loop and an attitude loop.
 
 A law package gives its declared parameters (``PARAMS``), a ``build(values)`` that
-validates them and returns the law, and, for an attitude loop, how the law turns the
-inputs into torques; these classes do the rest the same way for every law:
+validates them and returns the law; these classes do the rest the same way for every law:
 
 - position loop: ``state`` (nav_msgs/Odometry) + ``reference``
   (trajectory_msgs/MultiDOFJointTrajectory), paired by identical stamps ->
@@ -26,7 +25,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_core import wire as W
-from quad_core.contract import omega_d
+from quad_core.contract import LOOPS, POSITION_LOOP, omega_d
 from quad_core.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Refusals, ReplayCache,
                                   declare)
 
@@ -77,12 +76,15 @@ class PositionLoopNode(_LoopNode):
 
 
 class AttitudeLoopNode(_LoopNode):
-    """``torque(law, t, state, setpoint, omega_d) -> (U2, U3, U4)``: t the step's time (s),
-    setpoint the desired (roll, pitch, yaw), omega_d the residual rotor speed of eq. (11)."""
+    """``build(values)`` returns a law with ``torque(t, state, setpoint, omega_d) -> (U2,
+    U3, U4)``: t the step's time (s), state the VehicleState, setpoint the desired (roll,
+    pitch, yaw), omega_d the residual rotor speed of eq. (11). A law whose counter
+    ``failures`` grows (a solver that fell back) has it counted in /diagnostics as a fault,
+    with its ``failure_reason``, not as refused input."""
 
-    def __init__(self, name: str, params, build, torque):
+    def __init__(self, name: str, params, build):
         super().__init__(name, params, build)
-        self._torque = torque
+        self._failures = 0
         self.pub = self.replay.add(self.create_publisher(WrenchStamped, "torque",
                                                          QOS_LOCKSTEP_PUB))
         self.inputs = LockstepInputs(self, self.refusals, [
@@ -92,6 +94,24 @@ class AttitudeLoopNode(_LoopNode):
         ], self._on_inputs, self.replay)
 
     def _on_inputs(self, stamp: int, m: dict) -> None:
-        tau = self._torque(self.law, stamp * 1e-9, m["state"], m["setpoint"],
-                           omega_d(m["rotors"]))
+        tau = self.law.torque(stamp * 1e-9, m["state"], m["setpoint"], omega_d(m["rotors"]))
+        failures = getattr(self.law, "failures", 0)     # a law with a solver that can fail
+        if failures > self._failures:
+            self._failures = failures
+            self.refusals.fault(self.law.failure_reason)
         self.inputs.publish((self.pub, W.encode_wrench(stamp, torque=tuple(tau))))
+
+
+def loop_main(module: str, params, build):
+    """The ``main`` (console script) of a loop's node module ``module``: its node, named
+    and given its role as quad_core.contract.LOOPS says, with ``params`` and ``build``."""
+    import sys
+    from quad_core.node_tools import run
+    if module == "__main__":                        # python -m pkg.module
+        module = sys.modules["__main__"].__spec__.name
+    lp = next(lp for lp in LOOPS if lp.module == module)
+    cls = PositionLoopNode if lp.role == POSITION_LOOP else AttitudeLoopNode
+
+    def main(args=None):
+        raise SystemExit(run(lambda: cls(lp.node, params, build), args))
+    return main

@@ -30,9 +30,10 @@ class VehicleState:
         """(phi, theta, psi), ZYX, rad."""
         return quat_to_euler(*self.quat)
 
-    def euler_rates(self) -> tuple:
-        """(phi_dot, theta_dot, psi_dot), rad/s, from the body rates through T(phi, theta)."""
-        phi, theta, _ = self.euler()
+    def euler_rates(self, euler: tuple | None = None) -> tuple:
+        """(phi_dot, theta_dot, psi_dot), rad/s, from the body rates through T(phi, theta);
+        ``euler``: this state's :meth:`euler`, if already at hand."""
+        phi, theta, _ = euler or self.euler()
         return body_rates_to_euler_rates(phi, theta, *self.omega)
 
     def is_finite(self) -> bool:

@@ -319,6 +319,20 @@ class LpvMpc:
         A, B = lpv.continuous(c.ixx, c.iyy, c.izz, c.rotor_inertia, rho)
         return lpv.discretize(A, B, c.ts, c.discretization)
 
+    def torque(self, t: float, state, setpoint, omega_d: float = 0.0) -> tuple:
+        """The attitude loop's step on the graph's inputs (quad_core.loop_nodes): the
+        measured state (a quad_core.types.VehicleState), the setpoint (roll, pitch, yaw)
+        and Omega_d of eq. (11); t is not used."""
+        e = state.euler()
+        res = self.update(e, state.euler_rates(e), setpoint, omega_d)
+        self.last_status = res.status
+        return res.torque
+
+    @property
+    def failure_reason(self) -> str:
+        """Why the last answer counted in ``failures`` was a fallback (for /diagnostics)."""
+        return f"OSQP did not solve: {getattr(self, 'last_status', 'unknown')}"
+
     def update(self, euler, euler_rates, setpoint, om_d: float = 0.0) -> MpcResult:
         """One receding-horizon step.
 

@@ -9,22 +9,14 @@ All of MpcConfig are parameters; a change rebuilds the QP (the new problem is ch
 first: Nu > Np, negative weights, ... are refused with the reason). ``~/reset``
 (std_srvs/Trigger) forgets the warm start, for reproducible episodes. A solver failure is
 answered with the fallback of quad_mpc.mpc and counted in /diagnostics as a fault (not as
-refused input), never a crash.
+refused input), never a crash. The node itself is quad_core.loop_nodes.AttitudeLoopNode,
+as for every attitude loop, reconfiguring its MPC in place on a parameter change.
 """
 from __future__ import annotations
 
-
-from geometry_msgs.msg import QuaternionStamped, WrenchStamped
-from nav_msgs.msg import Odometry
-from rclpy.node import Node
-from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
-
+from quad_core.loop_nodes import AttitudeLoopNode
+from quad_core.node_tools import Gain, Param
 from quad_mpc.mpc import LpvMpc, MpcConfig
-from quad_core import wire as W
-from quad_core.contract import omega_d
-from quad_core.node_tools import (QOS_LOCKSTEP_PUB, Gain, LockstepInputs, Param, Refusals,
-                                  ReplayCache, declare)
 
 D = MpcConfig()
 PARAMS = [
@@ -72,12 +64,6 @@ def make_law(v: dict) -> LpvMpc:
     return LpvMpc(build(v))
 
 
-def torque(law: LpvMpc, t: float, state, setpoint, omega_d) -> tuple:
-    """The attitude loop's answer, as quad_core.loop_nodes.AttitudeLoopNode asks every
-    attitude law for it (the in-process stack uses it the same way)."""
-    return law.update(state.euler(), state.euler_rates(), setpoint, omega_d).torque
-
-
 def step_time_ms(cfg, steps: int = 5) -> float:
     """Median wall time (ms) of one MPC step near hover with ``cfg``."""
     import statistics
@@ -91,29 +77,17 @@ def step_time_ms(cfg, steps: int = 5) -> float:
     return 1e3 * statistics.median(out)
 
 
-class MpcNode(Node):
+class MpcNode(AttitudeLoopNode):
     def __init__(self):
-        super().__init__("mpc")
-        self.refusals = Refusals(self)
-        self.mpc = None
-        declare(self, PARAMS, build, self._apply)
-        self.replay = ReplayCache(self)
-        self.pub = self.replay.add(self.create_publisher(WrenchStamped, "torque",
-                                                         QOS_LOCKSTEP_PUB))
-        self.create_service(Trigger, "~/reset", self._on_reset)
-        self.inputs = LockstepInputs(self, self.refusals, [
-            ("state", Odometry, "state", W.decode_state),
-            ("setpoint", QuaternionStamped, "attitude_setpoint", W.decode_attitude),
-            ("rotors", JointState, "rotor_speeds", W.decode_rotors),
-        ], self._on_inputs, self.replay)
-        self._failures_reported = 0
+        super().__init__("mpc", PARAMS, build)
 
     def _apply(self, values: dict) -> None:
+        """A change reconfigures the flying MPC (its warm start kept where it fits)."""
         cfg = build(values)
-        if self.mpc is None:
-            self.mpc = LpvMpc(cfg)
+        if self.law is None:
+            self.law = LpvMpc(cfg)
         else:
-            self.mpc.configure(cfg)
+            self.law.configure(cfg)
         self._check_step_time(cfg)
 
     def _check_step_time(self, cfg) -> None:
@@ -121,29 +95,12 @@ class MpcNode(Node):
         cannot run at the control rate (real time misses deadlines; lockstep crawls).
         Timed on a separate instance, so the flying one's warm start is untouched."""
         ms = step_time_ms(cfg)
-        self.step_ms = ms
         if ms > 1e3 * cfg.ts:
             self.get_logger().warning(
                 f"horizon {cfg.horizon} / control_horizon {cfg.control_horizon}: one MPC "
                 f"step takes {ms:.1f} ms here, more than the {cfg.ts * 1e3:g} ms sample "
                 f"time: the attitude loop cannot keep the control rate (real time misses "
                 f"deadlines, lockstep runs {ms / (1e3 * cfg.ts):.1f}x slower than real time)")
-
-    def _on_reset(self, request, response):
-        self.mpc.reset()
-        self.inputs.reset()
-        response.success = True
-        response.message = "warm start cleared"
-        return response
-
-    def _on_inputs(self, stamp: int, m: dict) -> None:
-        st = m["state"]
-        res = self.mpc.update(st.euler(), st.euler_rates(), m["setpoint"],
-                              omega_d(m["rotors"]))
-        if res.status != "solved" and self.mpc.failures > self._failures_reported:
-            self._failures_reported = self.mpc.failures
-            self.refusals.fault(f"OSQP did not solve: {res.status}")
-        self.inputs.publish((self.pub, W.encode_wrench(stamp, torque=res.torque)))
 
 
 def main(args=None):

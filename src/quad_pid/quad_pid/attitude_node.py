@@ -12,11 +12,8 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from quad_core.loop_nodes import AttitudeLoopNode
+from quad_core.loop_nodes import loop_main
 from quad_core.node_tools import Gain, Param
-from quad_core.rotation import euler_to_quat, quat_to_matrix
 from quad_pid.pid import PidAttitudeController, PidAttitudeGains
 
 D = PidAttitudeGains()
@@ -58,20 +55,7 @@ def build(v: dict) -> PidAttitudeController:
                                  feedforward=v["feedforward"])
 
 
-def torque(law: PidAttitudeController, t: float, state, setpoint, omega_d) -> np.ndarray:
-    R = np.array(quat_to_matrix(*state.quat))
-    Rd = np.array(quat_to_matrix(*euler_to_quat(*setpoint)))
-    return law.update(t, R, state.omega, Rd)
-
-
-class PidAttitudeNode(AttitudeLoopNode):
-    def __init__(self):
-        super().__init__("pid_attitude", PARAMS, build, torque)
-
-
-def main(args=None):
-    from quad_core.node_tools import run
-    raise SystemExit(run(PidAttitudeNode, args))
+main = loop_main(__name__, PARAMS, build)
 
 
 if __name__ == "__main__":

@@ -46,22 +46,12 @@ import math
 import numpy as np
 
 from quad_core.rotation import quat_to_matrix
+from quad_core.so3 import euler_zyx, hat, matrix_zyx, rotation_rate
 from quad_core.types import AttitudeCommand, Reference, VehicleState
 
 E3 = np.array([0.0, 0.0, 1.0])
 MAX_GAP = 0.5           # s: a longer pause between two updates restarts the time-based terms
 DESCENT_FLOOR = 0.05    # F_z >= DESCENT_FLOOR m g: rotors cannot pull down
-
-
-def vee(m) -> np.ndarray:
-    """The axial vector of the skew part (m - m^T)/2 of ``m``."""
-    return np.array([m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]]) / 2.0
-
-
-def euler_zyx(R: np.ndarray) -> tuple:
-    """(phi, theta, psi) of R = Rz(psi) Ry(theta) Rx(phi)."""
-    return (math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1.0, min(1.0, R[2, 0]))),
-            math.atan2(R[1, 0], R[0, 0]))
 
 
 def quat_from_matrix(R: np.ndarray) -> np.ndarray:
@@ -320,6 +310,7 @@ class PidAttitudeController:
         if not (math.isfinite(w) and 0.0 < w <= 1.0):
             raise ValueError(f"yaw_weight must be in (0, 1], got {w}")
         self.yaw_weight = w
+        self.kp_weighted = self.kp * (1.0, 1.0, 1.0 / w)     # kp' of the docstring
         self.rate_p = _check3("rate_p", g.rate_p)
         self.rate_i = _check3("rate_i", g.rate_i, positive=False)
         self.rate_d = _check3("rate_d", g.rate_d, positive=False)
@@ -342,8 +333,7 @@ class PidAttitudeController:
         z, zd = R[:, 2], Rd[:, 2]
         c = float(z @ zd)
         if c > -1.0 + 1e-9:
-            k = np.cross(z, zd)
-            K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+            K = hat(np.cross(z, zd))
             R_red = (np.eye(3) + K + K @ K / (1.0 + c)) @ R        # Rodrigues: z -> zd
             mix = R_red.T @ Rd                                       # Rz(alpha)
             Rd = R_red @ rot_z(self.yaw_weight * math.atan2(mix[1, 0], mix[0, 0]))
@@ -354,16 +344,20 @@ class PidAttitudeController:
         Rd0, self._prev_Rd = self._prev_Rd, Rd
         if not (self.feedforward and dt > 0.0 and Rd0 is not None):
             return np.zeros(3)
-        A = Rd0.T @ Rd
-        angle = math.acos(max(-1.0, min(1.0, (np.trace(A) - 1.0) / 2.0)))
-        s = math.sin(angle)
-        return (angle / s if s > 1e-9 else 1.0) * vee(A) / dt      # vee(A) = sin(angle) n
+        return rotation_rate(Rd0, Rd, dt)
 
     def rate_setpoint(self, dt: float, R: np.ndarray, Rd: np.ndarray) -> np.ndarray:
         """W_sp = kp' e + R^T R_d W_d, limited per axis to max_rate (body frame, rad/s)."""
-        kp = self.kp * (1.0, 1.0, 1.0 / self.yaw_weight)
-        W_sp = kp * self.attitude_error(R, Rd) + R.T @ Rd @ self.setpoint_rate(dt, Rd)
+        W_sp = self.kp_weighted * self.attitude_error(R, Rd)
+        if self.feedforward:
+            W_sp = W_sp + R.T @ Rd @ self.setpoint_rate(dt, Rd)
         return np.clip(W_sp, -self.max_rate, self.max_rate)
+
+    def torque(self, t: float, state: VehicleState, setpoint, omega_d: float = 0.0):
+        """The attitude loop's step on the graph's inputs (quad_core.loop_nodes): the
+        measured state, the setpoint (roll, pitch, yaw); omega_d is not used."""
+        return self.update(t, np.array(quat_to_matrix(*state.quat)), state.omega,
+                           matrix_zyx(*setpoint))
 
     def update(self, t: float, R: np.ndarray, W, Rd: np.ndarray) -> np.ndarray:
         """One step at t: R body-to-world, W body rates (rad/s), R_d the setpoint; returns

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import fields
 import math
 
-from quad_core.loop_nodes import PositionLoopNode
+from quad_core.loop_nodes import loop_main
 from quad_core.node_tools import Gain, Param
 from quad_pid.pid import PidPositionController, PidPositionGains
 
@@ -47,14 +47,7 @@ def build(v: dict) -> PidPositionController:
                                  integral_limit=v["integral_limit"])
 
 
-class PidPositionNode(PositionLoopNode):
-    def __init__(self):
-        super().__init__("pid_position", PARAMS, build)
-
-
-def main(args=None):
-    from quad_core.node_tools import run
-    raise SystemExit(run(PidPositionNode, args))
+main = loop_main(__name__, PARAMS, build)
 
 
 if __name__ == "__main__":

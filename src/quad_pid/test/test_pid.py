@@ -13,8 +13,9 @@ from scipy.spatial.transform import Rotation
 import quad_pid.pid as pid
 from quad_core.rotation import euler_to_quat
 from quad_core.types import Reference, VehicleState
+from quad_core.so3 import euler_zyx
 from quad_pid.pid import (PidAttitudeController, PidAttitudeGains, PidPositionController,
-                          PidPositionGains, body_z_to_attitude, euler_zyx, quat_from_matrix)
+                          PidPositionGains, body_z_to_attitude, quat_from_matrix)
 
 RNG = np.random.default_rng(29)
 M, G = 1.8, 9.81

@@ -11,12 +11,9 @@ the rate feed-forward).
 """
 from __future__ import annotations
 
-import numpy as np
-
-from quad_core.loop_nodes import AttitudeLoopNode
+from quad_core.loop_nodes import loop_main
 from quad_core.node_tools import Gain, Param
-from quad_core.rotation import quat_to_matrix
-from quad_se3.geometric import SE3AttitudeController, SE3AttitudeGains, matrix_zyx
+from quad_se3.geometric import SE3AttitudeController, SE3AttitudeGains
 
 D = SE3AttitudeGains()
 AXES = ("roll", "pitch", "yaw")
@@ -43,19 +40,7 @@ def build(v: dict) -> SE3AttitudeController:
                                  feedforward=v["feedforward"])
 
 
-def torque(law: SE3AttitudeController, t: float, state, setpoint, omega_d) -> np.ndarray:
-    R = np.array(quat_to_matrix(*state.quat))
-    return law.update(t, R, state.omega, matrix_zyx(*setpoint))
-
-
-class SE3AttitudeNode(AttitudeLoopNode):
-    def __init__(self):
-        super().__init__("se3_attitude", PARAMS, build, torque)
-
-
-def main(args=None):
-    from quad_core.node_tools import run
-    raise SystemExit(run(SE3AttitudeNode, args))
+main = loop_main(__name__, PARAMS, build)
 
 
 if __name__ == "__main__":

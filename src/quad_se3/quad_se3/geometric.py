@@ -33,19 +33,10 @@ import math
 import numpy as np
 
 from quad_core.rotation import quat_to_matrix
+from quad_core.so3 import euler_zyx, matrix_zyx, rotation_rate, vee
 from quad_core.types import AttitudeCommand, Reference, VehicleState
 
 E3 = np.array([0.0, 0.0, 1.0])
-
-
-def hat(v) -> np.ndarray:
-    """[v]x: hat(v) @ u == cross(v, u)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def vee(m) -> np.ndarray:
-    """The inverse of :func:`hat`, of the skew part (m - m^T)/2 of ``m``."""
-    return np.array([m[2][1] - m[1][2], m[0][2] - m[2][0], m[1][0] - m[0][1]]) / 2.0
 
 
 def attitude_error(R: np.ndarray, Rd: np.ndarray) -> tuple:
@@ -53,20 +44,6 @@ def attitude_error(R: np.ndarray, Rd: np.ndarray) -> tuple:
     Psi = tr(I - R_d^T R) / 2 in [0, 2]."""
     A = Rd.T @ R
     return vee(A), 0.5 * (3.0 - np.trace(A))        # vee(A) = vee(A - A^T) / 2
-
-
-def euler_zyx(R: np.ndarray) -> tuple:
-    """(phi, theta, psi) of R = Rz(psi) Ry(theta) Rx(phi)."""
-    return (math.atan2(R[2, 1], R[2, 2]), -math.asin(max(-1.0, min(1.0, R[2, 0]))),
-            math.atan2(R[1, 0], R[0, 0]))
-
-
-def matrix_zyx(phi: float, theta: float, psi: float) -> np.ndarray:
-    cf, sf, ct, st, cp, sp = (math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta),
-                              math.cos(psi), math.sin(psi))
-    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
-                     [-st, ct * sf, ct * cf]])
 
 
 def _positive3(name: str, v) -> np.ndarray:
@@ -168,22 +145,25 @@ class SE3AttitudeController:
             t0, Rd0, Wd0 = self._prev
             dt = t - t0
             if 0.0 < dt <= 0.5:
-                A = Rd0.T @ Rd                    # body-frame rotation over dt
-                angle = math.acos(max(-1.0, min(1.0, (np.trace(A) - 1.0) / 2.0)))
-                s = math.sin(angle)
-                scale = angle / s if s > 1e-9 else 1.0
-                Wd = scale * vee(A) / dt          # vee(A) = sin(angle) n
+                Wd = rotation_rate(Rd0, Rd, dt)
                 dWd = (Wd - Wd0) / dt
         self._prev = (t, Rd, Wd)
         return Wd, dWd
 
+    def torque(self, t: float, state: VehicleState, setpoint, omega_d: float = 0.0):
+        """The attitude loop's step on the graph's inputs (quad_core.loop_nodes): the
+        measured state, the setpoint (roll, pitch, yaw); omega_d is not used."""
+        return self.update(t, np.array(quat_to_matrix(*state.quat)), state.omega,
+                           matrix_zyx(*setpoint))
+
     def update(self, t: float, R: np.ndarray, W, Rd: np.ndarray) -> np.ndarray:
         W = np.asarray(W, dtype=float)
         Wd, dWd = self.desired_rates(t, Rd)
-        e_R, _ = attitude_error(R, Rd)
         RtRd = R.T @ Rd
-        e_W = W - RtRd @ Wd
+        e_R = -vee(RtRd)                     # vee(R_d^T R), R_d^T R = (R^T R_d)^T
+        Wd_b = RtRd @ Wd                     # the desired rate in the body frame
+        e_W = W - Wd_b
         J = self.J
         M = (-self.kR * e_R - self.kW * e_W + np.cross(W, J @ W)
-             - J @ (hat(W) @ RtRd @ Wd - RtRd @ dWd))
+             - J @ (np.cross(W, Wd_b) - RtRd @ dWd))
         return np.clip(M, -self.torque_max, self.torque_max)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from quad_core.loop_nodes import PositionLoopNode
+from quad_core.loop_nodes import loop_main
 from quad_core.node_tools import Gain, Param
 from quad_se3.geometric import SE3PositionController, SE3PositionGains
 
@@ -38,14 +38,7 @@ def build(v: dict) -> SE3PositionController:
                                  max_thrust=v["max_thrust"])
 
 
-class SE3PositionNode(PositionLoopNode):
-    def __init__(self):
-        super().__init__("se3_position", PARAMS, build)
-
-
-def main(args=None):
-    from quad_core.node_tools import run
-    raise SystemExit(run(SE3PositionNode, args))
+main = loop_main(__name__, PARAMS, build)
 
 
 if __name__ == "__main__":

@@ -10,8 +10,8 @@ from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 from quad_core.types import Reference, VehicleState
-from quad_se3.geometric import (SE3AttitudeController, SE3PositionController, attitude_error,
-                                euler_zyx, hat, matrix_zyx, vee)
+from quad_core.so3 import euler_zyx, hat, matrix_zyx, vee
+from quad_se3.geometric import SE3AttitudeController, SE3PositionController, attitude_error
 
 RNG = np.random.default_rng(13)
 M, G = 1.8, 9.81

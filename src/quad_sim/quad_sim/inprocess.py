@@ -1,7 +1,7 @@
 """The whole loop of Figure 2 composed in one process, without ROS.
 
-Same objects the nodes wrap (trajectory, backstepping, LPV-MPC, plant), same order of
-operations as one lockstep cycle of the graph. Used by unit tests, by the benchmark
+Same objects the nodes wrap (trajectory, a position loop, an attitude loop, plant), same
+order of operations as one lockstep cycle of the graph. Used by unit tests, by the benchmark
 (to price the middleware) and for quick design studies.
 """
 from __future__ import annotations
@@ -10,11 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quad_backstepping.backstepping import BacksteppingController
-from quad_mpc.mpc import LpvMpc
 from quad_core.contract import omega_d
 from quad_sim.plant import Outcome, Plant
-from quad_core.rotation import body_rates_to_euler_rates
 
 
 @dataclass
@@ -43,12 +40,18 @@ class FlightLog:
         return np.max(np.abs(a["pos"][m] - a["ref"][m]), axis=0)
 
 
-def fly(plant: Plant, trajectory, position_ctrl: BacksteppingController, attitude_ctrl: LpvMpc,
-        duration: float, period: float, initial_position=(0.0, 0.0, -1.0),
+def fly(plant: Plant, trajectory, position_law, attitude_law, duration: float,
+        period: float, initial_position=(0.0, 0.0, -1.0),
         initial_euler=(0.0, 0.0, 0.0)) -> FlightLog:
-    """Fly ``trajectory`` for ``duration`` s with one control step every ``period`` s."""
+    """Fly ``trajectory`` for ``duration`` s with one control step every ``period`` s.
+
+    Any pair of loops: ``position_law.update(state, ref)`` -> AttitudeCommand,
+    ``attitude_law.torque(t, state, setpoint, omega_d)`` -> (U2, U3, U4), what the loop
+    nodes call (quad_core.loop_nodes); both are reset first where they have a reset."""
     plant.reset(position=initial_position, euler=initial_euler)
-    attitude_ctrl.reset()
+    for law in (position_law, attitude_law):
+        if hasattr(law, "reset"):
+            law.reset()
     log = FlightLog()
     steps = int(round(duration / period))
     exact = plant.noise_free          # then the measured attitude is the true one
@@ -59,56 +62,13 @@ def fly(plant: Plant, trajectory, position_ctrl: BacksteppingController, attitud
         t = (k * period_ns) * 1e-9
         meas = plant.measure()
         ref = trajectory.sample(t)
-        cmd = position_ctrl.update(meas, ref)
-        euler = meas.euler()
-        rates = body_rates_to_euler_rates(euler[0], euler[1], *meas.omega)  # euler_rates()
-        res = attitude_ctrl.update(euler, rates, (cmd.roll, cmd.pitch, cmd.yaw),
-                                   omega_d(plant.omega))
-        log.t.append(t)
-        log.pos.append(plant.s[0:3])
-        log.ref.append(ref.position)
-        log.euler.append(euler if exact else plant.state().euler())
-        log.att_sp.append((cmd.roll, cmd.pitch, cmd.yaw))
-        log.u.append((cmd.thrust, *res.torque))
-        if k == steps:
-            break
-        out = plant.step((cmd.thrust, *res.torque), period)
-        if out != Outcome.RUNNING:
-            log.outcome = out
-            break
-    if log.outcome == Outcome.RUNNING:
-        log.outcome = Outcome.FINISHED
-    log.mpc_failures = attitude_ctrl.failures
-    return log
-
-
-def fly_pair(plant: Plant, trajectory, position_law, attitude_law, torque, duration: float,
-             period: float, initial_position=(0.0, 0.0, -1.0),
-             initial_euler=(0.0, 0.0, 0.0)) -> FlightLog:
-    """Like :func:`fly` for any pair of loops: ``position_law.update(state, ref)`` ->
-    AttitudeCommand, ``torque(attitude_law, t, state, setpoint, omega_d)`` -> (U2, U3, U4)
-    (the ``torque`` of the attitude loop's node module, what its node calls). The attitude
-    setpoint goes through its quaternion, as on the wire."""
-    from quad_core.contract import check_attitude
-    from quad_core.rotation import euler_to_quat
-    plant.reset(position=initial_position, euler=initial_euler)
-    for law in (position_law, attitude_law):
-        if hasattr(law, "reset"):
-            law.reset()
-    log = FlightLog()
-    steps = int(round(duration / period))
-    period_ns = int(round(period * 1e9))
-    for k in range(steps + 1):
-        t = (k * period_ns) * 1e-9
-        meas = plant.measure()
-        ref = trajectory.sample(t)
         cmd = position_law.update(meas, ref)
-        setpoint, _ = check_attitude(euler_to_quat(cmd.roll, cmd.pitch, cmd.yaw))
-        tau = tuple(torque(attitude_law, t, meas, setpoint, omega_d(plant.omega)))
+        setpoint = (cmd.roll, cmd.pitch, cmd.yaw)
+        tau = tuple(attitude_law.torque(t, meas, setpoint, omega_d(plant.omega)))
         log.t.append(t)
         log.pos.append(plant.s[0:3])
         log.ref.append(ref.position)
-        log.euler.append(plant.state().euler())
+        log.euler.append(meas.euler() if exact else plant.state().euler())
         log.att_sp.append(setpoint)
         log.u.append((cmd.thrust, *tau))
         if k == steps:
@@ -119,4 +79,5 @@ def fly_pair(plant: Plant, trajectory, position_law, attitude_law, torque, durat
             break
     if log.outcome == Outcome.RUNNING:
         log.outcome = Outcome.FINISHED
+    log.mpc_failures = getattr(attitude_law, "failures", 0)
     return log
