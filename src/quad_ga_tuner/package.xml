@@ -8,7 +8,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>quad_backstepping</exec_depend>
   <exec_depend>quad_bringup</exec_depend>
   <exec_depend>quad_core</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>

@@ -6,12 +6,25 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
+from harness import wait_for
 from quad_backstepping.backstepping import PAPER_GAINS
+from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
 from quad_ga_tuner.episodes import Worker
+
+TUNER = [sys.executable, "-m", "quad_ga_tuner.tuner_node"]
+
+
+def tuner(*args, timeout=600) -> subprocess.CompletedProcess:
+    """The tuner node run to its end in a ROS domain of its own (its workers pick theirs)."""
+    domain = pick_domain_id()
+    try:
+        return subprocess.run([*TUNER, *args], env=graph_env(domain), capture_output=True,
+                              text=True, timeout=timeout)
+    finally:
+        release_domain_id(domain)
 
 
 def test_worker_scores_episodes_and_survives_failures(tmp_path):
@@ -33,9 +46,7 @@ def test_worker_scores_episodes_and_survives_failures(tmp_path):
         th = threading.Thread(target=lambda: box.update(r=w.evaluate(PAPER_GAINS)))
         th.start()
         bs = next(p for p in w.procs if p.name.startswith("quad_backstepping"))
-        deadline = time.monotonic() + 30
-        while len(w.rec.data["state"]) < 20 and time.monotonic() < deadline:
-            time.sleep(0.002)
+        wait_for(lambda: len(w.rec.data["state"]) >= 20, 30, "an episode under way")
         bs.proc.send_signal(signal.SIGKILL)
         th.join(120)
         died = box["r"]
@@ -49,10 +60,8 @@ def test_worker_scores_episodes_and_survives_failures(tmp_path):
 
 
 def run_tuner(out):
-    cmd = [sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes", "4",
-           "--workers", "2", "--population", "4", "--episode-duration", "1.5",
-           "--seed", "7", "--output-dir", str(out)]
-    p = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    p = tuner("--episodes", "4", "--workers", "2", "--population", "4",
+              "--episode-duration", "1.5", "--seed", "7", "--output-dir", str(out))
     assert p.returncode == 0, p.stderr
     return (out / next(out.iterdir()).name)
 
@@ -106,8 +115,7 @@ def test_bad_tuner_settings_fail_at_start_with_the_reason():
     for args, why in ((["--mode", "both"], "mode must be per_axis or joint"),
                       (["--ros-args", "-p", "nonsense:=1"], "unknown parameter 'nonsense'"),
                       (["--episodes", "0"], "episodes")):
-        p = subprocess.run([sys.executable, "-m", "quad_ga_tuner.tuner_node", *args],
-                           capture_output=True, text=True, timeout=60)
+        p = tuner(*args, timeout=60)
         assert p.returncode == 2, (args, p.stderr)
         assert why in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
 
@@ -124,8 +132,9 @@ def test_same_seed_gives_bit_identical_gains_over_the_graph(tmp_path):
 
 def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
     # `./quad tune --attach N`: the graph runs elsewhere (here: the harness's processes in
-    # their own domain); the worker only drives its parameter and reset services.
-    graph.start_stack(plant={"autostart": "false", "duration": 2.0,
+    # their own domain); the worker only drives its parameter and reset services. The graph
+    # was started for 60 s episodes: the worker's episodes are its own 2 s all the same.
+    graph.start_stack(plant={"autostart": "false", "duration": 60.0,
                              "command_timeout": 10.0})
     w = Worker(0, episode_duration=2.0, episode_timeout=60.0, domain=graph.domain,
                spawn=False)
@@ -135,6 +144,9 @@ def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
         assert 0.0 < first["total"] < 1000.0
         assert w.evaluate(PAPER_GAINS)["total"] == first["total"]
         assert w.evaluate([-1.0, 5, 5, 5, 5, 5])["status"] == "failed"
+        assert not w.lost                               # a refusal is no broken graph
+        status, table = w.run_episode()
+        assert int(status["steps"]) == 200 and len(table) == 201
         assert w.procs == [] and w.restarts == 0       # it never started or restarted nodes
     finally:
         w.close()
@@ -174,11 +186,9 @@ def test_the_ga_tunes_any_loop_and_its_gains_file_flies(tmp_path):
     import yaml
     from flights import fly
     out = tmp_path / "out"
-    p = subprocess.run([sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes", "3",
-                        "--workers", "1", "--population", "4", "--episode-duration", "1.5",
-                        "--position", "se3", "--attitude", "se3", "--tune", "attitude",
-                        "--mode", "joint", "--output-dir", str(out)],
-                       capture_output=True, text=True, timeout=600)
+    p = tuner("--episodes", "3", "--workers", "1", "--population", "4",
+              "--episode-duration", "1.5", "--position", "se3", "--attitude", "se3",
+              "--tune", "attitude", "--mode", "joint", "--output-dir", str(out))
     assert p.returncode == 0, p.stderr[-3000:]
     gains = Path(p.stdout.strip())
     data = yaml.safe_load(gains.read_text())
@@ -202,7 +212,6 @@ def test_the_ga_tunes_any_loop_and_its_gains_file_flies(tmp_path):
     (["--position", "lqr"], "no position loop 'lqr'"),
 ])
 def test_a_tuning_the_loops_cannot_do_is_refused_at_start(args, why):
-    p = subprocess.run([sys.executable, "-m", "quad_ga_tuner.tuner_node", *args],
-                       capture_output=True, text=True, timeout=60)
+    p = tuner(*args, timeout=60)
     assert p.returncode == 2, (args, p.stderr)
     assert why in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)

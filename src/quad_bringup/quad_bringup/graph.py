@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, LOOPS, PLANT, POSITION_LOOP,
-                                REFERENCE, loop)
+                                REFERENCE, loop, loop_names, loop_of_node)
 from quad_core.dds import package_prefix, use_dds_profile
 
 
@@ -81,9 +81,9 @@ LAUNCH_ARGUMENTS = (
     ("gains", "", "a gains params file for the loops (what ./quad tune writes)"),
     ("duration", "", "flight duration, s (default: the preset's)"),
     ("position", DEFAULT_LOOPS[POSITION_LOOP], "position loop: "
-     + ", ".join(lp.name for lp in LOOPS if lp.role == POSITION_LOOP)),
+     + ", ".join(loop_names(POSITION_LOOP))),
     ("attitude", DEFAULT_LOOPS[ATTITUDE_LOOP], "attitude loop: "
-     + ", ".join(lp.name for lp in LOOPS if lp.role == ATTITUDE_LOOP)),
+     + ", ".join(loop_names(ATTITUDE_LOOP))),
 )
 
 
@@ -92,31 +92,47 @@ def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gai
                  attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> list:
     """The launch_ros ``Node`` arguments of the graph, from the same :func:`node_spec` as
     ``./quad fly`` (which adds only what its recorder needs: autostart false, record_window).
-    Values are typed as rcl types a ``-p`` value (YAML)."""
+    Each value has the type its node declares (as ./quad fly's, by quad_bringup.preflight,
+    which also refuses a bad one before anything starts: duration:=30 is the double 30.0)."""
     import yaml
+    from quad_bringup.preflight import merged_values
     plant = {}
     if mode:
         plant["mode"] = mode
     if duration:
         plant["duration"] = duration
     out = []
-    for i, (package, executable, node) in enumerate(graph_nodes(position, attitude)):
-        spec = node_spec(package, config, plant if package == "quad_sim" else None,
-                         namespace, gains_files(gains, node, i == 2))
+    for package, executable, node in graph_nodes(position, attitude):
+        given = plant if node == PLANT else None
+        spec = node_spec(package, config, given, namespace, gains_files(gains, node))
+        typed = merged_values(node, config, gains_files(gains, node), given)
+        values = {k: typed[k] if k in typed else yaml.safe_load(v)
+                  for k, v in spec["params"].items()}
         out.append({"package": package, "executable": executable,
                     "namespace": namespace or None, "output": "screen",
-                    "parameters": [*spec["params_files"],
-                                   {k: yaml.safe_load(v) for k, v in spec["params"].items()}],
+                    "parameters": [*spec["params_files"], values],
                     "remappings": spec["remappings"]})
     return out
 
 
-def gains_files(gains: str, node: str, position_loop: bool) -> list:
+def start_graph(nodes, config: str | None, env: dict, log_dir: Path | None = None,
+                params: dict | None = None) -> list:
+    """Start ``nodes`` ((package, executable, node name) triples, e.g. :func:`graph_nodes`)
+    as ``ros2 run`` would: each with its package's ``config`` and ``params[node]`` as ``-p``
+    values. Returns their :class:`Process` es."""
+    params = params or {}
+    return [Process(pkg, exe, node_args(pkg, config, params.get(node)), env, log_dir,
+                    name=f"{pkg}_{exe}") for pkg, exe, node in nodes]
+
+
+def gains_files(gains: str, node: str) -> list:
     """[gains] if the gains params file ``gains`` is for ``node``: it has an entry for that
-    node's name, or a ``/**`` entry and the node is the position loop (a file of the study's
+    node's name, or a ``/**`` entry and the node is a position loop (a file of the study's
     k1..k6 gains)."""
     if not gains:
         return []
+    lp = loop_of_node(node)
+    position_loop = lp is not None and lp.role == POSITION_LOOP
     import yaml
     try:
         keys = {str(k) for k in (yaml.safe_load(Path(gains).read_text()) or {})}

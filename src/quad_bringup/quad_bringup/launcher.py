@@ -30,6 +30,7 @@ from quad_bringup.metrics import COLUMNS
 from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
                                 node_args, pick_domain_id, release_domain_id, rss_mb,
                                 stop_all)
+from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
 from quad_core.dds import DDS_PROFILE_VAR
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted",
@@ -44,8 +45,8 @@ def node_specs(config: str, gains: str | None, overrides: dict, namespace: str,
     """(package, executable, ros_args) for each node of the graph; ``overrides`` by node
     name."""
     return [(pkg, exe, node_args(pkg, config, overrides.get(node), namespace,
-                                 gains_files(gains, node, i == 2)))
-            for i, (pkg, exe, node) in enumerate(nodes)]
+                                 gains_files(gains, node)))
+            for pkg, exe, node in nodes]
 
 
 def parse_overrides(items, nodes=NODES) -> dict:
@@ -76,11 +77,6 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message):
         self.exit(2, f"{self.prog}: {message} (see {self.prog} --help)\n")
-
-
-def _loops(role: str) -> list:
-    from quad_core.contract import LOOPS
-    return [lp.name for lp in LOOPS if lp.role == role]
 
 
 def _positive(text: str) -> float:
@@ -120,9 +116,11 @@ def main(argv=None) -> int:
                     help="config name in share/<pkg>/config (tuned, paper) [tuned]")
     ap.add_argument("--duration", type=_positive,
                     help="s of simulated flight (default: config)")
-    ap.add_argument("--position", default="backstepping", choices=_loops("position"),
+    ap.add_argument("--position", default=DEFAULT_LOOPS[POSITION_LOOP],
+                    choices=loop_names(POSITION_LOOP),
                     help="position loop [backstepping, the study's]")
-    ap.add_argument("--attitude", default="mpc", choices=_loops("attitude"),
+    ap.add_argument("--attitude", default=DEFAULT_LOOPS[ATTITUDE_LOOP],
+                    choices=loop_names(ATTITUDE_LOOP),
                     help="attitude loop [mpc, the study's LPV-MPC]")
     ap.add_argument("--gains", help="gains params YAML for the loops (e.g. from ./quad tune)")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), help="plant mode")
@@ -146,7 +144,8 @@ def main(argv=None) -> int:
         print(f"fly: {e}", file=sys.stderr)
         return 2
     try:
-        pair = "" if (a.position, a.attitude) == ("backstepping", "mpc") else \
+        pair = "" if (a.position, a.attitude) == (DEFAULT_LOOPS[POSITION_LOOP],
+                                                   DEFAULT_LOOPS[ATTITUDE_LOOP]) else \
             f"-{a.position}-{a.attitude}"
         run_dir = make_run_dir(a.runs_dir, a.name, Path(a.config).stem + pair)
         csv_file = open(run_dir / "flight.csv", "w")  # noqa: SIM115 (written as it flies)
@@ -439,11 +438,10 @@ def preflight(a):
     a.namespace = check_namespace(a.namespace)
     if a.domain_id is not None:
         check_domain_id(a.domain_id)
-    values = {node: merged_values(node, a.config, gains_files(a.gains, node, i == 2),
-                                  overrides.get(node))
-              for i, (_, _, node) in enumerate(nodes)}
-    if a.gains and not any(gains_files(a.gains, n, i == 2) for i, (_, _, n) in
-                           enumerate(nodes)):
+    gains = {node: gains_files(a.gains, node) for _, _, node in nodes}
+    values = {node: merged_values(node, a.config, gains[node], overrides.get(node))
+              for _, _, node in nodes}
+    if a.gains and not any(gains.values()):
         raise ValueError(f"--gains {a.gains}: the file has no entry for "
                          f"{nodes[2][2]} or {nodes[3][2]} (nor /** for the position loop)")
     # Each -p value as the type the node declares (a "16" for a double is sent as 16.0:

@@ -7,7 +7,6 @@ from __future__ import annotations
 import importlib.util
 import sys
 import types
-from pathlib import Path
 
 import pytest
 import yaml
@@ -110,13 +109,15 @@ def test_the_launch_file_is_installed_and_declares_its_arguments():
      {"plant": {"mode": "realtime", "duration": "30.0"}}, "", None),
     ({"namespace": "/quad1", "gains": "GAINS"}, {}, "/quad1", "GAINS"),
     ({"position": "se3", "attitude": "mpc", "config": "paper"}, {}, "", None),
-    ({"position": "pid", "attitude": "se3", "gains": "GAINS"}, {}, "", "GAINS"),
+    ({"position": "backstepping", "attitude": "se3", "gains": "GAINS"}, {}, "", "GAINS"),
 ])
 def test_the_launch_file_starts_the_nodes_of_quad_fly(arguments, overrides, namespace, gains,
                                                       tmp_path):
     if gains:
         g = tmp_path / "gains.yaml"
-        g.write_text("/**:\n  ros__parameters:\n    k1: 20.0\n"
+        # A /** file goes to the position loop; a node's own entry to that node alone.
+        g.write_text("/**:\n  ros__parameters:\n    k1: 20.0\n" if "attitude" not in arguments
+                     else "/**/backstepping:\n  ros__parameters:\n    k1: 20.0\n"
                      "/**/se3_attitude:\n  ros__parameters:\n    kr_roll: 1.0\n")
         arguments = {**arguments, "gains": str(g)}
         gains = str(g)
@@ -135,3 +136,14 @@ def test_the_launch_file_starts_the_nodes_of_quad_fly(arguments, overrides, name
 def test_a_bad_config_name_fails_before_any_node_starts():
     with pytest.raises(LookupError, match="no config 'nope'"):
         launched({"config": "nope"})
+
+
+def test_a_launch_argument_gets_the_type_its_node_declares():
+    # duration:=30 is the double 30.0 the plant declares (as YAML it is the integer 30,
+    # which rclpy refuses for a double parameter); a value the node refuses fails first.
+    _, nodes = launched({"duration": "30"})
+    values = nodes[0]["parameters"][-1]
+    assert values["duration"] == 30.0 and type(values["duration"]) is float
+    assert values["use_sim_time"] is False
+    with pytest.raises(ValueError, match="duration"):
+        launched({"duration": "-5"})

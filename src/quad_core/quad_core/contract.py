@@ -60,11 +60,12 @@ class Loop:
     node: str
     module: str
     study: bool = False    # one of the study's two loops (it has a paper preset)
+    baseline: str = ""     # the config whose gains the GA scores first ("": the graph's)
 
 
 LOOPS = (
     Loop(POSITION_LOOP, "backstepping", "quad_backstepping", "controller", "backstepping",
-         "quad_backstepping.backstepping_node", study=True),
+         "quad_backstepping.backstepping_node", study=True, baseline="paper"),  # Table 1
     Loop(POSITION_LOOP, "se3", "quad_se3", "position", "se3_position",
          "quad_se3.position_node"),
     Loop(POSITION_LOOP, "pid", "quad_pid", "position", "pid_position",
@@ -79,21 +80,33 @@ LOOPS = (
 DEFAULT_LOOPS = {POSITION_LOOP: "backstepping", ATTITUDE_LOOP: "mpc"}   # the study's pair
 
 
+def loop_names(role: str) -> list:
+    """The names ``--position`` (role POSITION_LOOP) or ``--attitude`` takes."""
+    return [lp.name for lp in LOOPS if lp.role == role]
+
+
+def loop_of_node(node: str) -> Loop | None:
+    """The loop a node of the graph runs, or None (the plant, the reference)."""
+    return next((lp for lp in LOOPS if lp.node == node), None)
+
+
 def loop(role: str, name: str) -> Loop:
     """The loop ``name`` of ``role``; ValueError naming the choices otherwise."""
     for lp in LOOPS:
         if lp.role == role and lp.name == name:
             return lp
-    names = ", ".join(lp.name for lp in LOOPS if lp.role == role)
+    names = ", ".join(loop_names(role))
     raise ValueError(f"no {role} loop {name!r} (one of {names})")
 
 
-def publishers(position: str = "backstepping", attitude: str = "mpc") -> dict:
+def publishers(position: str = DEFAULT_LOOPS[POSITION_LOOP],
+               attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> dict:
     """Topic name -> the node that publishes it in a graph flying this pair of loops."""
     nodes = {PLANT: PLANT, REFERENCE: REFERENCE, RECORDER: RECORDER,
              POSITION_LOOP: loop(POSITION_LOOP, position).node,
              ATTITUDE_LOOP: loop(ATTITUDE_LOOP, attitude).node}
     return {t.name: nodes[t.publisher] for t in TOPICS}
+
 
 TOPICS = (
     Topic("clock", "rosgraph_msgs/msg/Clock", PLANT, stepped=True,

@@ -59,6 +59,7 @@ def error_window(trajectory: str) -> float:
     return TRANSIENT + step
 
 
+HOVER_THRUST = 1.8 * 9.81     # N: m g of the study's vehicle, as every loop's model has it
 START = (0.0, 0.0, -1.0)      # the default initial position (the plant's preset)
 START_OFFSET = 0.3            # m: seeded uniform offset per axis
 START_ANGLE = math.radians(5.0)   # rad: seeded uniform roll and pitch
@@ -127,8 +128,7 @@ def episode_params(ep: Episode, duration: float) -> dict:
     return {"plant": plant, "reference": ref}
 
 
-def episode_metrics(table: np.ndarray, status: dict, transient: float = TRANSIENT,
-                    mass: float = 1.8, gravity: float = 9.81) -> dict:
+def episode_metrics(table: np.ndarray, status: dict, transient: float = TRANSIENT) -> dict:
     """What one episode shows: outcome, position error from ``transient`` on (max and RMS
     of |r - p|, and the max per axis), the RMS error over the whole episode, control
     effort, max tilt, saturation."""
@@ -156,15 +156,14 @@ def episode_metrics(table: np.ndarray, status: dict, transient: float = TRANSIEN
     out["max_tilt_deg"] = float(np.degrees(np.max(tilt(table[:, IDX["roll"]],
                                                       table[:, IDX["pitch"]]))))
     # RMS of the thrust beyond hover (N) and of the torque vector (N m), over the episode
-    out["effort_thrust"] = float(np.sqrt(np.mean((table[:, IDX["u1"]] - mass * gravity)
-                                                 ** 2)))
+    out["effort_thrust"] = float(np.sqrt(np.mean((table[:, IDX["u1"]] - HOVER_THRUST) ** 2)))
     tau = table[:, [IDX["u2"], IDX["u3"], IDX["u4"]]]
     out["effort_torque"] = float(np.sqrt(np.mean(np.sum(tau ** 2, axis=1))))
     return out
 
 
-METRICS = ("max_error", "rms_error", "rms_error_all", "max_tilt_deg", "effort_thrust", "effort_torque",
-           "saturated_fraction")
+METRICS = ("max_error", "rms_error", "rms_error_all", "max_tilt_deg", "effort_thrust",
+           "effort_torque", "saturated_fraction")
 
 
 def _spread(values) -> dict:

@@ -20,7 +20,6 @@ timing.json (wall times, retries, lost workers) and the tuning runs.
 """
 from __future__ import annotations
 
-import argparse
 from collections import deque
 import datetime as dt
 import json
@@ -90,7 +89,7 @@ def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
     LookupError if none shows up within ``timeout``."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from quad_core.contract import ATTITUDE_LOOP, LOOPS, POSITION_LOOP
+    from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, loop_of_node
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("compare_probe", context=ctx)
@@ -98,8 +97,9 @@ def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             names = set(node.get_node_names())
-            pos = [lp.name for lp in LOOPS if lp.role == POSITION_LOOP and lp.node in names]
-            att = [lp.name for lp in LOOPS if lp.role == ATTITUDE_LOOP and lp.node in names]
+            loops = [lp for lp in map(loop_of_node, names) if lp is not None]
+            pos = [lp.name for lp in loops if lp.role == POSITION_LOOP]
+            att = [lp.name for lp in loops if lp.role == ATTITUDE_LOOP]
             if "plant" in names and len(pos) == 1 and len(att) == 1:
                 return pos[0], att[0]
             time.sleep(0.1)
@@ -113,7 +113,7 @@ def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
 def tune_pairs(a, out: Path, say, stop) -> dict:
     """pair -> {node: {parameter: value}}: the GA's best gains of both loops of each pair
     (the same budget, fitness, seed and episode for all)."""
-    from quad_ga_tuner.tuner_node import DEFAULTS, space_of, tune
+    from quad_ga_tuner.tuner_node import DEFAULTS, tune
     gains = {}
     for pos, att in a.pair_list:
         o = dict(DEFAULTS, position=pos, attitude=att, tune="both", mode="joint",
@@ -121,12 +121,10 @@ def tune_pairs(a, out: Path, say, stop) -> dict:
                  episode_duration=a.tune_duration, episode_timeout=a.episode_timeout,
                  config=a.config, output_dir=str(out / "tune" / f"{pos}+{att}"))
         say(f"compare: tuning {pos}+{att} ({a.tune_episodes} episodes)")
-        code = tune(o, lambda status: None, stop)
+        code, best = tune(o, lambda status: None, stop)
         if code != 0:
             raise RuntimeError(f"tuning {pos}+{att} ended with exit code {code}")
-        folder = next(iter(sorted((out / "tune" / f"{pos}+{att}").iterdir())))
-        best = json.loads((folder / "summary.json").read_text())["best_gains"]
-        gains[f"{pos}+{att}"] = space_of(o, a.config).values(best)
+        gains[f"{pos}+{att}"] = best
     return gains
 
 
@@ -152,24 +150,22 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop) -> tupl
                    for i in range(a.workers)]
         workers += [Worker(len(workers) + j, a.config, domain=d, spawn=False, **common)
                     for j, (d, p) in enumerate(remote) if p == (pos, att)]
-        for w in workers:
-            w.alive = True
         if not workers:
             say(f"compare: no worker graph flies {pair}; its episodes are not flown")
         queue = deque(eps)
         tries: dict = {}
         say(f"compare: {pair}: {len(eps)} episodes on {len(workers)} graph(s)")
 
-        flying = [0]             # episodes in flight: one may yet come back to the queue
+        flying = 0               # episodes in flight: one may yet come back to the queue
 
         def serve(w):
-            nonlocal retried
-            while not stop():
+            nonlocal flying
+            while not stop() and not w.lost:
                 with lock:
                     ep = queue.popleft() if queue else None
-                    if ep is None and not flying[0]:
+                    if ep is None and not flying:
                         return
-                    flying[0] += ep is not None
+                    flying += ep is not None
                 if ep is None:
                     time.sleep(0.05)
                     continue
@@ -177,9 +173,7 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop) -> tupl
                     fly_one(w, ep)
                 finally:
                     with lock:
-                        flying[0] -= 1
-                if not w.alive:
-                    return
+                        flying -= 1
 
         def fly_one(w, ep):
             nonlocal retried
@@ -188,22 +182,20 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop) -> tupl
             try:
                 st, table = w.run_episode(None, params)
             except EpisodeError as e:
+                # A broken graph (restarted if it is ours, lost if attached) costs only
+                # this episode: it is flown again. A refusal would be refused again.
                 with lock:
                     tries[ep] = tries.get(ep, 0) + 1
-                    if tries[ep] <= a.retries:
+                    if e.broken and tries[ep] <= a.retries:
                         queue.append(ep)
                         retried += 1
                     else:
                         results[ep.key()] = {"outcome": "not_flown", "reason": str(e)}
+                    if w.lost:
+                        lost.append({"domain": w.domain, "episode": ep.key(),
+                                     "reason": str(e)})
                 say(f"compare: {ep.key()} not flown on worker {w.index} "
                     f"(domain {w.domain}): {e}")
-                if w.spawn:
-                    w.restart_graph()
-                    return
-                with lock:
-                    lost.append({"domain": w.domain, "episode": ep.key(),
-                                 "reason": str(e)})
-                w.alive = False
                 return
             m = C.episode_metrics(table, st, C.error_window(ep.trajectory))
             with lock:
@@ -257,7 +249,7 @@ def run(a, say, stop) -> int:
             "conditions": a.condition_list, "seeds": a.seeds, "first_seed": a.first_seed,
             "duration": a.duration, "config": a.config, "tune_episodes": a.tune_episodes,
             "tune_duration": a.tune_duration, "tune_seed": a.tune_seed,
-            "gains": {k: {n: v for n, v in g.items()} for k, g in gains.items()}}
+            "gains": gains}
     (out / "comparison.json").write_text(C.dumps({"meta": meta, "rows": rows}))
     (out / "episodes.json").write_text(C.dumps(results))
     (out / "gains.json").write_text(C.dumps(meta["gains"]))

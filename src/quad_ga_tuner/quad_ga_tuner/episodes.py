@@ -28,8 +28,9 @@ from std_srvs.srv import Trigger
 
 from quad_ga_tuner.fitness import FitnessSpec, score
 from quad_ga_tuner.space import GeneSpace
-from quad_bringup.graph import (Process, graph_env, graph_nodes, node_args, pick_domain_id,
-                                release_domain_id, stop_all)
+from quad_bringup.graph import (graph_env, graph_nodes, pick_domain_id, release_domain_id,
+                                start_graph, stop_all)
+from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP
 from quad_core.node_tools import make_executor, spin
 from quad_bringup.recorder import FlightRecorder
 
@@ -52,7 +53,13 @@ def _value(v) -> ParameterValue:
 
 
 class EpisodeError(Exception):
-    """A candidate could not be scored; the message is the reason."""
+    """An episode could not be flown; the message is the reason. ``broken``: the graph
+    failed (a node died, a service or the episode did not answer in time), not the
+    candidate."""
+
+    def __init__(self, reason: str, broken: bool = False):
+        super().__init__(reason)
+        self.broken = broken
 
 
 class Worker:
@@ -60,7 +67,8 @@ class Worker:
                  episode_timeout: float = 120.0, log_dir: Path | None = None,
                  domain: int | None = None, spawn: bool = True, namespace: str = "",
                  spec: FitnessSpec | None = None, plant_params: dict | None = None,
-                 position: str = "backstepping", attitude: str = "mpc",
+                 position: str = DEFAULT_LOOPS[POSITION_LOOP],
+                 attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP],
                  space: GeneSpace | None = None, node_params: dict | None = None):
         """``space``: what a gain vector means (default: the position loop's gains).
         ``node_params``: node -> {parameter: value} given to the graph's nodes at start
@@ -76,7 +84,9 @@ class Worker:
         self.plant_params = plant_params or {}
         self.node_params = node_params or {}
         self.nodes = graph_nodes(position, attitude)
-        self.space = space or GeneSpace.of(position, attitude, "position", config)
+        self._space = space
+        self.pair = (position, attitude)
+        self.lost = False
         self.own_domain = domain is None
         self.domain = pick_domain_id() if domain is None else domain
         self.procs: list = []
@@ -102,17 +112,19 @@ class Worker:
         if spawn:
             self._start_graph()
 
+    @property
+    def space(self) -> GeneSpace:
+        """What a gain vector means (built when first needed: the position loop's gains)."""
+        if self._space is None:
+            self._space = GeneSpace.of(*self.pair, "position", self.config)
+        return self._space
+
     # -- graph -----------------------------------------------------------------------------
     def _start_graph(self) -> None:
-        env = graph_env(self.domain)
-        plant = {"autostart": "false", "duration": repr(float(self.duration)),
-                 "command_timeout": "10.0", **self.plant_params}
+        plant = {"autostart": "false", "command_timeout": "10.0", **self.plant_params}
         logs = self.log_dir / f"worker{self.index}" if self.log_dir else None
-        self.procs = []
-        for pkg, exe, node in self.nodes:
-            args = node_args(pkg, self.config, plant if node == "plant" else
-                             self.node_params.get(node))
-            self.procs.append(Process(pkg, exe, args, env, logs, name=f"{pkg}_{exe}"))
+        self.procs = start_graph(self.nodes, self.config, graph_env(self.domain), logs,
+                                 {**self.node_params, "plant": plant})
 
     def restart_graph(self) -> None:
         if not self.spawn:
@@ -132,9 +144,9 @@ class Worker:
                 return v
             dead = self.dead()
             if dead:
-                raise EpisodeError(f"node died: {', '.join(dead)}")
+                raise EpisodeError(f"node died: {', '.join(dead)}", broken=True)
             if time.monotonic() > deadline:
-                raise EpisodeError(f"timeout: {what} within {timeout:.0f} s")
+                raise EpisodeError(f"timeout: {what} within {timeout:.0f} s", broken=True)
             time.sleep(0.005)
 
     def _call(self, client, request, what: str, attempts: int = 3):
@@ -153,17 +165,14 @@ class Worker:
 
     # -- one episode ---------------------------------------------------------------------
     def evaluate(self, gains) -> dict:
-        """Score ``gains`` (k1..k6) on one episode; never raises."""
+        """Score ``gains`` (a vector of ``space``) on one episode; never raises."""
         t0 = time.monotonic()
         try:
             res = self._episode(gains)
         except EpisodeError as e:
-            reason = str(e)
             pen = self.spec.fail_penalty * 2.0
             res = {"x": pen, "y": pen, "z": pen, "total": 3 * pen, "status": "failed",
-                   "reason": reason}
-            if reason.startswith(("node died", "timeout")):
-                self.restart_graph()
+                   "reason": str(e)}
         res["wall_s"] = time.monotonic() - t0
         res["worker"] = self.index
         self.episodes += 1
@@ -189,10 +198,22 @@ class Worker:
                 raise EpisodeError(f"{what} refused by {node}: {r.result.reason}")
 
     def run_episode(self, gains=None, params: dict | None = None) -> tuple:
-        """Fly one episode with ``gains`` (a vector of ``space``; None: as the graph is) and
-        ``params`` (node -> {parameter: value}, e.g. the plant's seed or the reference's
-        trajectory): (the plant's final status, the flight table). EpisodeError when it
-        could not be flown."""
+        """Fly one episode of ``episode_duration`` s with ``gains`` (a vector of ``space``;
+        None: as the graph is) and ``params`` (node -> {parameter: value}, e.g. the plant's
+        seed or the reference's trajectory): (the plant's final status, the flight table).
+        EpisodeError when it could not be flown; when the graph is broken, a graph of this
+        worker's own is restarted and an attached one marked ``lost``."""
+        try:
+            return self._run_episode(gains, params)
+        except EpisodeError as e:
+            if e.broken:
+                if self.spawn:
+                    self.restart_graph()
+                else:
+                    self.lost = True
+            raise
+
+    def _run_episode(self, gains, params) -> tuple:
         self._wait(self.rec.connected, 60.0, "graph connected")
         if gains is not None:
             try:
@@ -200,7 +221,10 @@ class Worker:
             except ValueError as e:
                 raise EpisodeError(f"gains refused: {e}") from None
             self.set_params(values, "gains")
-        self.set_params(params or {})
+        # Every episode says how long it is: an attached graph has its own config.
+        params = dict(params or {})
+        params["plant"] = {"duration": float(self.duration), **params.get("plant", {})}
+        self.set_params(params)
         for node, cli in self.cli_reset.items():
             if not self._call(cli, Trigger.Request(), f"{node} reset").success:
                 raise EpisodeError(f"{node} reset failed")

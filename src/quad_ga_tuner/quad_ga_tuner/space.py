@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, loop
+from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop, loop_of_node
 
 TUNED = {"position": (POSITION_LOOP,), "attitude": (ATTITUDE_LOOP,),
          "both": (POSITION_LOOP, ATTITUDE_LOOP)}
@@ -24,9 +24,11 @@ TUNED = {"position": (POSITION_LOOP,), "attitude": (ATTITUDE_LOOP,),
 class GeneSpace:
     genes: list                      # [(node name, Gain)], in vector order
     base: dict = field(default_factory=dict)    # node -> its values before tuning
+    config: str | None = None        # the graph's config (base's)
 
     @classmethod
-    def of(cls, position: str = "backstepping", attitude: str = "mpc",
+    def of(cls, position: str = DEFAULT_LOOPS[POSITION_LOOP],
+           attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP],
            tune: str = "position", config: str | None = "tuned") -> "GeneSpace":
         """The gains of the loop(s) ``tune`` names (position, attitude or both) of the pair
         (position, attitude); ``base``: the values ``config`` gives their nodes."""
@@ -41,7 +43,7 @@ class GeneSpace:
             if config is not None:
                 from quad_bringup.preflight import merged_values
                 base[lp.node] = merged_values(lp.node, config)
-        return cls(genes, base)
+        return cls(genes, base, config)
 
     def __len__(self) -> int:
         return len(self.genes)
@@ -79,10 +81,15 @@ class GeneSpace:
         return out
 
     def baseline(self) -> np.ndarray:
-        """The vector of the base values (the graph's config before tuning)."""
+        """The vector the GA scores first: each loop's gains in its ``baseline`` config
+        (quad_core.contract.LOOPS: the study's Table 1 for the backstepping loop), else in
+        the graph's config."""
+        from quad_bringup.preflight import merged_values
+        values = {node: merged_values(node, loop_of_node(node).baseline or self.config)
+                  for node in {n for n, _ in self.genes}}
         out = []
         for node, g in self.genes:
-            v = self.base[node][g.param]
+            v = values[node][g.param]
             out.append(float(v[g.index[0]] if g.index else v))
         return np.array(out)
 

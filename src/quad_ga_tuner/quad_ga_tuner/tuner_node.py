@@ -37,15 +37,10 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
-from quad_backstepping.backstepping import PAPER_GAINS
-from quad_core.contract import LOOPS
+from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
 from quad_core.node_tools import QOS_LATCHED, Param, declare
 from quad_ga_tuner.ga import GaConfig, SteadyStateGA
-from quad_ga_tuner.space import TUNED, GeneSpace
-
-
-def _names(role: str) -> str:
-    return ", ".join(lp.name for lp in LOOPS if lp.role == role)
+from quad_ga_tuner.space import GeneSpace
 
 
 # The settings: read-only parameters of /tuner (a change mid-run would make no sense).
@@ -59,10 +54,10 @@ PARAMS = (
     Param("seed", 1, "seed of the GA (same seed -> same gains)", 0, 2**31 - 1,
           read_only=True),
     Param("mode", "per_axis", "per_axis (the study) or joint", read_only=True),
-    Param("position", "backstepping", f"position loop of the graph: {_names('position')}",
-          read_only=True),
-    Param("attitude", "mpc", f"attitude loop of the graph: {_names('attitude')}",
-          read_only=True),
+    Param("position", DEFAULT_LOOPS[POSITION_LOOP],
+          "position loop of the graph: " + ", ".join(loop_names(POSITION_LOOP)), read_only=True),
+    Param("attitude", DEFAULT_LOOPS[ATTITUDE_LOOP],
+          "attitude loop of the graph: " + ", ".join(loop_names(ATTITUDE_LOOP)), read_only=True),
     Param("tune", "position", "whose gains: position, attitude or both", read_only=True),
     Param("episode_duration", 20.0, "s of helix per episode", 0.1, 3600.0, read_only=True),
     Param("episode_timeout", 120.0, "s (wall) before an episode counts as hung", 1.0,
@@ -106,8 +101,6 @@ def options(argv) -> list:
 def validate(o: dict) -> None:
     if o["mode"] not in ("per_axis", "joint"):
         raise ValueError(f"mode must be per_axis or joint, got {o['mode']!r}")
-    if o["tune"] not in TUNED:
-        raise ValueError(f"tune must be position, attitude or both, got {o['tune']!r}")
     if (o["gain_low"], o["gain_high"]) != (0.0, 0.0) and \
             not (0.0 < o["gain_low"] < o["gain_high"]):
         raise ValueError("need 0 < gain_low < gain_high (gains must stay positive), or "
@@ -117,21 +110,11 @@ def validate(o: dict) -> None:
     for d in (x for x in o["attach"].split(",") if x.strip()):
         if not d.strip().isdigit() or not 0 <= int(d) <= 232:
             raise ValueError(f"attach: {d!r} is not a ROS_DOMAIN_ID (0..232)")
-    space = GeneSpace.of(o["position"], o["attitude"], o["tune"], config=None)
-    if o["mode"] == "per_axis" and space.axes() is None:
-        raise ValueError(f"mode per_axis needs gains that each act on one axis; "
-                         f"{', '.join(space.names())} do not all: use mode joint")
+    Tuner(o)          # the loops, what to tune, and the mode together (ValueError)
 
 
 def space_of(o: dict, config: str | None = None) -> GeneSpace:
     return GeneSpace.of(o["position"], o["attitude"], o["tune"], config)
-
-
-def baseline(space: GeneSpace) -> np.ndarray:
-    """The study's Table 1 for the backstepping gains, else the config's values."""
-    if space.names() == [f"backstepping.k{i}" for i in range(1, 7)]:
-        return np.array(PAPER_GAINS, dtype=float)
-    return space.baseline()
 
 
 class Tuner:
@@ -139,14 +122,15 @@ class Tuner:
 
     def __init__(self, o: dict, space: GeneSpace | None = None):
         self.o = o
-        self.space = space or space_of(o)
+        self.space = space or space_of(o)          # ValueError for a bad loop or tune
         self.n = len(self.space)
         lo, hi = (np.array(b, dtype=float) for b in self.space.bounds())
         if (o["gain_low"], o["gain_high"]) != (0.0, 0.0):
             lo, hi = np.full(self.n, o["gain_low"]), np.full(self.n, o["gain_high"])
         self.axes = None if o["mode"] == "joint" else self.space.axes()
         if o["mode"] != "joint" and self.axes is None:
-            raise ValueError("mode per_axis needs gains that each act on one axis")
+            raise ValueError(f"mode per_axis needs gains that each act on one axis; "
+                             f"{', '.join(self.space.names())} do not all: use mode joint")
         if self.axes is None:
             self.gas = {"all": SteadyStateGA(lo, hi, GaConfig(population=o["population"],
                                                                 seed=o["seed"]))}
@@ -235,9 +219,10 @@ def make_workers(o: dict, space: GeneSpace, log_dir: Path | None, plant_params=N
     return workers
 
 
-def tune(o: dict, report, stop) -> int:
+def tune(o: dict, report, stop) -> tuple:
     """Run the GA; ``report(status dict)`` after every batch; ``stop()`` true ends it early
-    (exit code 130). Returns the exit code."""
+    (exit code 130). Returns (exit code, node -> {parameter: value} of the best gains, or
+    None)."""
     out = Path(o["output_dir"]) / (dt.datetime.now().strftime("tune-%Y%m%d-%H%M%S"))
     out.mkdir(parents=True, exist_ok=True)
     say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
@@ -251,7 +236,7 @@ def tune(o: dict, report, stop) -> int:
             f"{', '.join(names)}; output {out}")
         pool = ThreadPoolExecutor(len(workers))
         t0 = time.monotonic()
-        base_g = baseline(space)
+        base_g = space.baseline()
         base = workers[0].evaluate(base_g)
         say(f"tuner: baseline gains {[round(float(v), 4) for v in base_g]}: fitness "
             f"{base['total']:.4g} ({base['status']})")
@@ -266,7 +251,7 @@ def tune(o: dict, report, stop) -> int:
             if stop():
                 say("tuner: interrupted")
                 report({"state": "interrupted", "episode": n, "episodes": o["episodes"]})
-                return 130
+                return 130, None
             batch = tuner.next_batch(min(len(workers), o["episodes"] - n))
             results = list(pool.map(lambda wg: wg[0].evaluate(wg[1]), zip(workers, batch)))
             for g, r in zip(batch, results):
@@ -310,7 +295,7 @@ def tune(o: dict, report, stop) -> int:
                 "best_gains": [round(float(v), 6) for v in best_g],
                 "output": str(out / "gains.yaml")})
         print(out / "gains.yaml", flush=True)
-        return 0
+        return 0, space.values(best_g)
     finally:
         for w in workers:
             w.close()
@@ -342,7 +327,7 @@ class TunerNode(Node):
 
     def _run(self) -> None:
         try:
-            self.exit_code = tune(dict(self.values), self._report, self._stop.is_set)
+            self.exit_code, _ = tune(dict(self.values), self._report, self._stop.is_set)
         except Exception:        # noqa: BLE001 (a bug: its traceback belongs in the log)
             import traceback
             traceback.print_exc()

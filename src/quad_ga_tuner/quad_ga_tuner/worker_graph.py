@@ -20,13 +20,16 @@ import threading
 
 
 def main(argv=None) -> int:
-    from quad_bringup.graph import Process, graph_env, graph_nodes, node_args, stop_all
-    from quad_bringup.launcher import OneLineParser, _loops
+    from quad_bringup.graph import graph_env, graph_nodes, start_graph, stop_all
+    from quad_bringup.launcher import OneLineParser
     from quad_bringup.preflight import PreflightError, check_domain_id, merged_values
+    from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
     ap = OneLineParser(prog="worker_graph", description=__doc__.splitlines()[0])
     ap.add_argument("--domain-id", type=int, required=True, help="ROS_DOMAIN_ID to serve in")
-    ap.add_argument("--position", default="backstepping", choices=_loops("position"))
-    ap.add_argument("--attitude", default="mpc", choices=_loops("attitude"))
+    ap.add_argument("--position", default=DEFAULT_LOOPS[POSITION_LOOP],
+                    choices=loop_names(POSITION_LOOP))
+    ap.add_argument("--attitude", default=DEFAULT_LOOPS[ATTITUDE_LOOP],
+                    choices=loop_names(ATTITUDE_LOOP))
     ap.add_argument("--config", default="tuned")
     ap.add_argument("--log-dir", help="node logs (default: none)")
     a = ap.parse_args(sys.argv[1:] if argv is None else argv)
@@ -44,9 +47,7 @@ def main(argv=None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    procs = [Process(pkg, exe, node_args(pkg, a.config, {"autostart": "false"}
-                                         if node == "plant" else None), env, logs,
-                     name=f"{pkg}_{exe}") for pkg, exe, node in nodes]
+    procs = start_graph(nodes, a.config, env, logs, {"plant": {"autostart": "false"}})
     print(f"worker_graph: {a.position}+{a.attitude} in ROS_DOMAIN_ID {a.domain_id} "
           f"(pid {os.getpid()})", flush=True)
     died = None

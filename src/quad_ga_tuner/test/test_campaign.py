@@ -165,6 +165,6 @@ def test_the_written_gains_file_goes_to_the_nodes_it_names(tmp_path):
     data = yaml.safe_load(path.read_text())
     assert set(data) == {"/**/se3_position", "/**/se3_attitude"}
     assert data["/**/se3_position"]["ros__parameters"]["kx_x"] == 1.0
-    assert gains_files(str(path), "se3_position", True) == [str(path)]
-    assert gains_files(str(path), "se3_attitude", False) == [str(path)]
-    assert gains_files(str(path), "mpc", False) == []
+    assert gains_files(str(path), "se3_position") == [str(path)]
+    assert gains_files(str(path), "se3_attitude") == [str(path)]
+    assert gains_files(str(path), "mpc") == []
