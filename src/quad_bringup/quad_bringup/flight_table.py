@@ -12,6 +12,7 @@ import threading
 import numpy as np
 
 from quad_core import wire as W
+from quad_core.contract import check_attitude
 from quad_bringup.metrics import COLUMNS
 from quad_core.rotation import quat_to_euler
 
@@ -105,7 +106,7 @@ class FlightTable:
 
     def on_setpoint(self, b):
         got = W.read_quaternion(b)
-        if got is None or W.check_attitude(got[1])[0] is None:
+        if got is None or check_attitude(got[1])[0] is None:
             return False
         self._put_ns("sp", got[0], quat_to_euler(*got[1]))     # as sent, not normalised
         return True

@@ -33,10 +33,9 @@ from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, REPLAY_REQUEST_TOPI
                                  SourceGuard, guarded_subscription, replay_topic)
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 
-# Deep reliable queues: the recorder is off the lockstep path and may lag behind it.
+# Deep reliable volatile queues (for the graph's topics and their replays alike): the
+# recorder is off the lockstep path and may lag behind it.
 QOS_RECORD = QoSProfile(depth=2000)
-# Replays come only when asked for: volatile.
-QOS_RECORD_REPLAY = QoSProfile(depth=2000)
 
 
 class FlightRecorder(FlightTable):
@@ -71,7 +70,7 @@ class FlightRecorder(FlightTable):
                 # The steps it missed come back on replay/<topic> when asked (repair()).
                 name = replay_topic(node.resolve_topic_name(p + topic))
                 self.subs[name], self.guards[name] = guarded_subscription(
-                    node, msg_type, name, self.handler(topic), QOS_RECORD_REPLAY, raw=True)
+                    node, msg_type, name, self.handler(topic), QOS_RECORD, raw=True)
             from std_msgs.msg import String
             # In the graph's namespace (a probe outside it records ``prefix``'s graph).
             self._req = node.create_publisher(String, p + REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
@@ -190,8 +189,6 @@ def request_qos(profiles) -> QoSProfile:
                       else DurabilityPolicy.VOLATILE)
 
 
-
-
 class GraphRecorder:
     """Records every topic the graph has (discovered every ``period`` s) into ``path``.
 
@@ -283,7 +280,7 @@ class GraphRecorder:
                                                ours)
             if ours and topic in self.stepped:
                 rt = replay_topic(topic)
-                self.subs[rt] = self._subscribe(cls, rt, topic, check, QOS_RECORD_REPLAY, True,
+                self.subs[rt] = self._subscribe(cls, rt, topic, check, QOS_RECORD, True,
                                                 replay=True)
 
     def _subscribe(self, cls, name: str, channel: str, check, qos, guarded: bool,

@@ -35,8 +35,8 @@ QOS_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
 # writer keeps its last 1000 samples (10 s of flight at 100 Hz) only so the reliable
 # protocol can re-send to a matched reader that fell behind (descheduled on a loaded machine:
 # 1000 covers a ~1 s stall at 10x real time). A recorder's completeness comes from the
-# lockstep contract instead: the plant waits for its acknowledgement (record_window) and a
-# step it missed is sent again from the publisher's ReplayCache.
+# lockstep contract: the plant waits for its acknowledgement (record_window) and a step it
+# missed is sent again from the publisher's ReplayCache.
 QOS_LOCKSTEP_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                               reliability=ReliabilityPolicy.RELIABLE)
 # Other published topics (path, markers, hand-made inputs in tests): volatile too.
@@ -296,20 +296,21 @@ class ReplayCache:
         self.depth = depth
         self.cache: dict = {}          # fully qualified topic -> {stamp: bytes}, oldest first
         self.replay_pubs: dict = {}
+        self._by_pub: dict = {}        # publisher -> its topic's cache (no name lookup per step)
         self.replayed = 0
         node.create_subscription(String, REPLAY_REQUEST_TOPIC, self._on_request, QOS_LOCKSTEP)
 
     def add(self, pub):
         """Keep what ``pub`` publishes through :meth:`publish`; returns ``pub``."""
         name = pub.topic_name
-        self.cache[name] = {}
+        self.cache[name] = self._by_pub[pub] = {}
         self.replay_pubs[name] = self.node.create_publisher(pub.msg_type, replay_topic(name),
                                                             QOS_LOCKSTEP_PUB)
         return pub
 
     def publish(self, pub, stamp: int, data: bytes) -> None:
         pub.publish(data)
-        c = self.cache[pub.topic_name]
+        c = self._by_pub[pub]
         c[stamp] = data
         if len(c) > self.depth:
             del c[next(iter(c))]
@@ -334,12 +335,12 @@ class LockstepInputs:
     """A controller's inputs: subscriptions whose messages are converted, paired by stamp
     and handed to ``on_inputs(stamp_ns, values)``.
 
-    ``inputs`` lists (key, message type, topic, convert) where convert(msg) returns
-    (value, None) or (None, reason); a refused message is counted in ``refusals``. A
-    convert marked ``raw`` (the ``quad_core.wire`` decoders) gets the serialized bytes and
-    returns (stamp_ns, value, reason): no message object is built. When the
-    plant re-sends a tick this node already answered, the last answer is published again
-    (it may have been lost while the graph was still connecting).
+    ``inputs`` lists (key, message type, topic, decode): the subscriptions are raw and
+    decode (a ``quad_core.wire`` decoder) gets the serialized bytes and returns
+    (stamp_ns, value, reason), so no message object is built; a refused message is
+    counted in ``refusals``. When the plant re-sends a tick this node already answered,
+    the last answer is published again (it may have been lost while the graph was still
+    connecting).
     """
 
     def __init__(self, node, refusals, inputs, on_inputs, replay: ReplayCache | None = None):
@@ -348,23 +349,16 @@ class LockstepInputs:
         self.sync = StampSync([i[0] for i in inputs], on_inputs)
         self.last = ()
         self.guards = {}
-        for key, msg_type, topic, convert in inputs:
-            raw = getattr(convert, "raw", False)
+        for key, msg_type, topic, decode in inputs:
             _, self.guards[key] = guarded_subscription(
-                node, msg_type, topic, lambda msg, k=key, c=convert, r=raw: self._on(k, c, msg, r),
-                QOS_LOCKSTEP, refusals, raw=raw)
+                node, msg_type, topic, lambda data, k=key, d=decode: self._on(k, d, data),
+                QOS_LOCKSTEP, refusals, raw=True)
 
-    def _on(self, key, convert, msg, raw=False) -> None:
-        if raw:
-            stamp, value, why = convert(msg)
-        else:
-            value, why = convert(msg)
+    def _on(self, key, decode, data: bytes) -> None:
+        stamp, value, why = decode(data)
         if why:
             self.refusals.refuse(why)
             return
-        if not raw:
-            st = msg.header.stamp
-            stamp = st.sec * 1_000_000_000 + st.nanosec
         if self.sync.add(key, stamp, value) == "stale":
             if stamp == self.sync.last_fired:
                 for pub, out in self.last:      # a re-sent tick: answer it again

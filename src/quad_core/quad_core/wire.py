@@ -23,11 +23,11 @@ This module imports no ROS (tested against rclpy's own serialization).
 """
 from __future__ import annotations
 
-import math
 import struct
 
-from quad_core.contract import (BODY_FRAME, ROTOR_NAMES, WORLD_FRAME, check_attitude, check_reference,
-                                check_rotors, check_state, check_thrust, check_torque)
+from quad_core.contract import (BODY_FRAME, ROTOR_NAMES, WORLD_FRAME, check_attitude,
+                                check_reference, check_rotors, check_state, check_thrust,
+                                check_torque)
 from quad_core.rotation import euler_to_quat, quat_to_matrix
 from quad_core.types import Reference, VehicleState
 
@@ -315,13 +315,6 @@ def _after_f64_seq(c: _Codec, b, o: int) -> tuple:
 _ERRORS = (Malformed, struct.error)
 
 
-def _raw(decode):
-    """Mark a decoder as reading serialized bytes (node_tools.LockstepInputs subscribes raw)."""
-    decode.raw = True
-    return decode
-
-
-@_raw
 def decode_state(b):
     """nav_msgs/Odometry -> (stamp_ns, VehicleState | None, reason | None)."""
     try:
@@ -338,7 +331,6 @@ def decode_state(b):
                                 (wx, wy, wz)))
 
 
-@_raw
 def decode_rotors(b):
     """sensor_msgs/JointState -> (stamp_ns, (Omega_1..4) | None, reason | None)."""
     try:
@@ -356,7 +348,6 @@ def decode_rotors(b):
     return (stamp, *check_rotors(vel))
 
 
-@_raw
 def decode_reference(b):
     """trajectory_msgs/MultiDOFJointTrajectory -> (stamp_ns, Reference | None, reason)."""
     one = "reference: point needs one transform, velocity and acceleration"
@@ -391,7 +382,6 @@ def decode_reference(b):
                                     (qw, qx, qy, qz)))
 
 
-@_raw
 def decode_attitude(b):
     """geometry_msgs/QuaternionStamped -> (stamp_ns, (roll, pitch, yaw) | None, reason)."""
     got = read_quaternion(b)

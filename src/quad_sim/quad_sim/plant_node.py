@@ -392,12 +392,6 @@ class PlantNode(Node):
     def helper_nodes(self) -> list:
         return [self._viz_node] if self._viz_node is not None else []
 
-    def destroy_node(self):
-        if self._viz_node is not None:
-            self._viz_executor.shutdown(timeout_sec=0.0)
-            self._viz_node.destroy_node()
-        return super().destroy_node()
-
     def _publish_status(self, message: str) -> None:
         st = DiagnosticStatus()
         st.name = self.get_fully_qualified_name()
@@ -481,8 +475,8 @@ class PlantNode(Node):
 
     def _record_allows(self) -> bool:
         """May the plant step from t_k to t_(k+1)? Only while the recorder holds every step
-        up to t_(k+1) - record_window: the DDS writers keep 1000 samples, more than the
-        window, so whatever the recorder still misses can be repaired from them."""
+        up to t_(k+1) - record_window: the publishers' replay caches keep 1000 steps, more
+        than the window, so whatever the recorder still misses can be sent again from them."""
         if not self.record_window_ns:
             return True
         acked = max(self.acked_ns, self.episode_start_ns - self.period_ns)
