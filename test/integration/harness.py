@@ -53,7 +53,6 @@ class Graph:
         self._thread = threading.Thread(target=spin, args=(self.executor, self.ctx),
                                         daemon=True)
         self._thread.start()
-        self.exit_codes: dict = {}
 
     def start(self, package: str, executable: str, params: dict | None = None,
               config: str | None = "tuned", extra_args: list | None = None,
@@ -116,9 +115,7 @@ class Graph:
         wait_for(complete, timeout, f"the steps of {name} the probe missed", poll=0.2)
 
     def stop(self) -> dict:
-        self.exit_codes = stop_all([p for p in self.procs if p.proc.returncode is None
-                                    or p.alive()])
-        return self.exit_codes
+        return stop_all([p for p in self.procs if p.proc.returncode is None or p.alive()])
 
     def close(self) -> None:
         stop_all(self.procs)

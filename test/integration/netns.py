@@ -9,9 +9,9 @@ them (tested as uid 65534 too)::
                                    the machine's /dev/shm             a private /dev/shm
 
 Host B gets a private tmpfs on /dev/shm, as a second machine has its own; both get a
-multicast route on their veth end (``224.0.0.0/4``), as on a LAN. (Fast DDS 2.14 needs
-neither to keep its traffic on the veth: it tells hosts apart by their IPv4 addresses and
-uses shared memory only within one. test_netns.py measures it.)
+multicast route on their veth end (``224.0.0.0/4``), as on a LAN. (Fast DDS 2.14 does not
+need the private /dev/shm to keep its traffic on the veth: it tells hosts apart by their
+IPv4 addresses and uses shared memory only within one; test_netns.py measures it.)
 
 The *root* of the experiment (``python netns.py root``, started by :class:`TwoHosts` under
 ``unshare -r -n -m``) is host A's first process: it builds host B, the veth pair and the
@@ -68,7 +68,7 @@ def _sh(*cmd: str) -> None:
         raise RuntimeError(f"{' '.join(cmd)}: exit {r.returncode}: {r.stdout.strip()}")
 
 
-def _root(multicast_route: bool = True, private_shm: bool = True) -> int:
+def _root(private_shm: bool = True) -> int:
     """Host A's first process (in the new user, network and mount namespaces)."""
     b = None
     try:
@@ -95,8 +95,7 @@ def _root(multicast_route: bool = True, private_shm: bool = True) -> int:
             _sh(*pre, "ip", "link", "set", "lo", "up")
             _sh(*pre, "ip", "addr", "add", f"{ADDR[host]}/{PREFIX}", "dev", DEV[host])
             _sh(*pre, "ip", "link", "set", DEV[host], "up")
-            if multicast_route:
-                _sh(*pre, "ip", "route", "add", MULTICAST, "dev", DEV[host])
+            _sh(*pre, "ip", "route", "add", MULTICAST, "dev", DEV[host])
         print(f"ready {b.pid}", flush=True)
         sys.stdin.read()                     # hold until the caller closes our stdin
         return 0
@@ -114,16 +113,13 @@ def _root(multicast_route: bool = True, private_shm: bool = True) -> int:
 class TwoHosts:
     """Host A and host B (see the module's docstring). Use as a context manager."""
 
-    def __init__(self, multicast_route: bool = True, private_shm: bool = True,
-                 timeout: float = 10.0):
+    def __init__(self, private_shm: bool = True, timeout: float = 10.0):
         self.addr = dict(ADDR)
         self.dev = dict(DEV)
         self.procs: list = []
         self._lock = threading.Lock()
         cmd = ["unshare", "-r", "-n", "-m", "--propagation", "private", "--",
                sys.executable, str(Path(__file__).resolve()), "root"]
-        if not multicast_route:
-            cmd.append("--no-multicast-route")
         if not private_shm:
             cmd.append("--shared-shm")
         self._root = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
@@ -158,8 +154,8 @@ class TwoHosts:
             self.procs.append(p)
         return p
 
-    def run(self, host: str, cmd: list, env: dict | None = None, timeout: float = 30.0,
-            check: bool = False) -> subprocess.CompletedProcess:
+    def run(self, host: str, cmd: list, env: dict | None = None,
+            timeout: float = 30.0) -> subprocess.CompletedProcess:
         """Run ``cmd`` in ``host`` to its end; output captured as text."""
         p = self.popen(host, cmd, env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                        text=True)
@@ -169,10 +165,7 @@ class TwoHosts:
             p.kill()
             out, err = p.communicate()
             raise
-        r = subprocess.CompletedProcess(p.args, p.returncode, out, err)
-        if check:
-            r.check_returncode()
-        return r
+        return subprocess.CompletedProcess(p.args, p.returncode, out, err)
 
     def ros_env(self, host: str, env: dict) -> dict:
         """``env`` (e.g. quad_bringup.graph.graph_env's: ROS_DOMAIN_ID, LOCALHOST discovery,
@@ -303,6 +296,7 @@ class Peer:
 
 
 def _wait_for(predicate, timeout: float, what: str):
+    # Imported when first needed: the hosts run this file as a script, without the harness.
     from harness import wait_for
     return wait_for(predicate, timeout, what)
 
@@ -338,8 +332,7 @@ def _probe() -> tuple:
 
 if __name__ == "__main__":
     if sys.argv[1:2] == ["root"]:
-        sys.exit(_root(multicast_route="--no-multicast-route" not in sys.argv,
-                       private_shm="--shared-shm" not in sys.argv))
+        sys.exit(_root(private_shm="--shared-shm" not in sys.argv))
     ok, why = available()
     print("available" if ok else f"not available: {why}")
     sys.exit(0 if ok else 1)

@@ -173,8 +173,8 @@ def _tilt(m):
 
 
 def test_realtime_reset_mid_flight_starts_a_level_episode(graph):
-    """A reset in real time used to fly the new episode on the old episode's last commands
-    (87.9 deg tilt): the plant now holds level until commands for the new episode come."""
+    """A reset in real time: the plant holds level until commands for the new episode come
+    (flown on the old episode's last commands, the vehicle would tilt to 88 deg)."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from std_srvs.srv import Trigger
     from quad_core.node_tools import QOS_LATCHED

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from flights import fly, fly_at_once
+from flights import fly
 from harness import wait_for
 from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
 from quad_bringup.recorder import read_csv
@@ -86,14 +86,15 @@ def test_a_lockstep_table_without_the_mcap_recorder_is_complete_under_two_cpu_ho
     assert (run / "flight.csv").read_bytes().split(b"\n")[:2002] == clean[:2002]
 
 
-def _fly_with_intruder(tmp_path, name, *intruder_args):
-    """A 60 s flight with a foreign node publishing on its topics for 2 s once it flies."""
+def _fly_with_intruder(tmp_path, name, *intruder_args, fly_args=("--duration", "60")):
+    """A flight (60 s by default) with a foreign node publishing on its topics for 2 s once
+    it flies."""
     domain = pick_domain_id()
     try:
         env = graph_env(domain)
         launcher = subprocess.Popen(
             [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
-             name, "--quiet", "--duration", "60", "--no-plots", "--domain-id", str(domain)],
+             name, "--quiet", "--no-plots", "--domain-id", str(domain), *fly_args],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         csv = tmp_path / name / "flight.csv"
         wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
@@ -108,6 +109,22 @@ def _fly_with_intruder(tmp_path, name, *intruder_args):
     assert "sent" in intruder.stdout
     run = tmp_path / name
     return launcher.returncode, err, run, json.loads((run / "summary.json").read_text())
+
+
+def test_another_pair_under_two_hogs_and_an_intruder_flies_as_it_does_alone(tmp_path):
+    """The loops of ./quad fly --position se3 --attitude pid keep the record contract: with
+    two CPU hogs beside the graph and a foreign publisher on state, reference, thrust and
+    torque for 2 s, the flight is the same pair's unloaded flight, byte for byte."""
+    pair = ("--position", "se3", "--attitude", "pid", "--duration", "20")
+    p, clean, s = fly(tmp_path, "clean", *pair, "--no-plots")
+    assert p.returncode == 0 and s["record"]["complete"], p.stderr[-2000:]
+    with cpu_hogs(2):
+        code, err, run, s = _fly_with_intruder(tmp_path, "attacked", fly_args=pair)
+    assert code == 0, err
+    assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
+    assert (s["position_loop"], s["attitude_loop"]) == ("se3", "pid")
+    assert "/intruder" in s["record"]["foreign_publishers_seen"]
+    assert (run / "flight.csv").read_bytes() == (clean / "flight.csv").read_bytes()
 
 
 @pytest.mark.parametrize("stamps", ["current", "future", "garbage"])
@@ -145,6 +162,46 @@ def test_a_foreign_publisher_changes_nothing_and_is_reported(tmp_path, clean_60s
     from quad_bringup.recorder import write_csv
     write_csv(tmp_path / "rebuilt.csv", read_table(run / "flight.mcap")[0])
     assert (tmp_path / "rebuilt.csv").read_bytes() == (run / "flight.csv").read_bytes()
+
+
+def test_a_killed_campaign_leaves_no_graph_behind(tmp_path):
+    """kill -9 of ./quad compare at a random moment of its episodes: its worker graphs follow
+    it (PR_SET_PDEATHSIG), so no node is left running, and no episode was reported flown
+    that the run folder does not hold (the tables are written at the end only)."""
+    from quad_bringup.graph import find_executable
+    mark = f"QUAD_TEST_CAMPAIGN={os.getpid()}-{time.monotonic_ns()}"
+    env = dict(os.environ, QUAD_TEST_CAMPAIGN=mark.split("=")[1])
+    p = subprocess.Popen([str(find_executable("quad_ga_tuner", "compare")), "--pairs",
+                          "backstepping+mpc,se3+se3", "--trajectories", "helix", "--conditions",
+                          "nominal", "--seeds", "20", "--duration", "6", "--workers", "2",
+                          "--output-dir", str(tmp_path), "--no-plots"],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+
+    def marked():
+        out = []
+        for d in Path("/proc").iterdir():
+            try:
+                if d.name.isdigit() and mark.encode() in (d / "environ").read_bytes():
+                    out.append(int(d.name))
+            except OSError:
+                continue
+        return out
+    lines: list = []
+    import threading
+    threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True).start()
+    try:
+        wait_for(lambda: any("/helix/nominal/" in x for x in list(lines)), 180,
+                 "an episode flown")
+        time.sleep(random.Random(os.getpid()).uniform(0.0, 3.0))
+        assert len(marked()) >= 9                 # the coordinator and two graphs of four
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+        wait_for(lambda: not marked(), 30, "the worker graphs to exit")
+    finally:
+        if p.poll() is None:
+            p.kill()
+    out = next(tmp_path.iterdir())
+    assert not (out / "comparison.json").exists() and not (out / "episodes.json").exists()
 
 
 def test_a_killed_launcher_leaves_a_run_that_recover_and_plot_read(tmp_path):
@@ -250,6 +307,18 @@ def test_a_bad_command_line_gets_one_line_exit_2_and_no_run_folder(tmp_path, cas
     assert expect in p.stderr, p.stderr
     assert len(lines) <= 3, p.stderr                # argparse: usage + one error line
     assert not runs.exists() or not any(runs.iterdir())
+
+
+def test_a_set_value_is_sent_as_the_type_its_node_declares(tmp_path):
+    """--set backstepping.k1=16 (an integer for a double parameter) and a list of integers
+    for a double array: rcl would read them as integers and the node would refuse to
+    start; they go out as 16.0 and [0.0, 0.0, -1.0]."""
+    p, run, s = fly(tmp_path, "typed", "--duration", "1", "--no-plots",
+                    "--set", "backstepping.k1=16", "--set", "plant.initial_position=[0,0,-1]")
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert s["exit_status"] == "finished" and set(s["node_exit_codes"].values()) == {0}
+    log = (run / "logs" / "quad_backstepping_controller.log").read_text()
+    assert "cannot start" not in log
 
 
 def test_an_unwritable_runs_dir_is_one_line_and_exit_2(tmp_path):
@@ -394,7 +463,7 @@ def test_a_bad_campaign_or_worker_command_line_is_one_line_and_exit_2(tmp_path, 
 
 
 def test_refused_parameter_sets_during_a_flight_cost_no_step(tmp_path):
-    """A dozen refused `ros2 param set` calls mid-flight used to cost thousands of rows."""
+    """A dozen refused `ros2 param set` calls mid-flight cost no row of the record."""
     import rclpy
     from rcl_interfaces.srv import SetParameters
     from rclpy.signals import SignalHandlerOptions

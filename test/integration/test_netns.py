@@ -18,9 +18,7 @@ Run as a script, this file is also the peers the tests start in the hosts (``pub
 """
 from __future__ import annotations
 
-import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -28,7 +26,6 @@ import pytest
 
 import netns
 from netns import Peer
-from harness import wait_for
 from quad_bringup.graph import (find_executable, graph_env, node_args, pick_domain_id,
                                 release_domain_id)
 

@@ -84,8 +84,8 @@ def test_every_topic_of_the_graph_with_its_schema(flight):
     from quad_core.contract import TOPICS
     for topic in TOPICS:
         name = "/" + topic.name
-        if name in chans:
-            assert types[name] == topic.type, (name, types[name])
+        assert name in chans, f"{name} is missing from the recording"
+        assert types[name] == topic.type, (name, types[name])
     frames = {}
     for t, _, _, d in f.msgs:
         if t in chans and hasattr(d, "header"):

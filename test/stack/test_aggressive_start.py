@@ -1,4 +1,4 @@
-"""Aggressive starts (issue: saturation): 10 m and more from the reference, the tuned stack
+"""Aggressive starts: 10 m and more from the reference, the tuned stack
 saturates (tilt limit, thrust limit, rotor speeds) but never tumbles, and converges.
 
 Measured with these cases (tuned gains, 100 Hz, in-process): tilt peaks at the 35 deg limit

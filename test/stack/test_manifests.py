@@ -16,6 +16,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from quad_core.contract import LOOPS
+
 SRC = Path(__file__).resolve().parents[2] / "src"
 PACKAGES = sorted(p.parent.name for p in SRC.glob("*/package.xml"))
 ROS = {"rclpy", "std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "trajectory_msgs",
@@ -58,7 +60,6 @@ def launched(pkg: str) -> set:
     quad_bringup starts the plant, the reference and any loop of quad_core.contract.LOOPS."""
     if pkg != "quad_bringup":
         return set()
-    from quad_core.contract import LOOPS
     return {"quad_sim", "quad_trajectory"} | {lp.package for lp in LOOPS}
 
 
@@ -110,7 +111,9 @@ def test_every_key_outside_rosdep_is_in_the_repository_rosdep_source():
                 assert f"\n{name.lower()}==" in lock, f"{name} ({key}) is not pinned"
 
 
-CONTROLLERS = ("quad_trajectory", "quad_backstepping", "quad_mpc", "quad_se3")
+# The reference and every loop of the graph (quad_core.contract.LOOPS).
+CONTROLLERS = ("quad_trajectory", *sorted({lp.package for lp in LOOPS}))
+CONTROLLER_MODULES = ("quad_trajectory.trajectory_node", *(lp.module for lp in LOOPS))
 
 
 def closure(pkg: str) -> set:
@@ -137,8 +140,7 @@ def test_controllers_depend_on_the_contract_alone(pkg):
 
 def test_controller_nodes_load_no_plotting_or_recording_library():
     code = ("import sys\n"
-            "import quad_trajectory.trajectory_node, quad_backstepping.backstepping_node\n"
-            "import quad_mpc.mpc_node\n"
+            f"import {', '.join(CONTROLLER_MODULES)}\n"
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
             "('matplotlib', 'mcap', 'mcap_ros2', 'quad_sim', 'quad_bringup', 'quad_ros2cli'))\n"
             "print(' '.join(bad))\n")

@@ -1,8 +1,8 @@
 """The offset-free option (disturbance observer, docs/offset_free.md) on the tuned stack,
 in-process (the nodes' objects), against the same flights without it.
 
-Goal of the issue: the disturbance set of test_disturbances.py (wind 1 N + 0.5 N gusts,
-sensor noise, mass and inertia +-20 %) within 1 cm after 5 s; without the option it is
+The bound: the disturbance set of test_disturbances.py (wind 1 N + 0.5 N gusts, sensor
+noise, mass and inertia +-20 %) within 1 cm after 5 s; without the option it is
 4.0 / 1.7 / 4.0 cm on the 25 s flight of that file. The paper's law stays the default.
 """
 import numpy as np
@@ -35,7 +35,7 @@ def test_the_disturbance_set_within_1_cm_with_the_option(vehicle, seed):
     out_off, off = flight(vehicle, Disturbances(**dist), observer=False)
     out_on, on = flight(vehicle, Disturbances(**dist), observer=True)
     assert out_off == out_on == "finished"
-    assert np.all(on <= GOAL), on                      # measured: <= 0.64 / 0.62 / 0.20 cm
+    assert np.all(on <= GOAL), on                      # measured: <= 0.71 / 0.67 / 0.24 cm
     assert off.max() > 3 * GOAL, off                   # the law alone: about 4 cm
     assert np.all(on < off / 2.5), (on, off)           # every axis, by the option
 
