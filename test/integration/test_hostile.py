@@ -164,6 +164,51 @@ def test_a_foreign_publisher_changes_nothing_and_is_reported(tmp_path, clean_60s
     assert (tmp_path / "rebuilt.csv").read_bytes() == (run / "flight.csv").read_bytes()
 
 
+def test_a_second_worker_graph_in_a_busy_domain_is_refused(tmp_path):
+    """Two worker_graph launches in one ROS domain (two users, or one typo): the second
+    would be a second publisher on every topic of the first; it is refused with the reason
+    and exit 2, and the first serves on."""
+    from quad_bringup.graph import find_executable
+    from quad_ga_tuner.episodes import graph_pair
+    exe = str(find_executable("quad_ga_tuner", "worker_graph"))
+    domain = pick_domain_id()
+    env = graph_env(domain)
+    first = subprocess.Popen([exe, "--domain-id", str(domain), "--position", "se3"], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "se3+mpc" in first.stdout.readline()
+        second = subprocess.run([exe, "--domain-id", str(domain)], env=env,
+                                capture_output=True, text=True, timeout=60)
+        assert second.returncode == 2, second.stderr
+        assert f"ROS_DOMAIN_ID {domain} already has a graph (se3+mpc)" in second.stderr
+        assert "Traceback" not in second.stderr
+        assert graph_pair(domain, timeout=30) == ("se3", "mpc")     # the first serves on
+        assert first.poll() is None
+    finally:
+        first.send_signal(signal.SIGINT)
+        code = first.wait(30)
+        release_domain_id(domain)
+    assert code == 0, first.stderr.read()
+
+
+def test_two_campaigns_started_together_get_a_folder_and_domains_each_and_agree(tmp_path):
+    """Two ./quad compare in the same instant: each picks its own run folder and its own
+    ROS domains, and, flying the same options, they write the same table byte for byte."""
+    from quad_bringup.graph import find_executable
+    cmd = [str(find_executable("quad_ga_tuner", "compare")), "--pairs", "se3+pid",
+           "--trajectories", "hover", "--conditions", "disturbed", "--seeds", "2",
+           "--duration", "6", "--workers", "1", "--output-dir", str(tmp_path), "--no-plots"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1][-2000:] for o in outs]
+    dirs = [Path(o[0].strip().splitlines()[-1]) for o in outs]
+    assert dirs[0] != dirs[1] and sorted(tmp_path.iterdir()) == sorted(dirs)
+    tables = [(d / "comparison.json").read_bytes() for d in dirs]
+    assert tables[0] == tables[1]
+    assert json.loads(tables[0])["rows"][0]["outcomes"] == {"finished": 2}
+
+
 def test_a_killed_campaign_leaves_no_graph_behind(tmp_path):
     """kill -9 of ./quad compare at a random moment of its episodes: its worker graphs follow
     it (PR_SET_PDEATHSIG), so no node is left running, and no episode was reported flown

@@ -84,32 +84,6 @@ def options(argv=None):
     return a
 
 
-def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
-    """(position, attitude) of the worker graph running in ``domain``, from its node names;
-    LookupError if none shows up within ``timeout``."""
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
-    from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, loop_of_node
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("compare_probe", context=ctx)
-    try:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            names = set(node.get_node_names())
-            loops = [lp for lp in map(loop_of_node, names) if lp is not None]
-            pos = [lp.name for lp in loops if lp.role == POSITION_LOOP]
-            att = [lp.name for lp in loops if lp.role == ATTITUDE_LOOP]
-            if "plant" in names and len(pos) == 1 and len(att) == 1:
-                return pos[0], att[0]
-            time.sleep(0.1)
-        raise LookupError(f"no worker graph (plant and one loop of each role) in domain "
-                          f"{domain} within {timeout:.0f} s")
-    finally:
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-
-
 def tune_pairs(a, out: Path, say, stop) -> dict:
     """pair -> {node: {parameter: value}}: the GA's best gains of both loops of each pair
     (the same budget, fitness, seed and episode for all)."""
@@ -130,7 +104,7 @@ def tune_pairs(a, out: Path, say, stop) -> dict:
 
 def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop) -> tuple:
     """Fly ``episodes``; (results: key -> metrics, kept tables, timing)."""
-    from quad_ga_tuner.episodes import EpisodeError, Worker
+    from quad_ga_tuner.episodes import EpisodeError, Worker, graph_pair
     remote = [(d, graph_pair(d)) for d in a.attach_list]
     for d, (p, t) in remote:
         say(f"compare: domain {d} flies {p}+{t}")

@@ -30,7 +30,7 @@ from quad_ga_tuner.fitness import FitnessSpec, score
 from quad_ga_tuner.space import GeneSpace
 from quad_bringup.graph import (graph_env, graph_nodes, pick_domain_id, release_domain_id,
                                 start_graph, stop_all)
-from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP
+from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_of_node
 from quad_core.node_tools import make_executor, spin
 from quad_bringup.recorder import FlightRecorder
 
@@ -50,6 +50,29 @@ def _value(v) -> ParameterValue:
         return ParameterValue(type=T.PARAMETER_DOUBLE_ARRAY,
                               double_array_value=[float(x) for x in v])
     return ParameterValue(type=T.PARAMETER_DOUBLE, double_value=float(v))
+
+
+def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
+    """(position, attitude) of the worker graph running in ``domain``, from its node names;
+    LookupError if none shows up within ``timeout``."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("graph_probe", context=ctx)
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            names = set(node.get_node_names())
+            loops = [lp for lp in map(loop_of_node, names) if lp is not None]
+            pos = [lp.name for lp in loops if lp.role == POSITION_LOOP]
+            att = [lp.name for lp in loops if lp.role == ATTITUDE_LOOP]
+            if "plant" in names and len(pos) == 1 and len(att) == 1:
+                return pos[0], att[0]
+            time.sleep(0.1)
+        raise LookupError(f"no worker graph (plant and one loop of each role) in domain "
+                          f"{domain} within {timeout:.0f} s")
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
 
 
 class EpisodeError(Exception):

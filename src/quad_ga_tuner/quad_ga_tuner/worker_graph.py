@@ -18,6 +18,10 @@ import signal
 import sys
 import threading
 
+from quad_core.dds import DDS_PROFILE_VAR
+
+BUSY_PROBE_S = 3.0      # s of discovery before the domain counts as free
+
 
 def main(argv=None) -> int:
     from quad_bringup.graph import graph_env, graph_nodes, start_graph, stop_all
@@ -42,6 +46,19 @@ def main(argv=None) -> int:
         print(f"worker_graph: {e}", file=sys.stderr)
         return 2
     env = graph_env(a.domain_id, discovery=None)
+    # A second graph in the domain would put a second publisher on every topic of the
+    # first (whose nodes would refuse both): refuse to start one.
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE",
+                                           "ROS_STATIC_PEERS", DDS_PROFILE_VAR) if k in env})
+    from quad_ga_tuner.episodes import graph_pair
+    try:
+        busy = graph_pair(a.domain_id, timeout=BUSY_PROBE_S)
+    except LookupError:
+        busy = None
+    if busy is not None:
+        print(f"worker_graph: ROS_DOMAIN_ID {a.domain_id} already has a graph "
+              f"({busy[0]}+{busy[1]}); pick another --domain-id", file=sys.stderr)
+        return 2
     from pathlib import Path
     logs = Path(a.log_dir) if a.log_dir else None
     stop = threading.Event()
