@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from quad_bringup.metrics import COLUMNS
+from quad_bringup.runfolder import make_run_dir, write_json
 
 from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
                                 node_args, pick_domain_id, release_domain_id, rss_mb,
@@ -87,27 +88,6 @@ def _positive(text: str) -> float:
     if not (v > 0.0 and math.isfinite(v)):
         raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
     return v
-
-
-def make_run_dir(runs_dir: str, name: str | None, label: str) -> Path:
-    """A new, empty run folder. Without ``name``: time stamp (to the microsecond) + label,
-    with -2, -3, ... added should another launch have taken it in the same instant (mkdir
-    is atomic: two launchers never share one). A given ``name`` that exists is refused."""
-    root = Path(runs_dir)
-    root.mkdir(parents=True, exist_ok=True)
-    if name:
-        run_dir = root / name
-        run_dir.mkdir()                 # FileExistsError: refused by the caller
-        return run_dir
-    base = dt.datetime.now().strftime("%Y%m%d-%H%M%S-%f-") + label
-    for i in range(1, 1000):
-        run_dir = root / (base if i == 1 else f"{base}-{i}")
-        try:
-            run_dir.mkdir()
-            return run_dir
-        except FileExistsError:
-            continue
-    raise FileExistsError(f"no free run folder name under {root}")
 
 
 def main(argv=None) -> int:
@@ -180,7 +160,7 @@ def main(argv=None) -> int:
     summary_path = run_dir / "summary.json"
     # Written now and at the end: a launcher killed in between leaves "running" and its
     # pid, which ./quad recover and ./quad plot read as "killed".
-    _write_json(summary_path, {"config": a.config, "position_loop": a.position,
+    write_json(summary_path, {"config": a.config, "position_loop": a.position,
                                "attitude_loop": a.attitude, "exit_status": "running",
                                "launcher_pid": os.getpid(), "ros_domain_id": domain,
                                "overrides": overrides, "gains_file": a.gains,
@@ -358,7 +338,7 @@ def main(argv=None) -> int:
         summary["failsafe_steps"] = int(plant.get("failsafe_steps", 0))
     if steps > 0:
         summary["cpu_ms_per_step"] = sum(summary["cpu_s"].values()) * 1e3 / steps
-    _write_json(summary_path, summary)
+    write_json(summary_path, summary)
     if not a.no_plots and len(table) > 1:
         from quad_bringup.plots import plot_flight
         plot_flight(table, run_dir, f"({a.config}, {a.position} + {a.attitude})")
@@ -471,12 +451,6 @@ def rcl_text(v) -> str:
             plain = False
         return v if plain else json.dumps(v)
     return repr(v)
-
-
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
-    os.replace(tmp, path)          # never a half-written summary
 
 
 def write_csv_header(f) -> None:
