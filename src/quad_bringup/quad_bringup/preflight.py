@@ -169,12 +169,10 @@ def check_namespace(ns: str) -> str:
     return ns
 
 
-# Fast DDS maps a domain to UDP ports 7400 + 250 * id + ...: ids above 232 overflow them.
-MAX_DOMAIN_ID = 232
-
-
 def check_domain_id(i: int) -> int:
-    if not 0 <= i <= MAX_DOMAIN_ID:
-        raise PreflightError(f"--domain-id {i}: a ROS_DOMAIN_ID is 0..{MAX_DOMAIN_ID} "
-                             f"(0..101 leaves room for many participants)")
-    return i
+    """``--domain-id``: :func:`quad_core.environment.check_domain_id` as a PreflightError."""
+    from quad_core.environment import RosEnvironmentError, check_domain_id as check
+    try:
+        return check(i, "--domain-id")
+    except RosEnvironmentError as e:
+        raise PreflightError(str(e)) from None
