@@ -1,4 +1,4 @@
-"""Position loop: the Lyapunov backstepping law of section 3.1, corrected (MODEL.md).
+"""Position loop: the Lyapunov backstepping law of section 3.1, corrected (docs/model.md §4, §5).
 
 Per axis i with gains (ka, kb) -- z: (k1, k2), x: (k3, k4), y: (k5, k6):
 

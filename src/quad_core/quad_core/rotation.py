@@ -1,6 +1,6 @@
 """Attitude helpers shared by the plant and the controllers.
 
-Conventions (MODEL.md): world frame ENU (z up), body frame FLU, ZYX Euler angles
+Conventions (docs/model.md §1): world frame ENU (z up), body frame FLU, ZYX Euler angles
 R = Rz(psi) Ry(theta) Rx(phi). Quaternions inside this module are (w, x, y, z);
 geometry_msgs puts w last, and :mod:`quad_core.messages` does that reordering.
 
@@ -23,7 +23,8 @@ def wrap_angle(a: float) -> float:
 def rotation_matrix(phi: float, theta: float, psi: float) -> tuple:
     """Body-to-world rotation R = Rz(psi) Ry(theta) Rx(phi), row-major 3x3 tuple.
 
-    This is eq. (1) of the paper with its first two rows, third column corrected.
+    This is eq. (1) of the paper with its entries (1,2), (1,3) and (2,3) corrected
+    (docs/model.md §11).
     """
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)

@@ -19,6 +19,7 @@ rho = (phi_dot_s, theta_dot_s, psi_dot_s, Omega_d):
 
 so A(rho) x equals the nonlinear right-hand side exactly when x's rates equal rho's
 (tested). The psi_ddot product is split half/half between its two factors, as (34) does.
+The model and what (34) prints: docs/model.md §6; the discretisations: §7.
 """
 from __future__ import annotations
 

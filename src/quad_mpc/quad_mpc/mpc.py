@@ -36,6 +36,8 @@ the path; ``condensed = False`` sends every step to the sparse QP.
 If OSQP does not return a solution, the controller answers with a fallback: the previous
 plan shifted by one step if there is one, else a saturated PD law towards the setpoint. The
 status names which, and the failure is counted; it never raises.
+
+The problem against eqs. (35)-(40) as printed: docs/model.md §8.
 """
 from __future__ import annotations
 

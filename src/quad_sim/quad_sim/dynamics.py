@@ -1,4 +1,6 @@
-"""Newton-Euler rigid-body dynamics of the quadcopter (MODEL.md; eqs. 5, 8, 11-17 corrected).
+"""Newton-Euler rigid-body dynamics of the quadcopter (docs/model.md §2).
+
+Eqs. 5, 8 and 11-17 of the study, corrected (docs/model.md §11).
 
 State vector s (13 floats): position (3, m, world), velocity (3, m/s, world),
 attitude quaternion (w, x, y, z, body-to-world), body rates (p, q, r, rad/s).
@@ -9,6 +11,8 @@ attitude quaternion (w, x, y, z, body-to-world), body rates (p, q, r, rad/s).
 
 The plant integrates this full model (no small-angle simplification); the controllers use
 the paper's near-hover model, so the plant is truer than the controllers' model.
+The rotor term has eq. (11)'s sign, which implies the opposite rotor spin directions to
+the mixer's yaw row (eq. 10): docs/model.md §3.
 """
 from __future__ import annotations
 

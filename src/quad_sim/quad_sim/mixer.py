@@ -9,6 +9,7 @@ sigma_i (+1: its reaction torque is +z). In the plus frame of eq. (10), M1 is at
 with W_i = Omega_i^2. (The text's "U1 = l b sum" is a typo; its spin directions contradict
 the sign of U4 in a z-up frame, so eq. (10) is taken as the definition.) The X frame turns
 every rotor by +45 degrees. Roll torque is sum(y_i F_i), pitch torque -sum(x_i F_i).
+Frames, spins and the saturation priority: docs/model.md §3.
 """
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Vehicle parameters: one dataclass, every entry with its unit and source.
 
 ``PAPER`` is Table 1 of the study as printed (with the swapped units of b and Jr put right,
-MODEL.md). Its drag factor d = 1 N m s^2 is not physical; ``REALISTIC`` keeps every other
+docs/model.md §9). Its drag factor d = 1 N m s^2 is not physical; ``REALISTIC`` keeps every other
 number and uses a drag factor of a real 10-inch propeller.
 """
 from __future__ import annotations

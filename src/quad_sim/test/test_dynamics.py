@@ -32,7 +32,7 @@ E_Z = np.array([0.0, 0.0, 1.0])
 
 
 def reference_derivative(s, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
-    """Independent numpy implementation of MODEL.md's equations."""
+    """Independent numpy implementation of the equations of docs/model.md §2."""
     s = np.asarray(s, dtype=float)
     v, q, w = s[3:6], s[6:10], s[10:13]
     R = quat_matrix_np(q)

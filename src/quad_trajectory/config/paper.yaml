@@ -1,4 +1,4 @@
-# paper_helix (MODEL.md reconstruction): x = 2 cos(2 pi t/20), y = 2 sin(2 pi t/20),
+# paper_helix (reconstruction, docs/model.md §10): x = 2 cos(2 pi t/20), y = 2 sin(2 pi t/20),
 # z = 2 + 0.05 t, yaw 0; starts at (2, 0, 2).
 /**:
   ros__parameters:

@@ -23,7 +23,7 @@ def _check_finite(obj) -> None:
 
 @dataclass
 class Helix:
-    """``paper_helix`` (MODEL.md): x = c_x + A cos(2 pi t/T), y = c_y + A sin(2 pi t/T),
+    """``paper_helix`` (docs/model.md §10): x = c_x + A cos(2 pi t/T), y = c_y + A sin(2 pi t/T),
     z = z0 + v_z t, yaw constant. Starts at (c_x + A, c_y, z0) = (2, 0, 2) by default."""
 
     radius: float = 2.0
