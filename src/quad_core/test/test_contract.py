@@ -86,3 +86,32 @@ def test_the_checks_refuse_what_is_outside_the_bounds():
     assert C.check_torque((0.0, 0.0, math.inf))[0] is None
     assert C.check_rotors((1.0, 2.0, 3.0))[0] is None
     assert C.omega_d((1.0, 2.0, 4.0, 8.0)) == 8.0 + 2.0 - 4.0 - 1.0
+
+
+def test_state_message_puts_w_last_and_the_twist_in_the_body_frame():
+    """docs/model.md §1: (x, y, z, w) on the message, linear twist = R^T v, angular = (p, q, r);
+    the R here is scipy's, independent of quad_core.rotation."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from quad_core.rotation import euler_to_quat
+
+    roll, pitch, yaw = 0.3, -0.2, 1.1
+    q = euler_to_quat(roll, pitch, yaw)
+    v, om = (1.0, -2.0, 0.5), (0.1, 0.2, -0.3)
+    s = VehicleState(1.5, (1.0, 2.0, 3.0), v, q, om)
+    msg = M.state_to_msg(s)
+    assert (msg.header.frame_id, msg.child_frame_id) == (C.WORLD_FRAME, C.BODY_FRAME)
+    o = msg.pose.pose.orientation
+    assert (o.x, o.y, o.z, o.w) == (q[1], q[2], q[3], q[0])
+    R = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
+    np.testing.assert_allclose(Rotation.from_quat([o.x, o.y, o.z, o.w]).as_matrix(), R,
+                               atol=1e-15)
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    np.testing.assert_allclose((lin.x, lin.y, lin.z), R.T @ np.array(v), atol=1e-15)
+    assert (ang.x, ang.y, ang.z) == om
+    back, why = M.state_from_msg(msg)
+    assert why is None
+    np.testing.assert_allclose(back.velocity, v, atol=1e-15)
+    np.testing.assert_allclose(back.quat, q, atol=1e-15)
+    assert back.omega == om
