@@ -235,7 +235,7 @@ class BagWriter:
         self.defs = definitions or Definitions()
         self.sim_topics = {resolve(t, namespace) for t in SIM_TIME_TOPICS}
         self.window_ns = window_ns
-        self._file = open(self.path, "wb")  # noqa: SIM115 (open until close())
+        self._file = RecordStream(self.path)
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}[compression]
         self._w = Writer(self._file, chunk_size=chunk_size, compression=comp)
@@ -255,10 +255,29 @@ class BagWriter:
         self._heap: list = []
         self._seq = 0
         self.closed = False
+        self.failed: OSError | None = None    # the disk error that ended the recording
+
+    def _fail(self, e: OSError) -> None:
+        """The disk refused a write: stop recording and leave the file as it is, ending
+        after its last complete record (RecordStream), unfinished but recoverable."""
+        if self.failed is None:
+            self.failed = e
+        self.closed = True
+        self._heap.clear()
+        self._file.close()
 
     def add_topic(self, topic: str, type_name: str, qos: str = "", type_hash: str = "") -> str:
         """Register ``topic``; returns "" or, when its definition cannot be found, the reason
         (the topic is then recorded with an empty definition, as rosbag2 does)."""
+        if self.closed:
+            return ""
+        try:
+            return self._add_topic(topic, type_name, qos, type_hash)
+        except OSError as e:
+            self._fail(e)
+            return ""
+
+    def _add_topic(self, topic: str, type_name: str, qos: str, type_hash: str) -> str:
         why = ""
         if type_name not in self.schemas:
             try:
@@ -291,7 +310,17 @@ class BagWriter:
         return self.latest_ns
 
     def write(self, topic: str, data: bytes) -> int:
-        """File one message of a registered topic; returns its log time (ns)."""
+        """File one message of a registered topic; returns its log time (ns). A disk error
+        ends the recording (``failed``) instead of raising."""
+        if self.closed:
+            return -1
+        try:
+            return self._write(topic, data)
+        except OSError as e:
+            self._fail(e)
+            return -1
+
+    def _write(self, topic: str, data: bytes) -> int:
         ch = self.channels[topic]
         t = self.log_time(ch, data)
         ch.count += 1
@@ -327,22 +356,89 @@ class BagWriter:
     def flush(self) -> None:
         """Hand what is buffered to the operating system (the chunk being filled and the
         reorder window stay behind until they are complete)."""
-        self._file.flush()
+        if not self.closed:
+            try:
+                self._file.flush()
+            except OSError as e:
+                self._fail(e)
 
     def counts(self) -> dict:
         return {t: c.count for t, c in self.channels.items()}
 
     def close(self) -> dict:
-        """Write out the reorder window and the summary; returns what was recorded."""
+        """Write out the reorder window and the summary; returns what was recorded. After
+        a disk error (``failed``, also one here) the file is left unfinished: it holds
+        the chunks written before the error (``mcap_kept_until_s``, log time of the last
+        one), which ``quad_bringup.recover`` makes readable."""
         if not self.closed:
-            self._flush(float("inf"))
-            self._w.finish()
-            self._file.close()
-            self.closed = True
-        return {"mcap": str(self.path), "mcap_bytes": self.path.stat().st_size,
+            try:
+                self._flush(float("inf"))
+                self._w.finish()
+                self._file.close()
+                self.closed = True
+            except OSError as e:
+                self._fail(e)
+        info = {"mcap": str(self.path), "mcap_bytes": self._file.size,
                 "mcap_messages": sum(c.count for c in self.channels.values()),
                 "mcap_topics": len(self.channels), "mcap_late_messages": self.late,
-                "mcap_problems": list(self.problems)}
+                "mcap_problems": list(self.problems), "mcap_finished": self.failed is None}
+        if self.failed is not None:
+            info["mcap_chunks_kept"] = self._file.chunks
+            info["mcap_kept_until_s"] = (self._file.chunk_end_ns * 1e-9
+                                         if self._file.chunks else None)
+        return info
+
+
+class RecordStream:
+    """The file under an MCAP writer: unbuffered, and each ``write`` (the writer hands
+    over whole records: a chunk, its message indexes, a channel) lands whole or not at all.
+    A write the disk refuses part-way is cut back to where it started, so the file always
+    ends after a complete record. Notes the log time of the last chunk written."""
+
+    CHUNK_OPCODE = 0x06
+
+    def __init__(self, path):
+        self.path = path
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.size = 0
+        self.chunks = 0
+        self.chunk_end_ns = -1
+
+    def write(self, data) -> int:
+        view = memoryview(data).cast("B")
+        start = self.size
+        try:
+            while len(view):
+                n = os.write(self.fd, view)
+                view = view[n:]
+                self.size += n
+        except OSError as e:
+            try:
+                os.ftruncate(self.fd, start)
+                self.size = start
+            except OSError:
+                pass
+            e.filename = e.filename or str(self.path)
+            raise
+        if len(data) >= 25 and data[0] == self.CHUNK_OPCODE:
+            # Chunk record: opcode, u64 length, u64 message_start_time, u64 message_end_time.
+            self.chunks += 1
+            self.chunk_end_ns = struct.unpack_from("<Q", data, 17)[0]
+        return len(data)
+
+    def tell(self) -> int:
+        return self.size
+
+    def flush(self) -> None:
+        """Nothing is buffered here: each write is the system's already."""
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            fd, self.fd = self.fd, -1
+            try:
+                os.close(fd)
+            except OSError:
+                pass
 
 
 # -- reading ---------------------------------------------------------------------------

@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import errno
 import json
 import math
 import os
 from pathlib import Path
+import shutil
 import signal
 import sys
 import threading
@@ -26,13 +28,14 @@ import time
 import numpy as np
 
 from quad_bringup.metrics import COLUMNS
-from quad_bringup.runfolder import make_run_dir, write_json
+from quad_bringup.runfolder import check_name, disk_problem, make_run_dir, write_json
 
 from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
                                 node_args, pick_domain_id, release_domain_id, rss_mb,
                                 stop_all)
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
 from quad_core.dds import DDS_PROFILE_VAR
+from quad_core.environment import check_ros_environment
 
 FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted",
          "record_timeout")
@@ -123,25 +126,21 @@ def main(argv=None) -> int:
     except (LookupError, ValueError) as e:
         print(f"fly: {e}", file=sys.stderr)
         return 2
-    try:
-        pair = "" if (a.position, a.attitude) == (DEFAULT_LOOPS[POSITION_LOOP],
-                                                   DEFAULT_LOOPS[ATTITUDE_LOOP]) else \
-            f"-{a.position}-{a.attitude}"
-        run_dir = make_run_dir(a.runs_dir, a.name, Path(a.config).stem + pair)
-        csv_file = open(run_dir / "flight.csv", "w")  # noqa: SIM115 (written as it flies)
-        write_csv_header(csv_file)
-    except FileExistsError:
-        print(f"fly: run folder {Path(a.runs_dir) / a.name} exists already; pick another "
-              f"--name", file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"fly: cannot write the run folder under {a.runs_dir}: "
-              f"{e.strerror or e}", file=sys.stderr)
-        return 2
     lockstep = plant_values["mode"] == "lockstep"
     period_ns = int(round(plant_values["control_period"] * 1e9))
-
     domain = a.domain_id if a.domain_id is not None else pick_domain_id()
+    try:
+        run = RunFolder.create(a, domain, overrides)
+    except OSError as e:
+        if a.domain_id is None:
+            release_domain_id(domain)
+        if isinstance(e, FileExistsError):
+            print(f"fly: run folder {Path(a.runs_dir) / a.name} exists already; pick "
+                  f"another --name", file=sys.stderr)
+        else:
+            print(f"fly: cannot write the run folder under {a.runs_dir}: "
+                  f"{e.strerror or e}", file=sys.stderr)
+        return 2
     env = graph_env(domain)
     os.environ.update({k: env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
                                            "RMW_IMPLEMENTATION", DDS_PROFILE_VAR)
@@ -157,67 +156,64 @@ def main(argv=None) -> int:
     def _terminate(signum, frame):
         raise KeyboardInterrupt
     signal.signal(signal.SIGTERM, _terminate)
-    summary_path = run_dir / "summary.json"
-    # Written now and at the end: a launcher killed in between leaves "running" and its
-    # pid, which ./quad recover and ./quad plot read as "killed".
-    write_json(summary_path, {"config": a.config, "position_loop": a.position,
-                               "attitude_loop": a.attitude, "exit_status": "running",
-                               "launcher_pid": os.getpid(), "ros_domain_id": domain,
-                               "overrides": overrides, "gains_file": a.gains,
-                               "started": dt.datetime.now().isoformat(timespec="seconds")})
+    run_dir = run.path
+    csv_file = run.csv
     ctx = rclpy.Context()
     # The launcher handles Ctrl-C itself (stop the graph, write the run folder).
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("flight_recorder", context=ctx, namespace=a.namespace or None)
-    # Recording: the MCAP recorder's subscriptions feed the flight table too (one delivery
-    # per message to this process, not two).
-    rec = FlightRecorder(node, subscribe=not a.record)
-    from quad_core.contract import publishers
-    graph_rec = (GraphRecorder(node, run_dir / "flight.mcap", a.namespace, taps=rec.tap,
-                               period_ns=period_ns if lockstep else 0,
-                               publishers=publishers(a.position, a.attitude))
-                 if a.record else None)
-    ack = None
-    if lockstep:
-        # The plant runs at most RECORD_WINDOW steps ahead of what is recorded.
-        settled = graph_rec.settled_ns if graph_rec is not None else \
-            (lambda: rec.held_ns(period_ns))
-        ack = RecordAck(node, settled, every_ns=period_ns)
-        node.create_timer(ACK_PERIOD, ack.update)
     ex = make_executor(ctx)
-    ex.add_node(node)
-    from quad_core.node_tools import spin as spin_until_shutdown
-    spin = threading.Thread(target=spin_until_shutdown, args=(ex, ctx), daemon=True)
-    spin.start()
-
-    say(f"fly: config {a.config}, loops {a.position} + {a.attitude}, "
-        f"ROS_DOMAIN_ID={domain}, run folder {run_dir}")
-    # Real time: the nodes are the vehicle's loop and run before other work on the machine
-    # (nice -10 where the user may raise priority; as they are, elsewhere).
-    procs = [Process(pkg, exe, args, env, run_dir / "logs", nice=0 if lockstep else REALTIME_NICE)
-             for pkg, exe, args in specs]
+    spin = None
+    procs = []
+    rec = graph_rec = None
     t_start = time.monotonic()
     t_first = None
-    from std_srvs.srv import Trigger
-    reset = node.create_client(Trigger, "plant/reset")
-    started = False
     status = "aborted"
     message = ""
-    last_print = 0.0
     died = None
+    bug = None
     rss_start = None
     cpu_first = {}
     chunks, taken_ns = [], 0
-    graph_up = None          # when the graph was connected (the recording may lag behind)
-    warned = False
-    last_flush = t_start
 
     def take(before_ns=None):
         rows = rec.take_rows(before_ns)
-        if len(rows):
+        if len(rows) and csv_file.append(rows):
             chunks.append(rows)
-            append_csv(csv_file, rows)
     try:
+        # Recording: the MCAP recorder's subscriptions feed the flight table too (one
+        # delivery per message to this process, not two).
+        rec = FlightRecorder(node, subscribe=not a.record)
+        from quad_core.contract import publishers
+        graph_rec = (GraphRecorder(node, run_dir / "flight.mcap", a.namespace, taps=rec.tap,
+                                   period_ns=period_ns if lockstep else 0,
+                                   publishers=publishers(a.position, a.attitude))
+                     if a.record else None)
+        if lockstep:
+            # The plant runs at most RECORD_WINDOW steps ahead of what is recorded.
+            settled = graph_rec.settled_ns if graph_rec is not None else \
+                (lambda: rec.held_ns(period_ns))
+            ack = RecordAck(node, settled, every_ns=period_ns)
+            node.create_timer(ACK_PERIOD, ack.update)
+        ex.add_node(node)
+        from quad_core.node_tools import spin as spin_until_shutdown
+        spin = threading.Thread(target=spin_until_shutdown, args=(ex, ctx), daemon=True)
+        spin.start()
+
+        say(f"fly: config {a.config}, loops {a.position} + {a.attitude}, "
+            f"ROS_DOMAIN_ID={domain}, run folder {run_dir}")
+        # Real time: the nodes are the vehicle's loop and run before other work on the
+        # machine (nice -10 where the user may raise priority; as they are, elsewhere).
+        for pkg, exe, args in specs:
+            procs.append(Process(pkg, exe, args, env, run_dir / "logs",
+                                 nice=0 if lockstep else REALTIME_NICE))
+        from std_srvs.srv import Trigger
+        reset = node.create_client(Trigger, "plant/reset")
+        started = False
+        last_print = 0.0
+        graph_up = None      # when the graph was connected (the recording may lag behind)
+        warned = False
+        last_flush = t_start
         while True:
             time.sleep(0.05)
             now = time.monotonic()
@@ -253,9 +249,14 @@ def main(argv=None) -> int:
                 # stays behind, and so does every stamp a topic has not passed yet).
                 taken_ns = settled
                 take(taken_ns)
-            if now - last_flush > 1.0 and graph_rec is not None:
-                graph_rec.flush()
+            if now - last_flush > 1.0:
+                if graph_rec is not None:
+                    graph_rec.flush()
+                run.check_still_there()
                 last_flush = now
+            if run.error(graph_rec) is not None:
+                status, message = run.outcome(graph_rec)
+                break
             if st.get("outcome") in FINAL:
                 status, message = st["outcome"], st.get("message", "")
                 break
@@ -275,31 +276,55 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         status, message = "aborted", "Ctrl-C"
         say("fly: Ctrl-C, stopping the graph")
+    except OSError as e:
+        if disk_problem(e) is None:
+            bug, status, message = e, "aborted", f"launcher error: {e!r}"
+        else:                # e.g. the node logs' folder could not be made
+            run.fail(e)
+            status, message = run.outcome(graph_rec)
+    except Exception as e:   # noqa: BLE001 (a bug: the graph is stopped, then it is raised)
+        bug, status, message = e, "aborted", f"launcher error: {e!r}"
     t_end = time.monotonic()
-    # Let the recorder drain its queues up to the final state before stopping the nodes.
-    final_ns = int(round(float(rec.status.get("sim_time", "0")) * 1e9))
-    deadline = time.monotonic() + (15.0 if lockstep else 5.0)   # time for replays
-    while not (rec.complete(final_ns) and (graph_rec is None or graph_rec.complete(final_ns))
-               and (graph_rec is not None or not lockstep
-                    or rec.held_ns(period_ns) >= final_ns)) \
-            and time.monotonic() < deadline:
-        if graph_rec is None and lockstep:
-            rec.repair_behind(period_ns)
-        time.sleep(0.02)
-    rss_end = _rss(procs)
-    cpu_end = _cpu(procs)
-    codes = stop_all(procs)
-    rclpy.shutdown(context=ctx)      # ends the spin thread's loop
-    spin.join(timeout=5.0)
+    codes = {}
+    try:
+        if run.error(graph_rec) is None and rec is not None and bug is None:
+            # Let the recorder drain its queues up to the final state before stopping the
+            # nodes.
+            final_ns = int(round(float(rec.status.get("sim_time", "0")) * 1e9))
+            deadline = time.monotonic() + (15.0 if lockstep else 5.0)   # time for replays
+            while not (rec.complete(final_ns)
+                       and (graph_rec is None or graph_rec.complete(final_ns))
+                       and (graph_rec is not None or not lockstep
+                            or rec.held_ns(period_ns) >= final_ns)) \
+                    and time.monotonic() < deadline and run.error(graph_rec) is None:
+                if graph_rec is None and lockstep:
+                    rec.repair_behind(period_ns)
+                time.sleep(0.02)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rss_end = _rss(procs)
+        cpu_end = _cpu(procs)
+        codes = stop_all(procs)
+        # The spin thread ends with the context; no exception may leave it running (the
+        # interpreter's exit would destroy the executor under it: "terminate called").
+        rclpy.shutdown(context=ctx)
+        if spin is not None:
+            spin.join(timeout=5.0)
+        ex.shutdown(timeout_sec=1.0)
     recording = graph_rec.close() if graph_rec is not None else {}
     stamp_counts = graph_rec.stamp_counts() if graph_rec is not None else {}
     if a.domain_id is None:
         release_domain_id(domain)
 
-    take()
+    if rec is not None and run.error(graph_rec) is None:
+        take()
     csv_file.close()
+    run.check_still_there()
+    if run.error(graph_rec) is not None and (status in FINAL or status == "finished"):
+        status, message = run.outcome(graph_rec)
     table = np.concatenate(chunks) if chunks else np.zeros((0, len(COLUMNS)))
-    plant = dict(rec.status)
+    plant = dict(rec.status) if rec is not None else {}
     wall = (t_end - t_first) if t_first else math.nan
     summary = summarize(table)
     steps = int(plant.get("steps", 0))
@@ -307,8 +332,8 @@ def main(argv=None) -> int:
     record = check_record(table, steps, period_ns, stamp_counts, lockstep and
                           int(plant.get("episode", "0") or 0) > 0)
     record["foreign_publishers_seen"] = plant.get("foreign_publishers_seen", "")
-    record["refused_by_recorder"] = rec.refused()
-    record["table_conflicts"] = rec.conflicts
+    record["refused_by_recorder"] = rec.refused() if rec is not None else {}
+    record["table_conflicts"] = rec.conflicts if rec is not None else 0
     flight_status = status
     if status == "finished" and not record["complete"]:
         status = "record_incomplete"
@@ -338,24 +363,277 @@ def main(argv=None) -> int:
         summary["failsafe_steps"] = int(plant.get("failsafe_steps", 0))
     if steps > 0:
         summary["cpu_ms_per_step"] = sum(summary["cpu_s"].values()) * 1e3 / steps
-    write_json(summary_path, summary)
-    if not a.no_plots and len(table) > 1:
+    if run.error(graph_rec) is not None:
+        record.update(complete=False, problem=message, kept=run.kept(recording))
+    run.write_summary(summary)
+    status, message = summary["exit_status"], summary["message"]
+    if run.error(graph_rec) is None and not a.no_plots and len(table) > 1:
         from quad_bringup.plots import plot_flight
-        plot_flight(table, run_dir, f"({a.config}, {a.position} + {a.attitude})")
+        try:
+            plot_flight(table, run_dir, f"({a.config}, {a.position} + {a.attitude})")
+        except OSError as e:
+            if disk_problem(e) is None:
+                raise
+            # A figure cut short is no figure: they are all redrawn by ./quad plot RUN.
+            run.fail(e)
+            for f in run_dir.glob("fig*.png"):
+                try:
+                    f.unlink()
+                except OSError:
+                    pass
+            status, message = run.outcome(graph_rec)
+            summary.update(exit_status=status, message=message)
+            record.update(complete=False, problem=message, kept=run.kept(recording))
+            run.write_summary(summary)
+            status, message = summary["exit_status"], summary["message"]
+    run.release()
     if died is not None:
         say(f"fly: {died.name} died; last lines of its log:\n{died.log_tail()}")
     bad_exit = {k: v for k, v in codes.items() if v not in (0,)}
     say(f"fly: {status} {message}")
     if not record["complete"]:
-        say(f"fly: THE RECORD IS INCOMPLETE: {record['problem']}")
+        kept = f"; kept: {run.kept(recording)}" if run.error(graph_rec) is not None else ""
+        kept += f"; {run.summary_problem}" if run.summary_problem else \
+            ("; summary.json written" if kept else "")
+        # Said whatever --quiet says: the run folder does not hold the flight.
+        print(f"fly: THE RECORD IS INCOMPLETE: {record['problem']}{kept}", file=sys.stderr,
+              flush=True)
     if "max_abs_err_x" in summary:
         say("fly: max |error| after 5 s: x {max_abs_err_x:.4f} m, y {max_abs_err_y:.4f} m, "
             "z {max_abs_err_z:.4f} m; max tilt {max_tilt_deg:.1f} deg; "
             "real-time factor {real_time_factor:.1f}".format(**summary))
     if bad_exit:
         say(f"fly: nodes that did not exit cleanly: {bad_exit}")
+    if bug is not None:
+        raise bug
     print(run_dir)
     return 0 if status == "finished" and not bad_exit else 1
+
+
+# What fly decides itself, beside the plant's outcomes (FINAL): a node died, the flight
+# took longer than --timeout, the run folder lacks steps, the disk refused a write.
+NODE_DIED, TIMEOUT, RECORD_INCOMPLETE, DISK_FULL, DISK_ERROR = (
+    "node_died", "timeout", "record_incomplete", "disk_full", "disk_error")
+FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
+RESERVE_BYTES = 256 * 1024   # kept free in the run folder for the final summary.json
+RESERVE_NAME = ".fly-reserve"
+
+
+class RowFile:
+    """flight.csv as it grows: rows as ``np.savetxt(fmt="%.9g")`` writes them, each chunk
+    one write. A write the disk refuses is cut back to the last complete row, so the file
+    never ends in half a row; ``error`` keeps the refusal and later rows are not written."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.size = 0
+        self.rows = 0
+        self.first_t = self.last_t = None
+        self.error: OSError | None = None
+        self.cut = False          # True if a refused write could not be cut back
+        self._write((",".join(COLUMNS) + "\n").encode())
+
+    def _write(self, data: bytes) -> None:
+        view = memoryview(data)
+        start = self.size
+        try:
+            while len(view):
+                n = os.write(self.fd, view)
+                view = view[n:]
+                self.size += n
+        except OSError as e:
+            try:
+                os.ftruncate(self.fd, start)
+                self.size = start
+            except OSError:
+                self.cut = self.size != start
+            e.filename = e.filename or str(self.path)
+            raise
+
+    def append(self, rows: np.ndarray) -> bool:
+        """Append ``rows``; False (and ``error``) when the disk refused them."""
+        if self.error is not None:
+            return False
+        fmt = ",".join(["%.9g"] * rows.shape[1]) + "\n"
+        try:
+            self._write("".join(fmt % tuple(r) for r in rows).encode())
+        except OSError as e:
+            self.error = e
+            return False
+        self.rows += len(rows)
+        self.first_t = rows[0, 0] if self.first_t is None else self.first_t
+        self.last_t = rows[-1, 0]
+        return True
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            fd, self.fd = self.fd, -1
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+
+    def linked(self) -> bool:
+        """False once the file has been deleted (its folder removed) while open."""
+        try:
+            return self.fd < 0 or os.fstat(self.fd).st_nlink > 0
+        except OSError:
+            return False
+
+
+class RunFolder:
+    """The run folder of one flight and the disk errors its writers met: which one came
+    first, the outcome it makes, what the folder still holds, and the final summary.json
+    written in the room kept for it (RESERVE_BYTES, freed on a disk error)."""
+
+    def __init__(self, path: Path, csv: RowFile):
+        self.path = path
+        self.summary_path = path / "summary.json"
+        self.csv = csv
+        self.reserve = path / RESERVE_NAME
+        st = os.stat(path)
+        self.ident = (st.st_dev, st.st_ino)
+        self._error: OSError | None = None
+        self.gone = False             # the folder was deleted (or replaced) under the flight
+        self.summary_problem = ""
+
+    @classmethod
+    def create(cls, a, domain: int, overrides: dict) -> "RunFolder":
+        """The new run folder with flight.csv's header, the reserve and a ``running``
+        summary. OSError (the folder removed again) or FileExistsError otherwise."""
+        pair = "" if (a.position, a.attitude) == (DEFAULT_LOOPS[POSITION_LOOP],
+                                                   DEFAULT_LOOPS[ATTITUDE_LOOP]) else \
+            f"-{a.position}-{a.attitude}"
+        path = make_run_dir(a.runs_dir, a.name, Path(a.config).stem + pair)
+        csv = None
+        try:
+            csv = RowFile(path / "flight.csv")
+            run = cls(path, csv)
+            _reserve(run.reserve, RESERVE_BYTES)
+            # Written now and at the end: a launcher killed in between leaves "running" and
+            # its pid, which ./quad recover and ./quad plot read as "killed".
+            write_json(run.summary_path, {
+                "config": a.config, "position_loop": a.position, "attitude_loop": a.attitude,
+                "exit_status": "running", "launcher_pid": os.getpid(),
+                "ros_domain_id": domain, "overrides": overrides, "gains_file": a.gains,
+                "started": dt.datetime.now().isoformat(timespec="seconds")})
+            return run
+        except BaseException:
+            if csv is not None:
+                csv.close()
+            shutil.rmtree(path, ignore_errors=True)      # ours, made just now: nothing flew
+            raise
+
+    def fail(self, e: OSError) -> None:
+        if self._error is None:
+            self._error = e
+
+    def error(self, graph_rec=None) -> OSError | None:
+        """The first disk error of the run folder's writers (None: none so far)."""
+        if self._error is None:
+            for e in (self.csv.error, getattr(graph_rec, "error", None)):
+                if e is not None:
+                    self._error = e
+                    break
+        return self._error
+
+    def check_still_there(self) -> None:
+        """Note a run folder deleted or replaced under the flight (its files, still open,
+        would take every write and keep none)."""
+        if self.gone:
+            return
+        try:
+            st = os.stat(self.path)
+            same = (st.st_dev, st.st_ino) == self.ident
+        except OSError:
+            same = False
+        if not same or not self.csv.linked():
+            self.gone = True
+            self._error = FileNotFoundError(errno.ENOENT, "the run folder was deleted",
+                                            str(self.path))
+
+    def outcome(self, graph_rec=None) -> tuple:
+        """(exit status, message) of the first disk error."""
+        e = self.error(graph_rec)
+        if self.gone:
+            return DISK_ERROR, f"the run folder was deleted ({self.path})"
+        status = DISK_FULL if e.errno in FULL_ERRNOS else DISK_ERROR
+        return status, disk_problem(e) or f"{e.strerror or e} ({e.filename})"
+
+    def kept(self, recording: dict) -> str:
+        """What the run folder holds after a disk error, in one line."""
+        if self.gone:
+            return "nothing (the run folder was deleted)"
+        c = self.csv
+        if c.rows:
+            csv = (f"flight.csv holds {c.rows} complete rows, "
+                   f"t = {c.first_t:.2f}..{c.last_t:.2f} s")
+        else:
+            csv = "flight.csv holds no row"
+        if c.cut:
+            csv += " and a cut row at its end"
+        out = [csv]
+        if recording:
+            if recording.get("mcap_finished", True):
+                out.append(f"flight.mcap finished ({recording['mcap_messages']} messages)")
+            elif recording.get("mcap_chunks_kept"):
+                out.append(f"flight.mcap holds {recording['mcap_chunks_kept']} complete "
+                           f"chunks up to log time {recording['mcap_kept_until_s']:.2f} s, "
+                           f"unfinished (./quad recover {self.path} makes it readable)")
+            else:
+                out.append("flight.mcap holds no complete chunk")
+        return "; ".join(out)
+
+    def write_summary(self, summary: dict) -> bool:
+        """The final summary.json. When the disk refuses it, the reserve is given back, the
+        summary takes the disk's outcome and it is tried once more; ``summary_problem``
+        (also on the console) says why it could not be written."""
+        if self.error() is not None:
+            self.release()
+        for attempt in (1, 2):
+            if self.gone:
+                self.summary_problem = "summary.json not written: the run folder was deleted"
+                break
+            try:
+                write_json(self.summary_path, summary)
+                self.summary_problem = ""
+                return True
+            except OSError as e:
+                why = disk_problem(e)
+                if why is None:
+                    raise
+                self.fail(e)
+                self.check_still_there()
+                self.release()
+                self.summary_problem = f"summary.json not written: {why}"
+                if summary.get("exit_status") not in (DISK_FULL, DISK_ERROR):
+                    status, message = self.outcome()
+                    summary.update(exit_status=status, message=message)
+                    summary["record"].update(complete=False, problem=message)
+        return False
+
+    def release(self) -> None:
+        """Give the reserved room back to the disk."""
+        try:
+            self.reserve.unlink()
+        except OSError:
+            pass
+
+
+def _reserve(path: Path, size: int) -> None:
+    """A file of ``size`` bytes really allocated (a file system without fallocate gets
+    zeros written)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    try:
+        try:
+            os.posix_fallocate(fd, 0, size)
+        except OSError as e:
+            if e.errno not in (errno.EOPNOTSUPP, errno.EINVAL):
+                raise
+            os.write(fd, b"\0" * size)
+    finally:
+        os.close(fd)
 
 
 DEADLINE_KEYS = ("command_latency_ms_p50", "command_latency_ms_p99", "command_latency_ms_max",
@@ -418,6 +696,11 @@ def preflight(a):
     a.namespace = check_namespace(a.namespace)
     if a.domain_id is not None:
         check_domain_id(a.domain_id)
+    if a.name is not None:
+        check_name(a.name)
+    # What the graph's processes (and this one's rclpy) will be given: fly sets
+    # ROS_DOMAIN_ID itself (--domain-id or a free one), so the environment's is not used.
+    check_ros_environment(graph_env(a.domain_id if a.domain_id is not None else 0))
     gains = {node: gains_files(a.gains, node) for _, _, node in nodes}
     values = {node: merged_values(node, a.config, gains[node], overrides.get(node))
               for _, _, node in nodes}
@@ -451,17 +734,6 @@ def rcl_text(v) -> str:
             plain = False
         return v if plain else json.dumps(v)
     return repr(v)
-
-
-def write_csv_header(f) -> None:
-    f.write(",".join(COLUMNS) + "\n")
-    f.flush()
-
-
-def append_csv(f, rows: np.ndarray) -> None:
-    """Rows as write_csv writes them, flushed: flight.csv grows as the flight goes."""
-    np.savetxt(f, rows, delimiter=",", fmt="%.9g")
-    f.flush()
 
 
 RSS_WARMUP_S = 10.0      # s of simulated flight before the "start" memory sample

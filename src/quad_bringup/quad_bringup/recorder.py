@@ -271,6 +271,8 @@ class GraphRecorder:
                 why = self.bag.add_topic(topic, types[0],
                                          bag.qos_yaml([offered_qos(q) for q in profiles]),
                                          hashes.pop() if len(hashes) == 1 else "")
+            if self.bag.closed:
+                return               # the disk refused the channel: the recording ended
             if why:
                 self._log(f"no message definition, recorded without: {why}")
             ours = topic in self.ours
@@ -323,6 +325,8 @@ class GraphRecorder:
                 if self.bag.closed:
                     return
                 self.bag.write(topic, data)
+                if self.bag.failed is not None:
+                    return           # the disk refused it: not recorded (error)
                 if replay:
                     self.replayed += 1
                 if stamp is not None:
@@ -440,6 +444,12 @@ class GraphRecorder:
                     + len(self.above[t]) for t in self.stepped
                     if t in self.bag.channels and self.bag.channels[t].count}
 
+    @property
+    def error(self) -> OSError | None:
+        """The disk error that ended the recording (the file keeps what was written
+        before it), or None."""
+        return self.bag.failed
+
     def flush(self) -> None:
         """Push what is written so far to the file (a killed launcher loses less)."""
         with self.lock:
@@ -447,7 +457,8 @@ class GraphRecorder:
                 self.bag.flush()
 
     def close(self) -> dict:
-        """Stop recording and finish the file (call when the node no longer spins)."""
+        """Stop recording and finish the file (call when the node no longer spins); a disk
+        error leaves it unfinished (quad_bringup.bag.BagWriter.close) and is not raised."""
         self.timer.cancel()
         with self.lock:
             info = self.bag.close()
