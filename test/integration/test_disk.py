@@ -90,6 +90,26 @@ def test_a_full_disk_ends_the_flight_as_disk_full_and_keeps_whole_rows(tmp_path)
         assert not list(run.glob(".*.tmp"))
 
 
+def test_a_disk_too_full_for_the_figures_keeps_the_whole_record(tmp_path):
+    # 700 KiB: a 2 s flight's flight.csv and flight.mcap (about 220 KiB) and the reserve
+    # fit; its seven figures (about 500 KiB) do not.
+    with mounted(tmp_path / "disk", "-t", "tmpfs", "-o", "size=700k", "tmpfs") as disk:
+        p = subprocess.run(_launcher("--runs-dir", str(disk), "--name", "figs", "--quiet",
+                                     "--duration", "2"),
+                           capture_output=True, text=True, timeout=300)
+        run = disk / "figs"
+        assert_clean(p)
+        assert p.returncode == 1, p.stderr
+        s = json.loads((run / "summary.json").read_text())
+        assert s["exit_status"] == "disk_full"
+        assert s["message"].startswith("the figures could not be written: the disk is full")
+        assert s["record"]["complete"] is True and s["mcap_finished"] is True
+        assert len(csv_rows(run / "flight.csv")) == 201
+        assert not list(run.glob("*.png")) and not (run / ".fly-reserve").exists()
+        line = [ln for ln in p.stderr.splitlines() if ln.startswith("fly: disk_full: ")]
+        assert len(line) == 1 and "flight.csv holds 201 complete rows" in line[0], p.stderr
+
+
 def test_a_run_folder_deleted_mid_flight_is_disk_error(tmp_path):
     domain = pick_domain_id()
     run = tmp_path / "runs" / "gone"

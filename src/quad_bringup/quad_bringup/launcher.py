@@ -374,16 +374,20 @@ def main(argv=None) -> int:
         except OSError as e:
             if disk_problem(e) is None:
                 raise
-            # A figure cut short is no figure: they are all redrawn by ./quad plot RUN.
+            e.filename = e.filename or str(run_dir / "fig*.png")
+            # A figure cut short is no figure: they are all redrawn by ./quad plot RUN. The
+            # record itself (flight.csv, flight.mcap) is whole.
             run.fail(e)
             for f in run_dir.glob("fig*.png"):
                 try:
                     f.unlink()
                 except OSError:
                     pass
-            status, message = run.outcome(graph_rec)
+            status, why = run.outcome(graph_rec)
+            message = f"the figures could not be written: {why} (./quad plot {run_dir} " \
+                      f"draws them)"
             summary.update(exit_status=status, message=message)
-            record.update(complete=False, problem=message, kept=run.kept(recording))
+            record["kept"] = run.kept(recording)
             run.write_summary(summary)
             status, message = summary["exit_status"], summary["message"]
     run.release()
@@ -391,13 +395,14 @@ def main(argv=None) -> int:
         say(f"fly: {died.name} died; last lines of its log:\n{died.log_tail()}")
     bad_exit = {k: v for k, v in codes.items() if v not in (0,)}
     say(f"fly: {status} {message}")
-    if not record["complete"]:
+    if not record["complete"] or run.error(graph_rec) is not None:
+        # One line, whatever --quiet says: what the run folder lacks and what it holds.
+        head = f"THE RECORD IS INCOMPLETE: {record['problem']}" if not record["complete"] \
+            else f"{status}: {message}"
         kept = f"; kept: {run.kept(recording)}" if run.error(graph_rec) is not None else ""
         kept += f"; {run.summary_problem}" if run.summary_problem else \
             ("; summary.json written" if kept else "")
-        # Said whatever --quiet says: the run folder does not hold the flight.
-        print(f"fly: THE RECORD IS INCOMPLETE: {record['problem']}{kept}", file=sys.stderr,
-              flush=True)
+        print(f"fly: {head}{kept}", file=sys.stderr, flush=True)
     if "max_abs_err_x" in summary:
         say("fly: max |error| after 5 s: x {max_abs_err_x:.4f} m, y {max_abs_err_y:.4f} m, "
             "z {max_abs_err_z:.4f} m; max tilt {max_tilt_deg:.1f} deg; "
