@@ -193,6 +193,11 @@ ENVIRONMENTS = {
     "no_home": ({"HOME": None}, "HOME is not set"),
     "rmw_not_installed": ({"RMW_IMPLEMENTATION": "rmw_nosuch_cpp"},
                           "RMW_IMPLEMENTATION 'rmw_nosuch_cpp' is not installed"),
+    # Seen by rcl only: the run folder is made, then removed again.
+    "sros2_keystore_missing": ({"ROS_SECURITY_ENABLE": "true",
+                                "ROS_SECURITY_STRATEGY": "Enforce",
+                                "ROS_SECURITY_KEYSTORE": "/nonexistent"},
+                               "fly: cannot start ROS: failed to initialize rcl"),
 }
 
 
@@ -214,7 +219,7 @@ def test_an_environment_rclpy_cannot_start_in_is_one_line_and_exit_2(tmp_path, c
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and expect in lines[0], p.stderr
-    assert not runs.exists()
+    assert not runs.exists() or not any(runs.iterdir())
 
 
 def test_the_environments_domain_id_is_not_the_graphs(tmp_path):

@@ -159,10 +159,19 @@ def main(argv=None) -> int:
     run_dir = run.path
     csv_file = run.csv
     ctx = rclpy.Context()
-    # The launcher handles Ctrl-C itself (stop the graph, write the run folder).
-    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("flight_recorder", context=ctx, namespace=a.namespace or None)
-    ex = make_executor(ctx)
+    try:
+        # The launcher handles Ctrl-C itself (stop the graph, write the run folder).
+        rclpy.init(context=ctx, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("flight_recorder", context=ctx, namespace=a.namespace or None)
+        ex = make_executor(ctx)
+    except Exception as e:   # noqa: BLE001 (rcl's refusals: a start-up error, nothing flew)
+        run.remove()
+        if a.domain_id is None:
+            release_domain_id(domain)
+        print(f"fly: cannot start ROS: {(str(e).strip() or type(e).__name__).splitlines()[0]}",
+              file=sys.stderr)
+        return 2
     spin = None
     procs = []
     rec = graph_rec = None
@@ -529,6 +538,11 @@ class RunFolder:
                 csv.close()
             shutil.rmtree(path, ignore_errors=True)      # ours, made just now: nothing flew
             raise
+
+    def remove(self) -> None:
+        """Remove the run folder of a flight that could not start."""
+        self.csv.close()
+        shutil.rmtree(self.path, ignore_errors=True)
 
     def fail(self, e: OSError) -> None:
         if self._error is None:

@@ -114,3 +114,36 @@ def test_an_mcap_writer_on_a_full_disk_stops_without_raising(tmp_path):
         assert info["mcap_finished"] is False and info["mcap_chunks_kept"] >= 1
         assert info["mcap_bytes"] == (d / "flight.mcap").stat().st_size
         assert info["mcap_kept_until_s"] > 0
+
+
+@pytest.mark.parametrize("code, outcome", [(errno.ENOSPC, "disk_full"),
+                                           (errno.EDQUOT, "disk_full"),
+                                           (errno.EROFS, "disk_error"),
+                                           (errno.EACCES, "disk_error")])
+def test_the_first_disk_error_names_the_outcome(tmp_path, code, outcome):
+    from quad_bringup.launcher import RunFolder
+    run = RunFolder(tmp_path, RowFile(tmp_path / "flight.csv"))
+    assert run.error() is None
+    run.fail(OSError(code, os.strerror(code), str(tmp_path / "flight.csv")))
+    run.fail(OSError(errno.EIO, "later"))                   # the first one counts
+    status, message = run.outcome()
+    assert status == outcome and message.endswith(f"({tmp_path / 'flight.csv'})")
+
+
+def test_a_run_folder_deleted_under_its_open_files_is_noticed(tmp_path):
+    import shutil
+
+    from quad_bringup.launcher import RunFolder
+    d = tmp_path / "run"
+    d.mkdir()
+    run = RunFolder(d, RowFile(d / "flight.csv"))
+    run.check_still_there()
+    assert run.error() is None
+    shutil.rmtree(d)
+    assert run.csv.append(rows(3))                 # the open file still takes rows...
+    run.check_still_there()                        # ...that nobody will ever read
+    assert run.outcome() == ("disk_error", f"the run folder was deleted ({d})")
+    assert run.kept({}) == "nothing (the run folder was deleted)"
+    assert run.write_summary({"exit_status": "finished", "record": {}}) is False
+    assert run.summary_problem == "summary.json not written: the run folder was deleted"
+    run.csv.close()
