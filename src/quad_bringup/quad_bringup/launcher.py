@@ -8,7 +8,10 @@ and an attitude loop (--attitude, the study's LPV-MPC by default) as separate pr
 its own with localhost-only discovery, records what crosses the graph, stops every process
 with SIGINT at the end (or on Ctrl-C) and checks their exit codes. The run folder holds
 flight.csv (quad_bringup.metrics.COLUMNS), summary.json, the node logs, the figures and, with
---record (the default), flight.mcap: every topic of the graph (quad_bringup.bag).
+--record (the default), flight.mcap: every topic of the graph (quad_bringup.bag). A disk that
+refuses a write (full, read-only, no permission, the folder deleted) ends the flight as
+``disk_full`` or ``disk_error``; the graph is stopped as usual and one line says what the
+folder kept (RunFolder).
 """
 from __future__ import annotations
 
@@ -272,10 +275,10 @@ def main(argv=None) -> int:
             dead = [p for p in procs if not p.alive()]
             if dead:
                 died = dead[0]
-                status, message = "node_died", f"{died.name} exited with {died.proc.returncode}"
+                status, message = NODE_DIED, f"{died.name} exited with {died.proc.returncode}"
                 break
             if now - t_start > a.timeout:
-                status, message = "timeout", f"no end within {a.timeout} s"
+                status, message = TIMEOUT, f"no end within {a.timeout} s"
                 break
             if now - last_print > 5.0 and t_first is not None:
                 last_print = now
@@ -330,7 +333,7 @@ def main(argv=None) -> int:
         take()
     csv_file.close()
     run.check_still_there()
-    if run.error(graph_rec) is not None and (status in FINAL or status == "finished"):
+    if run.error(graph_rec) is not None and (status in FINAL or status == TIMEOUT):
         status, message = run.outcome(graph_rec)
     table = np.concatenate(chunks) if chunks else np.zeros((0, len(COLUMNS)))
     plant = dict(rec.status) if rec is not None else {}
@@ -345,7 +348,7 @@ def main(argv=None) -> int:
     record["table_conflicts"] = rec.conflicts if rec is not None else 0
     flight_status = status
     if status == "finished" and not record["complete"]:
-        status = "record_incomplete"
+        status = RECORD_INCOMPLETE
         message = record["problem"]
     summary.update({
         "config": a.config, "position_loop": a.position, "attitude_loop": a.attitude,
