@@ -412,13 +412,14 @@ class RecordStream:
                 n = os.write(self.fd, view)
                 view = view[n:]
                 self.size += n
-        except OSError as e:
+        except BaseException as e:      # a refusal, or Ctrl-C between two writes
             try:
                 os.ftruncate(self.fd, start)
                 self.size = start
             except OSError:
                 pass
-            e.filename = e.filename or str(self.path)
+            if isinstance(e, OSError):
+                e.filename = e.filename or str(self.path)
             raise
         if len(data) >= 25 and data[0] == self.CHUNK_OPCODE:
             # Chunk record: opcode, u64 length, u64 message_start_time, u64 message_end_time.

@@ -459,13 +459,14 @@ class RowFile:
                 n = os.write(self.fd, view)
                 view = view[n:]
                 self.size += n
-        except OSError as e:
+        except BaseException as e:      # a refusal, or Ctrl-C between two writes
             try:
                 os.ftruncate(self.fd, start)
                 self.size = start
             except OSError:
                 self.cut = self.size != start
-            e.filename = e.filename or str(self.path)
+            if isinstance(e, OSError):
+                e.filename = e.filename or str(self.path)
             raise
 
     def append(self, rows: np.ndarray) -> bool:
