@@ -22,7 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'controller = quad_backstepping.backstepping_node:main',
+            'controller = quad_backstepping:controller',
         ],
     },
 )

@@ -22,8 +22,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'position = quad_pid.position_node:main',
-            'attitude = quad_pid.attitude_node:main',
+            'position = quad_pid:position',
+            'attitude = quad_pid:attitude',
         ],
     },
 )

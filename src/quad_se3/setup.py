@@ -22,8 +22,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'position = quad_se3.position_node:main',
-            'attitude = quad_se3.attitude_node:main',
+            'position = quad_se3:position',
+            'attitude = quad_se3:attitude',
         ],
     },
 )

@@ -22,7 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'plant = quad_sim.plant_node:main',
+            'plant = quad_sim:plant',
         ],
     },
 )

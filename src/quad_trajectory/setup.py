@@ -22,7 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'reference = quad_trajectory.trajectory_node:main',
+            'reference = quad_trajectory:reference',
         ],
     },
 )

@@ -78,3 +78,25 @@ def check_ros_environment(env=None) -> None:
     problems = ros_environment_problems(env)
     if problems:
         raise RosEnvironmentError("; ".join(problems))
+
+
+def exit_on_bad_environment(prog: str | None = None, env=None) -> None:
+    """``<prog>: <reason>`` on stderr and exit 2 when ``env`` cannot start rclpy."""
+    try:
+        check_ros_environment(env)
+    except RosEnvironmentError as e:
+        print(f"{prog or os.path.basename(sys.argv[0]) or 'ros'}: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def node_entry(module: str):
+    """The console-script entry of the node module ``module``: the environment is checked
+    before the module is imported, because importing rclpy already loads rcl, which ends
+    the process with exit 102 and a multi-line log when RMW_IMPLEMENTATION names an RMW
+    that is not installed. Then ``module.main(args)``."""
+    def main(args=None):
+        exit_on_bad_environment()
+        import importlib
+        return importlib.import_module(module).main(args)
+    main.__qualname__ = f"node_entry({module!r})"
+    return main

@@ -484,14 +484,17 @@ def run(node_factory, args=None) -> int:
 
     The signals only set a flag; the spin loop sees it within 0.1 s and the node is torn
     down outside the executor (shutting the context down under a running EventsExecutor
-    crashes it), in order: executor, node, context. A node that cannot start (bad
-    parameters) logs the reason and returns 2.
+    crashes it), in order: executor, node, context. A node that cannot start (an
+    environment rclpy cannot start in, bad parameters) says why in one line and returns 2.
 
     The node's work is done when the spin loop ends, so the teardown runs under a watchdog:
     if the middleware has not let go within TEARDOWN_TIMEOUT s, the threads' stacks go to
     the log with a warning and the process exits with the node's code (a Ctrl-C always
     ends the node; the log says where it stuck).
     """
+    from quad_core.environment import exit_on_bad_environment
+    exit_on_bad_environment()    # the nodes' entries check before rclpy loads; this is for
+                                 # the ones that start here otherwise (python -m, the tuner)
     import faulthandler
     import signal
     from rclpy.signals import SignalHandlerOptions

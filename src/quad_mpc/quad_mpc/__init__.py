@@ -1,0 +1,5 @@
+"""quad_mpc. The node executables start through quad_core.environment.node_entry, which
+checks the environment before rclpy is loaded."""
+from quad_core.environment import node_entry
+
+controller = node_entry("quad_mpc.mpc_node")

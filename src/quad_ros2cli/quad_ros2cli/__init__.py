@@ -16,6 +16,8 @@ import os
 import signal
 import sys
 
+from quad_core.environment import RosEnvironmentError, check_ros_environment
+
 SUBSET = ("wheel-only subset of ros2cli (package quad_ros2cli);\na real ROS 2 install's ros2cli "
           "takes precedence when it is on PATH")
 
@@ -66,7 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     def lazy(module, fn):
         # Verbs import rclpy only when they run: help, usage errors and `run` stay fast.
-        return lambda args: getattr(module, fn)(args)
+        # These are the verbs that join the graph: the environment must let rclpy start
+        # (`run` leaves that to the node it starts, pkg and interface read files only).
+        def main(args):
+            check_ros_environment()
+            return getattr(module, fn)(args)
+        return main
 
     parser = argparse.ArgumentParser(prog="ros2", description=DESCRIPTION,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -136,7 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Exit code: 0, the verb's code, 1 with the error on stderr, 2 for a usage error."""
+    """Exit code: 0, the verb's code, 1 with the error on stderr, 2 for a usage error or
+    an environment rclpy cannot start in."""
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -146,6 +154,9 @@ def main(argv=None) -> int:
             args._parser.print_help()
             return 0
         rc = args._main(args)
+    except RosEnvironmentError as e:
+        print(f"ros2: {e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return int(signal.SIGINT)   # as ros2cli: interrupted outside a streaming verb
     except BrokenPipeError:

@@ -1,0 +1,5 @@
+"""quad_sim. The node executables start through quad_core.environment.node_entry, which
+checks the environment before rclpy is loaded."""
+from quad_core.environment import node_entry
+
+plant = node_entry("quad_sim.plant_node")
