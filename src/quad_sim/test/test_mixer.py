@@ -9,6 +9,29 @@ from quad_sim.mixer import PLUS_ANGLES, Mixer
 from quad_sim.vehicle import PAPER, REALISTIC, VehicleParams
 
 B, L, D = PAPER.thrust_factor, PAPER.arm_length, PAPER.drag_factor
+EPS = np.finfo(float).eps
+
+# Rounding bounds, in units of EPS times the sum of |terms| a result is made of (each torque
+# row of the mixer is a difference of terms ~1e5 rad^2/s^2 whose result may be ~1e-2 N m,
+# so its rounding is relative to the terms, not to the result). A sum of n products is
+# within gamma_n ~ n EPS of the exact one, relative to its |terms| (Higham, Accuracy and
+# Stability of Numerical Algorithms, 3.1).
+# The same 4-term row evaluated two ways (the mixer's left-to-right sum, eq. (10) grouped
+# by hand): each within 4 + 1 (one more product) of the exact sum.
+K_TWO_SUMS = 2 * (4 + 1)
+# U -> W = M^-1 U (-> Omega = sqrt(W) -> Omega^2) -> M W: M^-1 from LAPACK (~n = 4, and it
+# differs between BLAS builds), M^-1 U (4), sqrt then square (2), M W (4); 14, rounded up.
+K_ROUND_TRIP = 16
+
+
+def round_trip_scale(m, U, W=None):
+    """Per row of M: the sum of |terms| the round trip U -> W -> M W is made of,
+    |M| (|M^-1| |U|), plus |M| |W| for the W actually flown (shifted or scaled into the
+    rotor range)."""
+    w = np.abs(m.inverse) @ np.abs(np.asarray(U, dtype=float))
+    if W is not None:
+        w = w + np.abs(np.asarray(W, dtype=float))
+    return np.abs(m.matrix) @ w
 
 
 @pytest.fixture
@@ -41,8 +64,9 @@ def test_plus_matrix_matches_eq10_for_other_parameters(b, l, d):
         W = rng.uniform(0.0, 1e6, 4)
         got = m.wrench(tuple(W))
         exp = eq10(W, b, l, d)
-        for g, e in zip(got, exp):
-            assert g == pytest.approx(e, rel=1e-12, abs=1e-12 * abs(b * l) * 1e6)
+        scale = np.abs(m.matrix) @ W
+        for g, e, s in zip(got, exp, scale):
+            assert abs(g - e) <= K_TWO_SUMS * EPS * s
     # The structural zeros are exact zeros.
     assert m.matrix[1, 0] == 0.0 and m.matrix[1, 2] == 0.0
     assert m.matrix[2, 1] == 0.0 and m.matrix[2, 3] == 0.0
@@ -53,16 +77,21 @@ def test_wrench_matches_eq10_on_random_speeds(plus):
     for _ in range(50):
         W = rng.uniform(0.0, 500.0 ** 2, 4)
         got, exp = plus.wrench(tuple(W)), eq10(W)
-        # Roundoff scale of each row: |row| . W times a few ulps.
-        scale = np.abs(plus.matrix) @ W * 1e-15
+        scale = np.abs(plus.matrix) @ W
         for g, e, s in zip(got, exp, scale):
-            assert abs(g - e) <= s
+            assert abs(g - e) <= K_TWO_SUMS * EPS * s
 
 
 @pytest.mark.parametrize("frame", ["plus", "x"])
 def test_inverse_round_trip(frame):
     m = Mixer.from_params(PAPER.with_(frame=frame))
-    np.testing.assert_allclose(m.matrix @ m.inverse, np.eye(4), atol=1e-9)
+    # M M^-1 - I: each entry a 4-term sum (yaw row times a roll column: terms 6e4 that
+    # cancel). LAPACK's inverse is accurate per column relative to the column's largest
+    # entry (its structural zeros come out ~1e-12, not 0), so the scale of entry (r, c) is
+    # sum_k |M_rk| times the largest |M^-1_kc|.
+    residual = np.abs(m.matrix @ m.inverse - np.eye(4))
+    scale = np.outer(np.abs(m.matrix).sum(axis=1), np.abs(m.inverse).max(axis=0))
+    assert np.all(residual <= K_ROUND_TRIP * EPS * scale), residual / (EPS * scale)
     rng = np.random.default_rng(9)
     for _ in range(50):
         W = rng.uniform(0.0, 500.0 ** 2, 4)
@@ -70,9 +99,9 @@ def test_inverse_round_trip(frame):
         np.testing.assert_allclose(back, W, rtol=1e-9, atol=1e-6)
         U = (rng.uniform(0, 30), *rng.uniform(-1, 1, 2), rng.uniform(-0.1, 0.1))
         got = m.wrench(m.omega_sq_unclipped(U))
-        np.testing.assert_allclose(got[:3], U[:3], rtol=1e-9, atol=1e-12)
-        # Yaw is a difference of ~1e5 rad^2/s^2 terms times d = 1: roundoff ~1e-10 N m.
-        assert got[3] == pytest.approx(U[3], abs=1e-9)
+        # Yaw is a difference of ~1e5 rad^2/s^2 terms times d = 1: rounding ~1e-10 N m.
+        err = np.abs(np.array(got) - U)
+        assert np.all(err <= K_ROUND_TRIP * EPS * round_trip_scale(m, U)), err
 
 
 def test_x_frame_rows():
@@ -131,7 +160,8 @@ def test_allocate_in_range_reproduces_command(plus):
         omega, sat = plus.allocate(U)
         assert not sat
         got = plus.wrench(tuple(o * o for o in omega))
-        np.testing.assert_allclose(got, U, rtol=1e-10, atol=1e-10)
+        err = np.abs(np.array(got) - U)
+        assert np.all(err <= K_ROUND_TRIP * EPS * round_trip_scale(plus, U)), err
 
 
 @pytest.mark.parametrize("U1", [60.0, 40.0, 0.0, -5.0])
@@ -140,8 +170,12 @@ def test_allocate_thrust_only_saturation_keeps_torques(plus, U1):
     omega, sat = plus.allocate(U)
     assert sat
     assert all(PAPER.omega_min <= o <= PAPER.omega_max for o in omega)
-    got = plus.wrench(tuple(o * o for o in omega))
-    np.testing.assert_allclose(got[1:], U[1:], rtol=1e-9, atol=1e-9)
+    W = [o * o for o in omega]
+    got = plus.wrench(tuple(W))
+    # The torques survive the common shift of every W_i (one more rounding each, covered
+    # by adding the W flown to the scale).
+    err = np.abs(np.array(got[1:]) - U[1:])
+    assert np.all(err <= K_ROUND_TRIP * EPS * round_trip_scale(plus, U, W)[1:]), err
     # Only thrust changed, and it was moved to the nearest reachable value.
     assert got[0] != pytest.approx(U1)
     if U1 > 30.0:
@@ -157,12 +191,19 @@ def test_allocate_huge_torque_scales_torques_and_stays_in_range(plus):
         omega, sat = plus.allocate(U)
         assert sat
         assert all(PAPER.omega_min <= o <= PAPER.omega_max for o in omega)
-        got = plus.wrench(tuple(o * o for o in omega))
-        # Torques are scaled down around the mean: same direction, smaller size.
+        W = [o * o for o in omega]
+        got = plus.wrench(tuple(W))
+        # Torques are scaled down around the mean: same direction, smaller size. The
+        # unclipped W (~1e7 rad^2/s^2 for 100 N m) are what the scaling rounds.
         t_req, t_got = np.array(U[1:]), np.array(got[1:])
         alpha = (t_got @ t_req) / (t_req @ t_req)
         assert 0.0 < alpha < 1.0
-        np.testing.assert_allclose(t_got, alpha * t_req, rtol=1e-8, atol=1e-12)
+        err = np.abs(t_got - alpha * t_req)
+        tol = K_ROUND_TRIP * EPS * round_trip_scale(plus, U, W)[1:]
+        # alpha is fitted to t_got: the rounding of one component (yaw's, a difference of
+        # terms ~1e6 with d = 1: ~1e-9 N m) moves alpha by up to |rounding| / |t_req|, and
+        # so every component of alpha t_req by up to |rounding|.
+        assert np.all(err <= tol + np.linalg.norm(tol)), (err, tol)
 
 
 def test_allocate_with_nonzero_omega_min():
