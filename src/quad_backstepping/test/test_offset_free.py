@@ -246,12 +246,19 @@ def test_lyapunov_function_decreases_along_the_closed_loop():
                     - 0.75 / kb * (dl - 2 * dl1 / 3) ** 2 - 2 / (3 * kb) * dl1 * dl1)
 
         x0 = [rng.uniform(-2, 2), rng.uniform(-2, 2), rng.uniform(-3, 3), rng.uniform(-3, 3)]
-        sol = solve_ivp(rhs, (0.0, 4.0), x0, method="DOP853", rtol=1e-11, atol=1e-12,
+        rtol, atol = 1e-11, 1e-12
+        sol = solve_ivp(rhs, (0.0, 4.0), x0, method="DOP853", rtol=rtol, atol=atol,
                         dense_output=True)
         ts = np.linspace(0.0, 4.0, 801)
         V, Vdot = np.array([lyap(t, sol.sol(t)) for t in ts]).T
         assert np.all(Vdot < 0.0)
-        assert np.all(np.diff(V) <= 1e-12)
+        # V of the numerical solution is off by what the solver allows the state: V is a
+        # weighted sum of squares of (e1, e2, delta, delta1), linear in the state with gains
+        # <= 1 + ka, so |dV| <= (1 + ka) (2 rtol V + atol sqrt(sum of weights) sqrt(2 V));
+        # two samples of it bound the noise on a difference.
+        weights = 2.0 + 2.0 / (kb * L)
+        noise = (1.0 + ka) * (2 * rtol * V + atol * math.sqrt(weights) * np.sqrt(2 * V))
+        assert np.all(np.diff(V) <= noise[:-1] + noise[1:])
         h = 1e-5
         for t in ts[1:-1:40]:
             fd = (lyap(t + h, sol.sol(t + h))[0] - lyap(t - h, sol.sol(t - h))[0]) / (2 * h)

@@ -25,6 +25,7 @@ def skew(w):
 from quad_core import rotation as rot
 
 PI = math.pi
+EPS = np.finfo(float).eps
 
 
 # -- wrap_angle ----------------------------------------------------------------------------
@@ -98,7 +99,10 @@ def test_rotation_matrix_orthonormal_and_equals_rz_ry_rx():
         R = np.array(rot.rotation_matrix(phi, theta, psi))
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
         assert np.linalg.det(R) == pytest.approx(1.0, abs=1e-14)
-        np.testing.assert_allclose(R, rot_zyx(phi, theta, psi), atol=1e-15)
+        # Two ways to the same matrix: products of three sines/cosines (<= 1 ulp each from
+        # libm) summed in pairs here; scipy's half-angle quaternions, composed twice (4-term
+        # sums) and turned into a matrix. Each within ~15 eps of the exact entry (<= 1).
+        np.testing.assert_allclose(R, rot_zyx(phi, theta, psi), rtol=0, atol=32 * EPS)
 
 
 def test_rotation_matrix_known_axes():

@@ -103,8 +103,8 @@ def zoh_structured(ixx: float, iyy: float, izz: float, jr: float, rho, ts: float
         int_0^t Psi_1     = [[Phi_2, 0], [g Phi_3, t^2/2]]     (Psi_2)
 
     so A_d = [[I, Psi_1], [0, exp(F t)]] and B_d = [[Psi_2 G], [Psi_1 G]] (angles, rates).
-    Returns (A_d, B_d) like ``discretize(*continuous(...), ts, "zoh")`` (tested to ~1e-15),
-    or None when |lam| ts^2 > MU_MAX: use that instead then.
+    Returns (A_d, B_d) like ``discretize(*continuous(...), ts, "zoh")`` (tested to 64 eps
+    of each block's size), or None when |lam| ts^2 > MU_MAX: use that instead then.
     """
     dphi, dtheta, dpsi, om_d = rho
     al = (iyy - izz) / ixx * dpsi - jr / ixx * om_d

@@ -8,6 +8,21 @@ from quad_mpc import lpv
 from quad_mpc.mpc import LpvMpc, MpcConfig
 
 IXX, IYY, IZZ, JR = 0.02, 0.031, 0.045, 1.38e-5      # Ixx != Iyy: a3 != 0
+EPS = np.finfo(float).eps
+# scipy's expm (scaling and squaring, Pade 13) is accurate relative to the norm of its
+# result, not entry by entry, and goes through BLAS products that differ between builds:
+# the 9x9 Pade solve (gamma_9) and each of its squarings (gamma_9; ||M ts|| <= 13 here, at
+# most 2 squarings); zoh_structured sums <= 30 terms of series with |lam| ts^2 <= 1
+# (gamma_30 of the sum of |terms|, which is the result's size). 9 + 2 * 9 + 30 < 64.
+K_EXPM = 64
+
+
+def expm_tol(E) -> float:
+    """Absolute tolerance on an entry of a block of exp(M ts): K_EXPM eps of the block's
+    size (its largest entry)."""
+    return K_EXPM * EPS * np.abs(E).max()
+
+
 FAST = dict(ts=0.01, horizon=10, control_horizon=5, q=(1e5,) * 3, p=(1e5,) * 3, r=(1, 1, 1),
             q_rate=(300,) * 3)
 
@@ -86,7 +101,8 @@ def test_zoh_double_integrator_analytic():
     Ad, Bd = lpv.discretize(A, B, ts, "zoh")
     for axis, inertia in enumerate((IXX, IYY, IZZ)):
         i = 2 * axis
-        np.testing.assert_allclose(Ad[i:i + 2, i:i + 2], [[1.0, ts], [0.0, 1.0]], atol=1e-15)
+        np.testing.assert_allclose(Ad[i:i + 2, i:i + 2], [[1.0, ts], [0.0, 1.0]], rtol=0,
+                                   atol=max(expm_tol(Ad), expm_tol(Bd)))
         np.testing.assert_allclose(Bd[i:i + 2, axis], [ts ** 2 / 2 / inertia, ts / inertia],
                                    rtol=1e-13)
     _, Be = lpv.discretize(A, B, ts, "euler")
@@ -106,8 +122,8 @@ def test_structured_zoh_equals_the_block_matrix_exponential(ts):
                 assert abs(A[1, 3] * A[3, 1]) * ts * ts > lpv.MU_MAX
                 continue
             Ad, Bd = lpv.discretize(A, B, ts, "zoh")
-            np.testing.assert_allclose(got[0], Ad, rtol=1e-13, atol=1e-15)
-            np.testing.assert_allclose(got[1], Bd, rtol=1e-13, atol=1e-15 * np.abs(Bd).max())
+            np.testing.assert_allclose(got[0], Ad, rtol=0, atol=expm_tol(Ad))
+            np.testing.assert_allclose(got[1], Bd, rtol=0, atol=expm_tol(Bd))
             done += 1
     assert done > 400
     mpc = LpvMpc(MpcConfig(discretization="zoh", ts=ts, ixx=IXX, iyy=IYY, izz=IZZ))
@@ -116,7 +132,7 @@ def test_structured_zoh_equals_the_block_matrix_exponential(ts):
         routes.add(lpv.zoh_structured(IXX, IYY, IZZ, mpc.cfg.rotor_inertia, rho, ts) is None)
         A, B = lpv.continuous(IXX, IYY, IZZ, mpc.cfg.rotor_inertia, rho)
         for got, exp in zip(mpc.model(rho), lpv.discretize(A, B, ts, "zoh")):
-            np.testing.assert_allclose(got, exp, rtol=1e-13, atol=1e-15 * np.abs(exp).max())
+            np.testing.assert_allclose(got, exp, rtol=0, atol=expm_tol(exp))
     assert routes == {False, True}          # the structured route and the fallback
 
 

@@ -15,6 +15,7 @@ from quad_se3.geometric import SE3AttitudeController, SE3PositionController, att
 
 RNG = np.random.default_rng(13)
 M, G = 1.8, 9.81
+EPS = np.finfo(float).eps
 
 
 def random_R():
@@ -24,7 +25,11 @@ def random_R():
 def test_hat_and_vee_are_the_cross_product_and_its_inverse():
     for _ in range(50):
         a, b = RNG.normal(size=3), RNG.normal(size=3)
-        np.testing.assert_allclose(hat(a) @ b, np.cross(a, b), atol=1e-14)
+        # Each component is a difference of two products, rounded in its own order by each
+        # side: np.cross within gamma_2, the BLAS product (3 terms, one zero) within
+        # gamma_3, of the sum of |terms| |a_j b_k| + |a_k b_j|.
+        terms = np.abs(hat(a)) @ np.abs(b)
+        assert np.all(np.abs(hat(a) @ b - np.cross(a, b)) <= (2 + 3) * EPS * terms)
         np.testing.assert_allclose(vee(hat(a)), a, atol=1e-14)
 
 
