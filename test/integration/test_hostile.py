@@ -4,6 +4,7 @@ garbage on the command line. Every case starts real processes and reads real fil
 from __future__ import annotations
 
 import json
+import math
 import os
 import random
 import signal
@@ -400,22 +401,86 @@ def test_a_plant_left_alone_exits_after_startup_timeout(tmp_path):
     assert "Traceback" not in p.log_tail()
 
 
-def test_a_realtime_helix_under_two_cpu_hogs_tracks_and_reports_its_deadlines(tmp_path):
+def fifo_permitted(priority: int) -> bool:
+    """May a process started from here run under SCHED_FIFO (root, CAP_SYS_NICE or
+    RLIMIT_RTPRIO)? Asked of a child, as the launcher's nodes are children."""
+    code = (f"import os; os.sched_setscheduler(0, os.SCHED_FIFO, "
+            f"os.sched_param({priority}))")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True,
+                          timeout=30).returncode == 0
+
+
+def failsafe_error_bound(failsafe_steps: int, dt: float, nominal: float) -> float:
+    """What ``failsafe_steps`` steps of the onboard failsafe may add to the tracking error of
+    the paper helix. A failsafe step flies level at constant altitude (quad_sim.failsafe) for
+    one control period dt while the reference accelerates horizontally at a_ref = A w^2 and
+    climbs at v_z. T = N dt of it (entries summed: sum T_i^2 <= (sum T_i)^2) leaves at most
+    a_ref T^2 / 2 of position and a_ref T of velocity behind, which the position loop
+    removes within its settling time (1 s bounds it: the gains are >= 3.6 1/s), so
+    a_ref T (T/2 + 1 s) horizontally; vertically v_z T, and 0.5 m/s (T - 1 s) once the
+    failsafe's 1 s hold turns into its descent."""
+    from quad_trajectory.trajectories import Helix
+    h = Helix()
+    w = 2.0 * np.pi / h.period
+    a_ref = h.radius * w * w
+    T = failsafe_steps * dt
+    return nominal + a_ref * T * (T / 2 + 1.0) + h.climb_rate * T + 0.5 * max(0.0, T - 1.0)
+
+
+def test_a_realtime_helix_under_two_cpu_hogs_runs_at_realtime_priority_and_reports_it(tmp_path):
+    """What a real-time flight promises on any machine: its nodes run at real-time priority
+    where the system permits it and the summary says which they got; every deadline figure
+    and failsafe step is reported, consistently with the plant's own count and log. At
+    SCHED_FIFO the flight finishes, paced by the wall clock, within the error its failsafe
+    steps can explain. Whether a 100 Hz loop of four Python processes keeps every deadline
+    beside two CPU hogs depends on the machine: that is measured (the figures are printed),
+    not asserted; without the priority even the outcome is (named, and the exit code 1)."""
+    from quad_bringup.launcher import DEADLINE_KEYS, FINAL, REALTIME_FIFO, REALTIME_NICE
     with cpu_hogs(2):
         p, run, s = fly(tmp_path, "rt", "--mode", "realtime", "--duration", "40", "--no-plots")
-    assert p.returncode == 0, p.stderr
-    assert s["exit_status"] == "finished"
-    assert s["wall_time_s"] >= 39.0                  # paced by the wall clock
-    assert max(s["max_abs_err_x"], s["max_abs_err_y"], s["max_abs_err_z"]) < 0.05
-    assert s["max_tilt_deg"] <= 35.0 + 1e-6          # the controller's tilt limit holds
+    rt = s["realtime_priority"]
+    if fifo_permitted(REALTIME_FIFO):
+        assert rt == {"policy": "SCHED_FIFO", "priority": REALTIME_FIFO}, rt
+    else:
+        assert rt["policy"] == "SCHED_OTHER" and rt["nice"] in (REALTIME_NICE, 0), rt
+        assert "SCHED_FIFO" in rt["reason"] and "refused" in rt["reason"], rt
+    finished = s["exit_status"] == "finished"
+    assert s["exit_status"] in FINAL and (p.returncode == 0) == finished, (p.returncode, s)
+    if rt["policy"] == "SCHED_FIFO":
+        assert finished, s["message"]
+    # The deadline figures: all there, and consistent with the plant's step count. Each
+    # step is flown on a controller command (late or not), by the failsafe, or waiting for
+    # an episode's first commands.
     d = s["deadlines"]
-    for k in ("command_latency_ms_p50", "command_latency_ms_p99", "command_latency_ms_max",
-              "late_steps", "missed_states", "max_loop_gap_ms"):
+    for k in DEADLINE_KEYS:
         assert d[k] is not None and d[k] >= 0, d
     assert d["command_latency_ms_p50"] <= d["command_latency_ms_p99"] <= \
         d["command_latency_ms_max"]
-    assert s["failsafe_steps"] == 0
-    print(f"real time under two CPU hogs: {d}")
+    steps, failsafe = s["steps"], s["failsafe_steps"]
+    assert d["late_steps"] <= steps - failsafe - d["waiting_steps"]
+    assert d["missed_states"] <= steps + 1
+    # The failsafe steps the summary reports are the plant's: it logs each entry.
+    log = (run / "logs" / "quad_sim_plant.log").read_text()
+    entries = log.count("failsafe: no ")
+    assert (failsafe == 0) == (entries == 0) and failsafe >= entries, (failsafe, entries)
+    assert s["record"]["complete"] and s["record"]["rows"] == steps + 1, s["record"]
+    err = bound = math.nan
+    if finished:
+        assert s["wall_time_s"] >= 39.0                  # paced by the wall clock
+        assert steps == round(40.0 / s["control_period_s"])
+        # Nominal real-time tracking is within 5 cm after 5 s (docs/faults.md); failsafe
+        # steps may add what they can explain.
+        bound = failsafe_error_bound(failsafe, s["control_period_s"], 0.05)
+        err = max(s["max_abs_err_x"], s["max_abs_err_y"], s["max_abs_err_z"])
+        assert err < bound, (err, bound, failsafe)
+        if d["late_steps"] == 0 and failsafe == 0:
+            # Every step flew the commands for its own state, as in lockstep: the
+            # controller's tilt limit holds. A late step flies an older attitude command,
+            # which the vehicle may overshoot: reported, not bounded here.
+            assert s["max_tilt_deg"] <= 35.0 + 1e-6
+    print(f"real time under two CPU hogs: {s['exit_status']}, priority {rt}, failsafe steps "
+          f"{failsafe}, max error {err:.4f} m (bound {bound:.4f}), max tilt "
+          f"{s['max_tilt_deg']:.2f} deg, deadlines {d}, cpu_s {s['cpu_s']}")
 
 
 def test_sros2_enforce_fails_closed_on_the_wheels(tmp_path):

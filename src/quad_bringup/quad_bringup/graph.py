@@ -260,11 +260,65 @@ def _die_with_parent() -> None:
         pass
 
 
+def _fifo(priority: int) -> bool:
+    """In the child: run under SCHED_FIFO at ``priority`` (1..99) if the system permits it
+    (root, CAP_SYS_NICE or RLIMIT_RTPRIO >= priority). Every thread the node starts later
+    (Fast DDS's, the executor's) inherits it. False where it is refused."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (OSError, AttributeError):
+        return False
+
+
+def scheduling_of(pid: int) -> dict:
+    """How process ``pid`` is scheduled: {"policy": "SCHED_FIFO", "priority": N} or
+    {"policy": "SCHED_OTHER", "nice": n}; {"policy": None} once it is gone."""
+    try:
+        policy = os.sched_getscheduler(pid)
+        if policy in (os.SCHED_FIFO, os.SCHED_RR):
+            return {"policy": "SCHED_FIFO" if policy == os.SCHED_FIFO else "SCHED_RR",
+                    "priority": os.sched_getparam(pid).sched_priority}
+        return {"policy": "SCHED_OTHER", "nice": os.getpriority(os.PRIO_PROCESS, pid)}
+    except OSError:
+        return {"policy": None}
+
+
+def scheduling_report(procs, priority: int, nice: int) -> dict:
+    """What real-time scheduling ``procs`` got (read back from the kernel, not assumed), for
+    the summary: {"policy": "SCHED_FIFO", "priority": N}, or the fallback (nice, or as they
+    were) with the reason; "nodes" when they differ."""
+    got = {p.name: scheduling_of(p.proc.pid) for p in procs}
+    kinds = {tuple(sorted(v.items())) for v in got.values()}
+    out = dict(next(iter(got.values()))) if len(kinds) == 1 else {"policy": "mixed"}
+    if out.get("policy") != "SCHED_FIFO" or out.get("priority") != priority:
+        soft = _rlimit("RLIMIT_RTPRIO")
+        out["reason"] = (f"SCHED_FIFO {priority} refused (needs root, CAP_SYS_NICE or "
+                         f"RLIMIT_RTPRIO >= {priority}; RLIMIT_RTPRIO is {soft})")
+        if out.get("policy") == "SCHED_OTHER" and out.get("nice") != nice:
+            out["reason"] += f"; nice {nice} refused too (needs root or CAP_SYS_NICE)"
+    if len(kinds) > 1:
+        out["nodes"] = got
+    return out
+
+
+def _rlimit(name: str):
+    try:
+        import resource
+        soft = resource.getrlimit(getattr(resource, name))[0]
+        return "unlimited" if soft == resource.RLIM_INFINITY else soft
+    except (ImportError, AttributeError, OSError, ValueError):
+        return "unknown"
+
+
 class Process:
-    """One node process with its log file."""
+    """One node process with its log file. ``realtime_priority`` > 0: SCHED_FIFO at that
+    priority where the system permits it, else ``nice``, else as it is
+    (:func:`scheduling_report` says which)."""
 
     def __init__(self, package: str, executable: str, ros_args: list, env: dict,
-                 log_dir: Path | None = None, name: str | None = None, nice: int = 0):
+                 log_dir: Path | None = None, name: str | None = None, nice: int = 0,
+                 realtime_priority: int = 0):
         self.name = name or f"{package}/{executable}"
         cmd = [str(find_executable(package, executable)), "--ros-args", *ros_args]
         self.cmd = cmd
@@ -281,6 +335,8 @@ class Process:
         def preexec():
             if main:
                 _die_with_parent()
+            if realtime_priority and _fifo(realtime_priority):
+                return               # nice does not apply under SCHED_FIFO
             if nice:
                 try:
                     os.nice(nice)    # a real-time loop first (root or CAP_SYS_NICE only)
@@ -288,7 +344,8 @@ class Process:
                     pass
         self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True,
-                                     preexec_fn=preexec if (main or nice) else None)
+                                     preexec_fn=preexec if (main or nice or realtime_priority)
+                                     else None)
 
     def alive(self) -> bool:
         return self.proc.poll() is None

@@ -30,7 +30,7 @@ from quad_bringup.runfolder import make_run_dir, write_json
 
 from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
                                 node_args, pick_domain_id, release_domain_id, rss_mb,
-                                stop_all)
+                                scheduling_report, stop_all)
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
 from quad_core.dds import DDS_PROFILE_VAR
 
@@ -38,6 +38,7 @@ FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "abo
          "record_timeout")
 RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder (lockstep)
 REALTIME_NICE = -10      # scheduling priority of the nodes in real-time mode
+REALTIME_FIFO = 10       # SCHED_FIFO priority before that (1..99; kernel IRQ threads run at 50)
 ACK_PERIOD = 0.02        # s (wall) between the recorder's acknowledgements
 
 
@@ -193,9 +194,12 @@ def main(argv=None) -> int:
     say(f"fly: config {a.config}, loops {a.position} + {a.attitude}, "
         f"ROS_DOMAIN_ID={domain}, run folder {run_dir}")
     # Real time: the nodes are the vehicle's loop and run before other work on the machine
-    # (nice -10 where the user may raise priority; as they are, elsewhere).
-    procs = [Process(pkg, exe, args, env, run_dir / "logs", nice=0 if lockstep else REALTIME_NICE)
+    # (SCHED_FIFO where the system permits it, else nice -10, else as they are; the nodes
+    # block on DDS between steps, so a moderate FIFO priority leaves the machine its CPUs).
+    procs = [Process(pkg, exe, args, env, run_dir / "logs", nice=0 if lockstep else REALTIME_NICE,
+                     realtime_priority=0 if lockstep else REALTIME_FIFO)
              for pkg, exe, args in specs]
+    priority = None if lockstep else scheduling_report(procs, REALTIME_FIFO, REALTIME_NICE)
     t_start = time.monotonic()
     t_first = None
     from std_srvs.srv import Trigger
@@ -336,6 +340,7 @@ def main(argv=None) -> int:
     if not lockstep:
         summary["deadlines"] = {k: _num(plant.get(k)) for k in DEADLINE_KEYS}
         summary["failsafe_steps"] = int(plant.get("failsafe_steps", 0))
+        summary["realtime_priority"] = priority
     if steps > 0:
         summary["cpu_ms_per_step"] = sum(summary["cpu_s"].values()) * 1e3 / steps
     write_json(summary_path, summary)
