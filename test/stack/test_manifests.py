@@ -8,6 +8,7 @@ the manifest's exec_depend (package code) and test_depend (the package's tests).
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -150,19 +151,50 @@ def test_controller_nodes_load_no_plotting_or_recording_library():
     assert out.stdout.strip() == "", f"controllers load {out.stdout.strip()}"
 
 
-def test_colcon_test_runs_each_package_tests(tmp_path):
-    """`colcon test` finds and passes every package's own tests (the built workspace's)."""
+def colcon_test(tmp_path, name: str, *args) -> tuple:
+    """`colcon test` of the built workspace (its own log and result folders), one package at
+    a time; (results folder, each package's output by name, `colcon test-result`)."""
     root = SRC.parent
     if not (root / "build").is_dir():
         pytest.fail("no build/: run the tests with ./quad test (it builds first)")
-    results = tmp_path / "results"
-    run = subprocess.run(["colcon", "--log-base", str(tmp_path / "log"), "test",
-                          "--test-result-base", str(results)],
+    results = tmp_path / f"results-{name}"
+    run = subprocess.run(["colcon", "--log-base", str(tmp_path / f"log-{name}"), "test",
+                          "--test-result-base", str(results),
+                          "--return-code-on-test-failure", *args],
                          cwd=root, capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-    got = subprocess.run(["colcon", "test-result", "--test-result-base", str(results)],
-                         cwd=root, capture_output=True, text=True, timeout=60)
+    got = subprocess.run(["colcon", "test-result", "--test-result-base", str(results),
+                          "--all"], cwd=root, capture_output=True, text=True, timeout=60)
+    # The console shows "Starting >>> pkg", the package's output, "Finished <<< pkg".
+    outputs = {}
+    for block in run.stdout.split("Starting >>> ")[1:]:
+        name, _, text = block.partition("\n")
+        outputs[name.strip()] = text
+    return results, outputs, got
+
+
+def test_colcon_test_collects_every_package_tests(tmp_path):
+    """`colcon test`, as a ROS install runs it, finds every package's own tests and imports
+    them in the built workspace (collection only: ./quad test runs each of them once, from
+    src/<pkg>/test; running them here again would double the suite)."""
+    results, logs, _ = colcon_test(tmp_path, "collect", "--pytest-args", " --collect-only")
+    assert sorted(p.parent.name for p in results.glob("*/pytest.xml")) == PACKAGES
+    assert sorted(logs) == PACKAGES, sorted(logs)
+    for pkg in PACKAGES:
+        n = len([t for f in (SRC / pkg / "test").glob("test_*.py")
+                 for t in re.findall(r"^def test_", f.read_text(), re.M)])
+        m = re.search(r"(\d+) tests? collected", logs.get(pkg, ""))
+        assert m and int(m.group(1)) >= n, f"{pkg}: {logs.get(pkg, 'no log')[-2000:]}"
+        assert not re.search(r"\d+ errors?", logs[pkg]), logs[pkg][-2000:]
+
+
+def test_colcon_test_runs_a_package_tests_and_reports_them(tmp_path):
+    """The whole path once, on the package with the fewest tests: colcon runs them,
+    writes pytest.xml and `colcon test-result` reads it."""
+    smallest = min(PACKAGES, key=lambda p: sum(f.read_text().count("\ndef test_")
+                                               for f in (SRC / p / "test").glob("*.py")))
+    results, _, got = colcon_test(tmp_path, "run", "--packages-select", smallest)
     assert got.returncode == 0, got.stdout
-    files = sorted(p.parent.name for p in results.glob("*/pytest.xml"))
-    assert files == PACKAGES
-    assert "0 errors, 0 failures" in got.stdout.splitlines()[-1]
+    assert [p.parent.name for p in results.glob("*/pytest.xml")] == [smallest]
+    last = got.stdout.splitlines()[-1]
+    assert "0 errors, 0 failures" in last and not last.startswith("Summary: 0 tests"), last
