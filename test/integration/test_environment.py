@@ -75,3 +75,10 @@ def test_ros2_verbs_that_read_files_only_do_not_need_a_graph_environment():
     # `pkg` and `interface` read the ament index: no participant, no environment check.
     p = run_bad([str(ROS2), "pkg", "list"], {"ROS_DOMAIN_ID": "233"})
     assert p.returncode == 0 and "quad_sim" in p.stdout.split(), p.stderr
+
+
+@only_with_the_subset
+@pytest.mark.parametrize("what, change, word", BAD, ids=[b[0] for b in BAD])
+def test_ros2_run_of_a_node_in_a_bad_environment_is_the_node_one_line(what, change, word):
+    p = run_bad([str(ROS2), "run", "quad_sim", "plant"], change)
+    assert_one_line(p, "plant", word)
