@@ -250,18 +250,72 @@ def graph_env(domain_id: int, base: dict | None = None,
     return use_dds_profile(env)
 
 
-def _die_with_parent() -> None:
+def _die_with_parent(parent: int | None = None) -> None:
     """In the child: get SIGTERM when the launching process dies, however it dies, so no
-    node outlives its launcher (Linux prctl PR_SET_PDEATHSIG)."""
+    node outlives its launcher (Linux prctl PR_SET_PDEATHSIG). The signal comes when the
+    *thread* that forked the child ends: :class:`_Spawner` forks every node from one thread
+    that lasts as long as the process. ``parent``: the launcher's pid; if it is already
+    gone (it died before the prctl), the child exits at once."""
     try:
         import ctypes
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)
     except OSError:
-        pass
+        return
+    if parent is not None and os.getppid() != parent:
+        os._exit(1)
+
+
+class _Spawner:
+    """The one thread that forks node processes. PR_SET_PDEATHSIG ties a child to the
+    thread that forked it, so a child forked by a short-lived thread (a worker that
+    restarts its graph, a thread pool) would get its signal when that thread ends, and one
+    forked by a thread that ends with the process lives on only if the tie is skipped.
+    This thread is started once, is never joined, and ends only with the process: every
+    node it forks dies with its launcher, whichever thread asked for it."""
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._jobs: list = []
+        self._wake = threading.Condition(self._lock)
+        self._thread: threading.Thread | None = None
+
+    def popen(self, *args, **kwargs) -> subprocess.Popen:
+        if threading.current_thread() is self._thread:
+            return subprocess.Popen(*args, **kwargs)
+        done = threading.Event()
+        box: dict = {}
+        with self._lock:
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._serve, name="quad_spawner",
+                                                daemon=True)
+                self._thread.start()
+            self._jobs.append((args, kwargs, box, done))
+            self._wake.notify()
+        done.wait()
+        if "error" in box:
+            raise box["error"]
+        return box["proc"]
+
+    def _serve(self) -> None:
+        while True:
+            with self._lock:
+                while not self._jobs:
+                    self._wake.wait()
+                args, kwargs, box, done = self._jobs.pop(0)
+            try:
+                box["proc"] = subprocess.Popen(*args, **kwargs)
+            except BaseException as e:     # noqa: BLE001 (handed to the caller)
+                box["error"] = e
+            done.set()
+
+
+_SPAWNER = _Spawner()
 
 
 class Process:
-    """One node process with its log file."""
+    """One node process with its log file. It dies with the process that started it,
+    however that one dies (SIGTERM through PR_SET_PDEATHSIG), from whichever thread it was
+    started."""
 
     def __init__(self, package: str, executable: str, ros_args: list, env: dict,
                  log_dir: Path | None = None, name: str | None = None, nice: int = 0):
@@ -274,21 +328,22 @@ class Process:
             out = open(self.log_path, "w")
         else:
             self.log_path, out = None, subprocess.DEVNULL
-        # PDEATHSIG fires when the *thread* that forked exits: only tie the child to the
-        # main thread (a worker thread that restarts a graph would kill it on return).
-        main = threading.current_thread() is threading.main_thread()
+        parent = os.getpid()
 
         def preexec():
-            if main:
-                _die_with_parent()
+            _die_with_parent(parent)
             if nice:
                 try:
                     os.nice(nice)    # a real-time loop first (root or CAP_SYS_NICE only)
                 except OSError:
                     pass
-        self.proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True,
-                                     preexec_fn=preexec if (main or nice) else None)
+        try:
+            self.proc = _SPAWNER.popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                       stdin=subprocess.DEVNULL, start_new_session=True,
+                                       preexec_fn=preexec)
+        finally:
+            if log_dir is not None:
+                out.close()          # the child holds its own copy
 
     def alive(self) -> bool:
         return self.proc.poll() is None
