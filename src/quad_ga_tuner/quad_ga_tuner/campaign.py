@@ -11,7 +11,6 @@ deterministic). Wall times are kept out of the tables (they go to timing.json).
 from __future__ import annotations
 
 from dataclasses import dataclass
-import json
 import math
 
 import numpy as np
@@ -142,7 +141,7 @@ def episode_metrics(table: np.ndarray, status: dict, transient: float = TRANSIEN
         out.update(max_error=math.nan, rms_error=math.nan, rms_error_all=math.nan,
                    max_tilt_deg=math.nan,
                    effort_thrust=math.nan, effort_torque=math.nan)
-        return out
+        return _measured(out, transient)
     t = table[:, IDX["t"]]
     e = np.stack([table[:, IDX[f"{a}_ref"]] - table[:, IDX[a]] for a in "xyz"], axis=1)
     after = t - t[0] >= transient - 1e-9
@@ -159,11 +158,27 @@ def episode_metrics(table: np.ndarray, status: dict, transient: float = TRANSIEN
     out["effort_thrust"] = float(np.sqrt(np.mean((table[:, IDX["u1"]] - HOVER_THRUST) ** 2)))
     tau = table[:, [IDX["u2"], IDX["u3"], IDX["u4"]]]
     out["effort_torque"] = float(np.sqrt(np.mean(np.sum(tau ** 2, axis=1))))
+    return _measured(out, transient)
+
+
+def _measured(out: dict, transient: float) -> dict:
+    """A finished flight whose metrics are not all finite numbers (too short for the error
+    window, or NaN in the table) is not reported ``finished``: NO_METRICS, with the
+    reason."""
+    if out["outcome"] != "finished":
+        return out
+    bad = [m for m in METRICS if not math.isfinite(out.get(m, math.nan))]
+    if bad:
+        out["outcome"] = NO_METRICS
+        out["reason"] = (f"finished after {out['steps']} steps, but {', '.join(bad)} "
+                         f"{'is' if len(bad) == 1 else 'are'} not finite (errors are taken "
+                         f"from t = {transient:g} s on)")
     return out
 
 
 METRICS = ("max_error", "rms_error", "rms_error_all", "max_tilt_deg", "effort_thrust",
            "effort_torque", "saturated_fraction")
+NO_METRICS = "no_metrics"     # the flight finished, but a metric is not a finite number
 
 
 def _spread(values) -> dict:
@@ -238,6 +253,16 @@ def markdown(rows: list, meta: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _sorted(o):
+    if isinstance(o, dict):
+        return {k: _sorted(o[k]) for k in sorted(o)}
+    if isinstance(o, (list, tuple)):
+        return [_sorted(v) for v in o]
+    return o
+
+
 def dumps(data) -> str:
-    """JSON with sorted keys and repr-exact floats: equal data, equal bytes."""
-    return json.dumps(data, indent=1, sort_keys=True, allow_nan=True) + "\n"
+    """Strict JSON (NaN and infinities as null: runfolder.json_text) with sorted keys and
+    repr-exact floats: equal data, equal bytes."""
+    from quad_bringup.runfolder import json_text
+    return json_text(_sorted(data))

@@ -14,6 +14,11 @@ def _plt():
     return plt
 
 
+def _positive(v) -> bool:
+    """A value a log axis can show."""
+    return isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+
+
 def plot_errors(path, results: dict, meta: dict) -> None:
     """One panel per (trajectory, condition): the max position error after the transient
     of every finished seed, a box per pair (log scale, mm)."""
@@ -26,12 +31,17 @@ def plot_errors(path, results: dict, meta: dict) -> None:
         data, labels = [], []
         for pair in meta["pairs"]:
             v = [1e3 * r["max_error"] for k, r in results.items()
-                 if k.startswith(f"{pair}/{traj}/{cond}/") and r["outcome"] == "finished"]
-            data.append(v or [np.nan])
+                 if k.startswith(f"{pair}/{traj}/{cond}/") and r["outcome"] == "finished"
+                 and _positive(r.get("max_error"))]
+            data.append(v)
             labels.append(pair)
-        ax.boxplot(data, showfliers=True)
+        if any(data):
+            ax.boxplot([v or [np.nan] for v in data], showfliers=True)
+            ax.set_yscale("log")
+        else:
+            ax.text(0.5, 0.5, "no finished episode", ha="center", va="center",
+                    transform=ax.transAxes)
         ax.set_xticks(range(1, len(labels) + 1), labels)
-        ax.set_yscale("log")
         ax.set_title(f"{traj}, {cond}")
         ax.set_ylabel("max |error| after the transient (mm)")
         ax.grid(True, which="both", alpha=0.3)

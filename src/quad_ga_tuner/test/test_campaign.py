@@ -168,3 +168,21 @@ def test_the_written_gains_file_goes_to_the_nodes_it_names(tmp_path):
     assert gains_files(str(path), "se3_position") == [str(path)]
     assert gains_files(str(path), "se3_attitude") == [str(path)]
     assert gains_files(str(path), "mpc") == []
+
+
+def test_a_finished_flight_without_finite_metrics_is_not_reported_finished():
+    t = np.arange(0, 101) * 0.01                       # 1 s: ends before the error window
+    m = C.episode_metrics(table(t, np.zeros((len(t), 3))),
+                          {"outcome": "finished", "steps": "100"})
+    assert m["outcome"] == C.NO_METRICS
+    assert "max_error" in m["reason"] and f"t = {C.TRANSIENT:g} s" in m["reason"]
+    short = C.episode_metrics(table(t[:1], np.zeros((1, 3))), {"outcome": "finished"})
+    assert short["outcome"] == C.NO_METRICS
+    diverged = C.episode_metrics(table(t, np.zeros((len(t), 3))), {"outcome": "diverged"})
+    assert diverged["outcome"] == "diverged"          # named by the plant: kept
+    rows = C.aggregate({"se3+se3/helix/nominal/1": m})
+    assert rows[0]["outcomes"] == {C.NO_METRICS: 1} and rows[0]["max_error"]["median"] is None
+    text = C.dumps({"episodes": {"a": m}, "rows": rows})
+    assert "NaN" not in text and "Infinity" not in text
+    import json
+    assert json.loads(text)["episodes"]["a"]["max_error"] is None
