@@ -19,7 +19,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'tuner = quad_ga_tuner.tuner_node:main',
+            'tuner = quad_ga_tuner.tuner:main',
             'compare = quad_ga_tuner.compare:main',
             'worker_graph = quad_ga_tuner.worker_graph:main',
         ],

@@ -22,13 +22,15 @@ from __future__ import annotations
 
 from collections import deque
 import datetime as dt
-import json
+import math
 from pathlib import Path
 import sys
 import threading
 import time
 
+from quad_bringup.runfolder import check_name, disk_problem, write_text
 from quad_ga_tuner import campaign as C
+from quad_ga_tuner import options as opt
 
 
 def options(argv=None):
@@ -65,20 +67,20 @@ def options(argv=None):
         a.condition_list = C.parse_names(a.conditions, C.CONDITIONS, "condition")
         if a.seeds < 1 or a.first_seed < 0:
             raise ValueError("need --seeds >= 1 and --first-seed >= 0")
-        if not (0.5 <= a.duration <= 3600.0) or not (0.5 <= a.tune_duration <= 3600.0):
-            raise ValueError("episode durations must be in [0.5, 3600] s")
-        if a.workers < 0 or a.tune_episodes < 0 or a.retries < 0:
-            raise ValueError("--workers, --tune-episodes and --retries must be >= 0")
-        a.attach_list = []
-        for d in (x.strip() for x in a.attach.split(",")):
-            if d and not (d.isdigit() and int(d) <= 232):
-                raise ValueError(f"--attach: {d!r} is not a ROS_DOMAIN_ID (0..232)")
-            if d:
-                a.attach_list.append(int(d))
+        opt.campaign_duration(a.duration, a.trajectory_list, "--duration")
+        opt.episode_duration(a.tune_duration, "--tune-duration")
+        opt.episode_timeout(a.episode_timeout, "--episode-timeout")
+        if a.tune_episodes < 0 or a.retries < 0:
+            raise ValueError("--tune-episodes and --retries must be >= 0")
+        a.attach_list = opt.attach_list(a.attach, "--attach")
         if a.workers == 0 and not a.attach_list:
             raise ValueError("need --workers >= 1 or --attach")
+        opt.workers(a.workers, a.attach_list, "--workers")
         if a.tune_episodes and a.workers == 0:
             raise ValueError("--tune-episodes tunes on spawned workers: need --workers >= 1")
+        if a.name is not None:
+            check_name(a.name)
+        opt.output_dir(a.output_dir, "--output-dir")
     except ValueError as e:
         ap.error(str(e))
     return a
@@ -102,12 +104,19 @@ def tune_pairs(a, out: Path, say, stop) -> dict:
     return gains
 
 
-def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop) -> tuple:
-    """Fly ``episodes``; (results: key -> metrics, kept tables, timing)."""
-    from quad_ga_tuner.episodes import EpisodeError, Worker, graph_pair
-    remote = [(d, graph_pair(d)) for d in a.attach_list]
-    for d, (p, t) in remote:
-        say(f"compare: domain {d} flies {p}+{t}")
+def attached_pairs(a) -> list:
+    """[(domain, (position, attitude))] of the ``--attach`` graphs; LookupError naming a
+    domain where none shows up within options.ATTACH_PROBE_S s."""
+    from quad_ga_tuner.episodes import graph_pair
+    return [(d, graph_pair(d, timeout=opt.ATTACH_PROBE_S)) for d in a.attach_list]
+
+
+def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop,
+               remote: list) -> tuple:
+    """Fly ``episodes`` on ``a.workers`` spawned graphs and the ``remote`` ones
+    ((domain, pair) of :func:`attached_pairs`); (results: key -> metrics, kept tables,
+    timing)."""
+    from quad_ga_tuner.episodes import EpisodeError, Worker
     results, tables, lost, retried = {}, {}, [], 0
     per_worker: dict = {}
     lock = threading.Lock()
@@ -179,9 +188,11 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop) -> tupl
                 if ep.condition == a.condition_list[0] and ep.seed == a.first_seed:
                     tables[(ep.pair, ep.trajectory)] = table    # for paths.png
                 n = len(results)
+            err = m.get("max_error")
+            err = f"{1e3 * err:8.2f} mm" if isinstance(err, float) and math.isfinite(err) \
+                else "       — mm"
             say(f"  {n:4d}/{len(episodes)}  {ep.key():40s} {m['outcome']:10s} "
-                f"max error {1e3 * m.get('max_error', float('nan')):8.2f} mm  "
-                f"(domain {w.domain})")
+                f"max error {err}  (domain {w.domain})")
         threads = [threading.Thread(target=serve, args=(w,), daemon=True) for w in workers]
         try:
             for th in threads:
@@ -200,7 +211,14 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop) -> tupl
 
 
 def run(a, say, stop) -> int:
-    from quad_bringup.launcher import make_run_dir
+    from quad_bringup.runfolder import make_run_dir
+    try:
+        remote = attached_pairs(a)
+    except LookupError as e:
+        say(f"compare: {e}")
+        return 2
+    for d, (p, t) in remote:
+        say(f"compare: domain {d} flies {p}+{t}")
     try:
         out = make_run_dir(a.output_dir, a.name, "compare")
     except FileExistsError:
@@ -208,7 +226,8 @@ def run(a, say, stop) -> int:
             f"another --name")
         return 2
     except OSError as e:
-        say(f"compare: cannot write the run folder under {a.output_dir}: {e.strerror or e}")
+        say(f"compare: cannot write the run folder under {a.output_dir}: "
+            f"{disk_problem(e) or e}")
         return 2
     say(f"compare: run folder {out}")
     t0 = time.monotonic()
@@ -216,7 +235,8 @@ def run(a, say, stop) -> int:
     t_tuned = time.monotonic()
     episodes = C.matrix(a.pair_list, a.trajectory_list, a.condition_list, a.seeds,
                         a.first_seed)
-    results, tables, timing = fly_matrix(a, episodes, gains, out / "logs", say, stop)
+    results, tables, timing = fly_matrix(a, episodes, gains, out / "logs", say, stop,
+                                         remote)
     wall = time.monotonic() - t0
     rows = C.aggregate(results)
     meta = {"pairs": [f"{p}+{t}" for p, t in a.pair_list], "trajectories": a.trajectory_list,
@@ -224,16 +244,16 @@ def run(a, say, stop) -> int:
             "duration": a.duration, "config": a.config, "tune_episodes": a.tune_episodes,
             "tune_duration": a.tune_duration, "tune_seed": a.tune_seed,
             "gains": gains}
-    (out / "comparison.json").write_text(C.dumps({"meta": meta, "rows": rows}))
-    (out / "episodes.json").write_text(C.dumps(results))
-    (out / "gains.json").write_text(C.dumps(meta["gains"]))
-    (out / "comparison.md").write_text(C.markdown(rows, {**meta, "gains": {}}))
+    write_text(out / "comparison.json", C.dumps({"meta": meta, "rows": rows}))
+    write_text(out / "episodes.json", C.dumps(results))
+    write_text(out / "gains.json", C.dumps(meta["gains"]))
+    write_text(out / "comparison.md", C.markdown(rows, {**meta, "gains": {}}))
     flown = sum(r["outcome"] != "not_flown" for r in results.values())
-    (out / "timing.json").write_text(json.dumps({
+    write_text(out / "timing.json", C.dumps({
         "wall_time_s": wall, "tuning_s": t_tuned - t0, "campaign_s": wall - (t_tuned - t0),
         "episodes": len(episodes), "flown": flown,
         "episodes_per_minute": flown / max(1e-9, (wall - (t_tuned - t0)) / 60.0),
-        **timing, "finished": dt.datetime.now().isoformat(timespec="seconds")}, indent=1))
+        **timing, "finished": dt.datetime.now().isoformat(timespec="seconds")}))
     if not a.no_plots and rows:
         from quad_ga_tuner.compare_plots import plot_errors, plot_paths
         plot_errors(out / "errors.png", results, meta)
@@ -243,15 +263,24 @@ def run(a, say, stop) -> int:
     if missing:
         say(f"compare: {missing} of {len(episodes)} episodes NOT FLOWN (episodes.json says "
             f"why); the table covers the rest")
+    unmeasured = sum(r["outcome"] == C.NO_METRICS for r in results.values())
+    if unmeasured:
+        say(f"compare: {unmeasured} flown episodes gave no finite metrics "
+            f"({C.NO_METRICS}; episodes.json says why)")
     if stop():
         say("compare: interrupted")
         return 130
     print(out, flush=True)
-    return 0 if not missing else 1
+    return 0 if not (missing or unmeasured) else 1
 
 
 def main(argv=None) -> int:
     a = options(sys.argv[1:] if argv is None else argv)
+    try:
+        opt.environment()
+    except opt.OptionError as e:
+        print(f"compare: {e}", file=sys.stderr)
+        return 2
     import signal
     stopping = threading.Event()
 

@@ -68,8 +68,8 @@ def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
             if "plant" in names and len(pos) == 1 and len(att) == 1:
                 return pos[0], att[0]
             time.sleep(0.1)
-        raise LookupError(f"no worker graph (plant and one loop of each role) in domain "
-                          f"{domain} within {timeout:.0f} s")
+        raise LookupError(f"no worker graph in domain {domain} within {timeout:g} s (no "
+                          f"plant with one loop of each role answered)")
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)

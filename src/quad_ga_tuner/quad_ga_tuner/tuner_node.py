@@ -26,8 +26,6 @@ from __future__ import annotations
 import argparse
 from concurrent.futures import ThreadPoolExecutor
 import csv
-import datetime as dt
-import json
 from pathlib import Path
 import sys
 import threading
@@ -39,6 +37,7 @@ from rclpy.node import Node
 
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
 from quad_core.node_tools import QOS_LATCHED, Param, declare
+from quad_ga_tuner import options as opt
 from quad_ga_tuner.ga import GaConfig, SteadyStateGA
 from quad_ga_tuner.space import GeneSpace
 
@@ -47,7 +46,7 @@ from quad_ga_tuner.space import GeneSpace
 PARAMS = (
     Param("episodes", 120, "episode budget (the baseline not counted)", 1, 1_000_000,
           read_only=True),
-    Param("workers", 2, "parallel graphs spawned here", 0, 64, read_only=True),
+    Param("workers", 2, "parallel graphs spawned here", 0, opt.MAX_WORKERS, read_only=True),
     Param("attach", "", "comma-separated ROS_DOMAIN_IDs of graphs already running",
           read_only=True),
     Param("population", 12, "GA population per sub-GA", 4, 10_000, read_only=True),
@@ -59,9 +58,10 @@ PARAMS = (
     Param("attitude", DEFAULT_LOOPS[ATTITUDE_LOOP],
           "attitude loop of the graph: " + ", ".join(loop_names(ATTITUDE_LOOP)), read_only=True),
     Param("tune", "position", "whose gains: position, attitude or both", read_only=True),
-    Param("episode_duration", 20.0, "s of helix per episode", 0.1, 3600.0, read_only=True),
-    Param("episode_timeout", 120.0, "s (wall) before an episode counts as hung", 1.0,
-          86400.0, read_only=True),
+    Param("episode_duration", 20.0, "s of helix per episode", *opt.EPISODE_DURATION,
+          read_only=True),
+    Param("episode_timeout", 120.0, "s (wall) before an episode counts as hung",
+          *opt.EPISODE_TIMEOUT, read_only=True),
     Param("gain_low", 0.0, "lower bound of every gain (0 and gain_high 0: each gain's "
           "declared tuning range)", 0.0, 1e6, read_only=True),
     Param("gain_high", 0.0, "upper bound of every gain (0: declared ranges)", 0.0, 1e6,
@@ -94,6 +94,10 @@ def options(argv) -> list:
                 ap.error(f"unknown parameter {name!r}; known: {', '.join(DEFAULTS)}")
     args = ["--ros-args"] if given else []
     for k, v in given.items():
+        if isinstance(DEFAULTS[k], str):
+            # rcl reads a -p value as YAML: quoted, "191" stays the string a text
+            # parameter (attach, config, output_dir) needs.
+            v = "'" + str(v).replace("'", "''") + "'"
         args += ["-p", f"{k}:={v}"]
     return args + ros
 
@@ -105,11 +109,10 @@ def validate(o: dict) -> None:
             not (0.0 < o["gain_low"] < o["gain_high"]):
         raise ValueError("need 0 < gain_low < gain_high (gains must stay positive), or "
                          "both 0 for the gains' declared ranges")
-    if o["workers"] < 1 and not o["attach"].strip():
-        raise ValueError("need at least one worker (workers >= 1 or attach)")
-    for d in (x for x in o["attach"].split(",") if x.strip()):
-        if not d.strip().isdigit() or not 0 <= int(d) <= 232:
-            raise ValueError(f"attach: {d!r} is not a ROS_DOMAIN_ID (0..232)")
+    opt.workers(o["workers"], opt.attach_list(o["attach"]))
+    opt.episode_duration(o["episode_duration"])
+    opt.episode_timeout(o["episode_timeout"])
+    opt.output_dir(o["output_dir"])
     Tuner(o)          # the loops, what to tune, and the mode together (ValueError)
 
 
@@ -213,22 +216,62 @@ def make_workers(o: dict, space: GeneSpace, log_dir: Path | None, plant_params=N
     workers = []
     for i in range(o["workers"]):
         workers.append(Worker(i, o["config"], log_dir=log_dir, **common))
-    for d in (x for x in o["attach"].split(",") if x.strip()):
-        workers.append(Worker(len(workers), o["config"], domain=int(d), spawn=False,
-                              **common))
+    for d in opt.attach_list(o["attach"]):
+        workers.append(Worker(len(workers), o["config"], domain=d, spawn=False, **common))
     return workers
+
+
+def check_attached(o: dict) -> None:
+    """Every ``attach`` domain has a worker graph of the tuned pair (LookupError: none
+    within ATTACH_PROBE_S s; ValueError: another pair)."""
+    from quad_ga_tuner.episodes import graph_pair
+    for d in opt.attach_list(o["attach"]):
+        pair = graph_pair(d, timeout=opt.ATTACH_PROBE_S)
+        if pair != (o["position"], o["attitude"]):
+            raise ValueError(f"the worker graph in domain {d} flies {pair[0]}+{pair[1]}, "
+                             f"not the tuned pair {o['position']}+{o['attitude']}")
+
+
+class NoWorkerLeft(RuntimeError):
+    """Every worker graph was lost: no episode can be flown."""
+
+
+def _evaluate(pool, workers: list, batch: list) -> list:
+    """Score ``batch`` on the live workers: [(genes, result)] of the episodes flown. An
+    episode whose attached graph was lost under it was not flown: it is left out (the
+    caller flies its genes again) and the graph is dropped."""
+    live = [w for w in workers if not w.lost]
+    if not live:
+        raise NoWorkerLeft("every worker graph is lost")
+    pairs = list(zip(live, batch))
+    results = list(pool.map(lambda wg: wg[0].evaluate(wg[1]), pairs))
+    return [(g, r, w.lost) for (w, g), r in zip(pairs, results)]
 
 
 def tune(o: dict, report, stop) -> tuple:
     """Run the GA; ``report(status dict)`` after every batch; ``stop()`` true ends it early
     (exit code 130). Returns (exit code, node -> {parameter: value} of the best gains, or
-    None)."""
-    out = Path(o["output_dir"]) / (dt.datetime.now().strftime("tune-%Y%m%d-%H%M%S"))
-    out.mkdir(parents=True, exist_ok=True)
+    None). An ``attach`` domain without a worker graph of the pair, or an output folder
+    that cannot be made, is exit code 2 before anything is written."""
+    from quad_bringup.runfolder import disk_problem, make_run_dir, write_json
     say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
+    try:
+        check_attached(o)
+    except (LookupError, ValueError) as e:
+        say(f"tuner: {e}")
+        report({"state": "refused", "episode": 0, "episodes": o["episodes"]})
+        return 2, None
+    try:
+        out = make_run_dir(o["output_dir"], None, "tune")
+    except OSError as e:
+        say(f"tuner: cannot make the run folder under {o['output_dir']}: "
+            f"{disk_problem(e) or e}")
+        report({"state": "refused", "episode": 0, "episodes": o["episodes"]})
+        return 2, None
     space = space_of(o, o["config"])
     names = space.names()
     workers = []
+    pool = None
     try:
         workers = make_workers(o, space, out / "logs")
         say(f"tuner: {len(workers)} worker graph(s), domains "
@@ -237,7 +280,10 @@ def tune(o: dict, report, stop) -> tuple:
         pool = ThreadPoolExecutor(len(workers))
         t0 = time.monotonic()
         base_g = space.baseline()
-        base = workers[0].evaluate(base_g)
+        base = None
+        while base is None:
+            (_, r, lost), = _evaluate(pool, workers, [base_g])
+            base = None if lost else r
         say(f"tuner: baseline gains {[round(float(v), 4) for v in base_g]}: fitness "
             f"{base['total']:.4g} ({base['status']})")
         report({"state": "running", "episode": 0, "episodes": o["episodes"],
@@ -245,6 +291,7 @@ def tune(o: dict, report, stop) -> tuple:
         tuner = Tuner(o, space)
         tuner.tell(base_g, base)           # the baseline joins the population
         rows = []
+        again: list = []                   # genes whose graph was lost under them
         n = 0
         t_ga = time.monotonic()
         while n < o["episodes"]:
@@ -252,9 +299,16 @@ def tune(o: dict, report, stop) -> tuple:
                 say("tuner: interrupted")
                 report({"state": "interrupted", "episode": n, "episodes": o["episodes"]})
                 return 130, None
-            batch = tuner.next_batch(min(len(workers), o["episodes"] - n))
-            results = list(pool.map(lambda wg: wg[0].evaluate(wg[1]), zip(workers, batch)))
-            for g, r in zip(batch, results):
+            k = min(sum(not w.lost for w in workers), o["episodes"] - n)
+            batch, again = again[:k], again[k:]
+            if k > len(batch):
+                batch += tuner.next_batch(k - len(batch))
+            for g, r, lost in _evaluate(pool, workers, batch):
+                if lost:
+                    say(f"tuner: worker {r['worker']} lost ({r.get('reason', '')}); "
+                        f"its episode is flown again")
+                    again.append(g)
+                    continue
                 n += 1
                 tuner.tell(g, r)
                 best_g, best_f = tuner.best()
@@ -263,6 +317,8 @@ def tune(o: dict, report, stop) -> tuple:
                              "status": r["status"], "reason": r.get("reason", ""),
                              "worker": r["worker"], "wall_s": r["wall_s"],
                              "best_total": best_f, "median_total": tuner.median()})
+            if not rows:
+                continue
             rate = n / max(1e-9, (time.monotonic() - t_ga) / 60.0)
             say(f"  episode {n:4d}/{o['episodes']}  best {best_f:9.4g}  "
                 f"median {tuner.median():9.4g}  {rate:5.1f} episodes/min")
@@ -285,8 +341,9 @@ def tune(o: dict, report, stop) -> tuple:
                    "baseline_fitness": base["total"], "baseline_status": base["status"],
                    "failed_episodes": sum(r["status"] != "finished" for r in rows),
                    "worker_restarts": sum(w.restarts for w in workers),
+                   "lost_workers": [w.domain for w in workers if w.lost],
                    "options": o}
-        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_json(out / "summary.json", summary)
         say(f"tuner: best gains {[round(float(v), 3) for v in best_g]}  fitness {best_f:.4g} "
             f"(baseline {base['total']:.4g}); {n} episodes in {wall:.0f} s")
         report({"state": "finished", "episode": n, "episodes": o["episodes"],
@@ -296,7 +353,15 @@ def tune(o: dict, report, stop) -> tuple:
                 "output": str(out / "gains.yaml")})
         print(out / "gains.yaml", flush=True)
         return 0, space.values(best_g)
+    except NoWorkerLeft as e:
+        lost = "; ".join(f"domain {w.domain}" for w in workers if w.lost)
+        say(f"tuner: {e} ({lost}); no gains written")
+        report({"state": "failed", "episode": 0, "episodes": o["episodes"],
+                "output": str(out)})
+        return 1, None
     finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
         for w in workers:
             w.close()
 

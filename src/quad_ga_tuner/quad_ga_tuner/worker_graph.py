@@ -26,8 +26,9 @@ BUSY_PROBE_S = 3.0      # s of discovery before the domain counts as free
 def main(argv=None) -> int:
     from quad_bringup.graph import graph_env, graph_nodes, start_graph, stop_all
     from quad_bringup.launcher import OneLineParser
-    from quad_bringup.preflight import PreflightError, check_domain_id, merged_values
+    from quad_bringup.preflight import PreflightError, merged_values
     from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
+    from quad_ga_tuner import options as opt
     ap = OneLineParser(prog="worker_graph", description=__doc__.splitlines()[0])
     ap.add_argument("--domain-id", type=int, required=True, help="ROS_DOMAIN_ID to serve in")
     ap.add_argument("--position", default=DEFAULT_LOOPS[POSITION_LOOP],
@@ -39,10 +40,13 @@ def main(argv=None) -> int:
     a = ap.parse_args(sys.argv[1:] if argv is None else argv)
     nodes = graph_nodes(a.position, a.attitude)
     try:
-        check_domain_id(a.domain_id)
+        opt.environment()
+        opt.domain_id(a.domain_id, "--domain-id")
+        if a.log_dir is not None:
+            opt.output_dir(a.log_dir, "--log-dir")
         for _, _, node in nodes:
             merged_values(node, a.config)
-    except (PreflightError, LookupError) as e:
+    except (opt.OptionError, PreflightError, LookupError) as e:
         print(f"worker_graph: {e}", file=sys.stderr)
         return 2
     env = graph_env(a.domain_id, discovery=None)

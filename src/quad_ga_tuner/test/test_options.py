@@ -1,0 +1,73 @@
+"""The coordinators' shared settings checks (ROS-free)."""
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from quad_ga_tuner import campaign as C
+from quad_ga_tuner import options as opt
+from quad_ga_tuner.tuner_node import PARAMS
+
+
+def test_a_campaign_episode_must_outlast_the_start_of_every_metric_window():
+    for traj in C.TRAJECTORIES:
+        w = C.error_window(traj)
+        with pytest.raises(opt.OptionError, match=f"taken from t = {w:g} s on"):
+            opt.campaign_duration(w, [traj])
+        assert opt.campaign_duration(w + 0.5, [traj]) == w + 0.5
+    longest = max(C.TRAJECTORIES, key=C.error_window)
+    with pytest.raises(opt.OptionError, match=longest):
+        opt.campaign_duration(C.TRANSIENT + 0.5, list(C.TRAJECTORIES))
+    for bad in (float("nan"), "x", opt.EPISODE_DURATION[1] + 1):
+        with pytest.raises(opt.OptionError):
+            opt.campaign_duration(bad, ["helix"])
+
+
+def test_workers_timeouts_and_attach_lists():
+    assert opt.workers(opt.MAX_WORKERS, []) == opt.MAX_WORKERS
+    for n, attach in ((opt.MAX_WORKERS + 1, []), (-1, [3]), (0, []), (True, [])):
+        with pytest.raises(opt.OptionError):
+            opt.workers(n, attach)
+    assert opt.workers(0, [3]) == 0
+    assert opt.attach_list("191") == [191] and opt.attach_list(" 4, 5 ,") == [4, 5]
+    assert opt.attach_list(191) == [191] and opt.attach_list("") == []
+    for bad, why in (("4,x", "'x' is not"), ("233", "'233' is not"), ("4,4", "twice"),
+                     ("-1", "'-1' is not")):
+        with pytest.raises(opt.OptionError, match=why):
+            opt.attach_list(bad)
+    assert opt.episode_timeout(opt.EPISODE_TIMEOUT[0]) == opt.EPISODE_TIMEOUT[0]
+    with pytest.raises(opt.OptionError, match="episode_timeout 0 s"):
+        opt.episode_timeout(0)
+    with pytest.raises(opt.OptionError, match="--domain-id"):
+        opt.domain_id(999)
+
+
+def test_the_tuner_declares_the_shared_ranges():
+    p = {x.name: x for x in PARAMS}
+    assert (p["workers"].low, p["workers"].high) == (0, opt.MAX_WORKERS)
+    assert (p["episode_duration"].low, p["episode_duration"].high) == opt.EPISODE_DURATION
+    assert (p["episode_timeout"].low, p["episode_timeout"].high) == opt.EPISODE_TIMEOUT
+
+
+def test_an_output_folder_is_checked_without_making_anything(tmp_path):
+    assert opt.output_dir(tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "file").write_text("")
+    with pytest.raises(opt.OptionError, match="is not a folder"):
+        opt.output_dir(tmp_path / "file" / "x")
+    with pytest.raises(opt.OptionError, match="/dev/null is not a folder"):
+        opt.output_dir("/dev/null/x")
+    with pytest.raises(opt.OptionError, match="empty"):
+        opt.output_dir("")
+    if os.geteuid() != 0:
+        ro = tmp_path / "ro"
+        ro.mkdir(mode=0o500)
+        with pytest.raises(opt.OptionError, match="permission denied"):
+            opt.output_dir(ro / "x")
+
+
+def test_the_environment_check_is_quad_cores():
+    opt.environment({"HOME": "/tmp"})
+    with pytest.raises(opt.OptionError, match="environment: HOME is not set"):
+        opt.environment({})
