@@ -1,0 +1,240 @@
+"""The coordinators (``tune``, ``compare``, ``worker_graph``) attacked from outside: run
+names that are paths, two runs in the same instant, values that cannot work, ``--attach``
+to a domain with and without a graph, kill -9 after a graph restart, a broken environment.
+Every case starts the real executables and reads what they leave on disk and in /proc."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import threading
+
+import pytest
+
+from harness import wait_for
+from quad_bringup.graph import find_executable, graph_env, pick_domain_id, release_domain_id
+from quad_ga_tuner.options import ATTACH_PROBE_S
+
+# Every case that does not fly: a bad option must be refused within this many s.
+REFUSAL_TIMEOUT = 60
+# A tune that flies a baseline and one 1 s episode on one graph.
+SMALL_TUNE = ["--episodes", "1", "--population", "4", "--episode-duration", "1.0"]
+
+
+def exe(name: str) -> str:
+    return str(find_executable("quad_ga_tuner", name))
+
+
+def run(name: str, *args, env=None, timeout=REFUSAL_TIMEOUT) -> subprocess.CompletedProcess:
+    """``name`` run to its end in a ROS domain of its own (its workers pick theirs)."""
+    domain = pick_domain_id()
+    try:
+        return subprocess.run([exe(name), *args], env=env or graph_env(domain),
+                              capture_output=True, text=True, timeout=timeout,
+                              stdin=subprocess.DEVNULL)
+    finally:
+        release_domain_id(domain)
+
+
+def assert_one_line_exit_2(p: subprocess.CompletedProcess, why: str) -> None:
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert why in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr, p.stderr
+    lines = [x for x in p.stderr.splitlines() if x.strip()]
+    assert len(lines) == 1, p.stderr
+
+
+def nodes_logging_under(folder: Path) -> list:
+    """Pids of live processes whose stdout is a file under ``folder`` (a run's node logs:
+    graph.Process sends each node's output to its log file there)."""
+    folder = folder.resolve()
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            target = Path(os.readlink(d / "fd" / "1"))
+            state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z" and folder in target.parents:
+            out.append(int(d.name))
+    return out
+
+
+def cmdline(pid: int) -> str:
+    try:
+        return (Path("/proc") / str(pid) / "cmdline").read_bytes().replace(b"\0", b" ") \
+            .decode(errors="replace")
+    except OSError:
+        return ""
+
+
+# -- names are names --------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["../../etc/evil", "..", ".hidden", "-rf", "a\nb"])
+def test_a_campaign_name_that_is_not_a_name_is_refused_before_anything_is_made(tmp_path,
+                                                                               name):
+    root = tmp_path / "a" / "b"            # shallow: ../../etc/evil would be tmp_path/etc
+    p = run("compare", "--name", name, "--output-dir", str(root))
+    assert_one_line_exit_2(p, "--name")
+    assert list(tmp_path.iterdir()) == []
+
+
+# -- two runs in the same instant -------------------------------------------------------
+def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
+    domains = [pick_domain_id(), pick_domain_id()]
+    try:
+        procs = [subprocess.Popen([exe("tuner"), *SMALL_TUNE, "--workers", "1",
+                                   "--output-dir", str(tmp_path)], env=graph_env(d),
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                 for d in domains]
+        outs = [p.communicate(timeout=600) for p in procs]
+    finally:
+        for d in domains:
+            release_domain_id(d)
+    assert [p.returncode for p in procs] == [0, 0], [e[-2000:] for _, e in outs]
+    gains = [Path(o.strip().splitlines()[-1]) for o, _ in outs]
+    assert gains[0].parent != gains[1].parent
+    assert sorted(tmp_path.iterdir()) == sorted(g.parent for g in gains)
+    for g in gains:
+        summary = json.loads((g.parent / "summary.json").read_text())
+        assert summary["episodes"] == 1 and summary["baseline_status"] == "finished"
+        assert "k1:" in g.read_text() and (g.parent / "history.csv").stat().st_size > 0
+
+
+# -- one validation for the three coordinators -------------------------------------------
+@pytest.mark.parametrize("name, args, why", [
+    ("tuner", ["--output-dir", "/dev/null/x"], "output_dir /dev/null/x: /dev/null is not a folder"),
+    ("compare", ["--output-dir", "/dev/null/x"], "--output-dir /dev/null/x: /dev/null is not a folder"),
+    ("worker_graph", ["--domain-id", "7", "--log-dir", "/dev/null/x"],
+     "--log-dir /dev/null/x: /dev/null is not a folder"),
+    ("tuner", ["--workers", "100"], "Max: 64"),
+    ("compare", ["--workers", "100"], "--workers 100: must be in [0, 64]"),
+    ("tuner", ["--episode-timeout", "0"], "episode_timeout out of range Min: 1.0"),
+    ("compare", ["--episode-timeout", "0"], "--episode-timeout 0 s: must be in [1, 86400] s"),
+    ("compare", ["--duration", "1"], "the errors of helix are taken from t = 5 s on; need "
+                                     "--duration > 5"),
+    ("compare", ["--trajectories", "hover,step", "--duration", "8"],
+     "the errors of step are taken from t = 10 s on"),
+    ("tuner", ["--attach", "7,x"], "attach: 'x' is not a ROS_DOMAIN_ID (0..232)"),
+    ("compare", ["--attach", "7,x"], "--attach: 'x' is not a ROS_DOMAIN_ID (0..232)"),
+    ("tuner", ["--attach", "7,7"], "attach: domain 7 is listed twice"),
+    ("compare", ["--attach", "7,7"], "--attach: domain 7 is listed twice"),
+    ("tuner", ["--attach", "300"], "attach: '300' is not a ROS_DOMAIN_ID"),
+    ("worker_graph", ["--domain-id", "300"], "--domain-id 300: a ROS_DOMAIN_ID is an integer"),
+])
+def test_a_setting_that_cannot_work_is_one_line_and_exit_2_for_every_coordinator(
+        tmp_path, name, args, why):
+    cwd_out = tmp_path / "runs"
+    p = run(name, *args, *([] if "--output-dir" in args or name == "worker_graph"
+                           else ["--output-dir", str(cwd_out)]))
+    assert_one_line_exit_2(p, why)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("name", ["tuner", "compare", "worker_graph"])
+@pytest.mark.parametrize("change, why", [
+    ({"HOME": None, "ROS_HOME": None, "ROS_LOG_DIR": None}, "HOME is not set"),
+    ({"RMW_IMPLEMENTATION": "rmw_nonesuch_cpp"}, "RMW_IMPLEMENTATION 'rmw_nonesuch_cpp' is "
+                                                 "not installed"),
+    ({"ROS_DOMAIN_ID": "999"}, "ROS_DOMAIN_ID '999'"),
+])
+def test_an_environment_rclpy_cannot_start_in_is_one_line_exit_2_and_no_folder(
+        tmp_path, name, change, why):
+    env = graph_env(0)
+    for k, v in change.items():
+        if v is None:
+            env.pop(k, None)
+        else:
+            env[k] = v
+    out = tmp_path / "out"
+    args = ["--domain-id", "7", "--log-dir", str(out)] if name == "worker_graph" \
+        else ["--output-dir", str(out)]
+    p = run(name, *args, env=env)
+    assert_one_line_exit_2(p, f"environment: {why}")
+    assert not out.exists()
+
+
+# -- --attach ----------------------------------------------------------------------------
+def test_tune_and_compare_fly_on_one_attached_worker_graph(tmp_path):
+    domain = pick_domain_id()
+    g = subprocess.Popen([exe("worker_graph"), "--domain-id", str(domain)],
+                         env=graph_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        assert f"backstepping+mpc in ROS_DOMAIN_ID {domain}" in g.stdout.readline()
+        t = run("tuner", *SMALL_TUNE, "--workers", "0", "--attach", str(domain),
+                "--output-dir", str(tmp_path / "tune"), timeout=300)
+        assert t.returncode == 0, t.stderr[-2000:]
+        assert f"domains [{domain}]" in t.stderr
+        summary = json.loads((Path(t.stdout.strip()).parent / "summary.json").read_text())
+        assert summary["baseline_status"] == "finished" and summary["failed_episodes"] == 0
+        assert summary["lost_workers"] == [] and summary["baseline_fitness"] < 1000
+        c = run("compare", "--pairs", "backstepping+mpc", "--trajectories", "hover",
+                "--conditions", "nominal", "--seeds", "1", "--duration", "6",
+                "--workers", "0", "--attach", str(domain), "--no-plots",
+                "--output-dir", str(tmp_path / "compare"), timeout=300)
+        assert c.returncode == 0, c.stderr[-2000:]
+        rows = json.loads((Path(c.stdout.strip()) / "comparison.json").read_text())["rows"]
+        assert rows[0]["outcomes"] == {"finished": 1}
+        assert g.poll() is None
+    finally:
+        g.send_signal(signal.SIGINT)
+        code = g.wait(60)
+        release_domain_id(domain)
+    assert code == 0, g.stderr.read()
+
+
+@pytest.mark.parametrize("name, args", [
+    ("tuner", ["--workers", "0"]),
+    ("tuner", ["--workers", "1"]),          # a spawned worker besides: still refused
+    ("compare", ["--workers", "0"]),
+])
+def test_attaching_to_a_domain_without_a_worker_graph_is_refused(tmp_path, name, args):
+    empty = pick_domain_id()                 # held by this test: nothing runs in it
+    try:
+        p = run(name, *args, "--attach", str(empty), "--output-dir", str(tmp_path / "out"),
+                timeout=ATTACH_PROBE_S + REFUSAL_TIMEOUT)
+    finally:
+        release_domain_id(empty)
+    assert_one_line_exit_2(p, f"no worker graph in domain {empty} within "
+                              f"{ATTACH_PROBE_S:g} s")
+    assert not (tmp_path / "out").exists()
+
+
+# -- nothing left running ------------------------------------------------------------------
+def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_path):
+    """kill -9 of a worker's MPC node: the tuner restarts that graph from its pool thread;
+    then kill -9 of the tuner: every node of the run, the restarted ones too, exits."""
+    out = tmp_path / "out"
+    domain = pick_domain_id()
+    p = subprocess.Popen([exe("tuner"), "--episodes", "1000", "--workers", "1",
+                          "--episode-duration", "20", "--output-dir", str(out)],
+                         env=graph_env(domain), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True)
+    lines: list = []
+    threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True).start()
+    try:
+        wait_for(lambda: out.exists() and len(nodes_logging_under(out)) == 4, 120,
+                 "the worker graph's four nodes")
+        first = set(nodes_logging_under(out))
+        mpc = [pid for pid in first if "/lib/quad_mpc/" in cmdline(pid)]
+        assert len(mpc) == 1, [cmdline(x) for x in first]
+        os.kill(mpc[0], signal.SIGKILL)
+        restarted = wait_for(lambda: (lambda now: len(now) == 4 and not now & first
+                                      and now)(set(nodes_logging_under(out))), 120,
+                             "the tuner to restart the graph")
+        assert any("/lib/quad_mpc/" in cmdline(x) for x in restarted)
+        p.send_signal(signal.SIGKILL)
+        p.wait(10)
+        wait_for(lambda: not nodes_logging_under(out), 30,
+                 "every node of the run to exit with the tuner")
+    finally:
+        if p.poll() is None:
+            p.kill()
+        for pid in nodes_logging_under(out) if out.exists() else []:
+            os.kill(pid, signal.SIGKILL)
+        release_domain_id(domain)
+    assert "Traceback" not in "".join(lines), "".join(lines)
