@@ -491,7 +491,7 @@ def test_a_campaign_name_taken_is_refused_and_left_alone(tmp_path):
     ("compare", ["--seeds", "0"], "--seeds >= 1"),
     ("compare", ["--attach", "42,x"], "'x' is not a ROS_DOMAIN_ID"),
     ("compare", ["--workers", "0"], "need --workers >= 1 or --attach"),
-    ("worker_graph", ["--domain-id", "999"], "ROS_DOMAIN_ID is 0..232"),
+    ("worker_graph", ["--domain-id", "999"], "--domain-id 999: a ROS_DOMAIN_ID is an integer 0..232"),
     ("worker_graph", ["--domain-id", "5", "--attitude", "lqr"], "invalid choice: 'lqr'"),
     ("worker_graph", [], "--domain-id"),
 ])
