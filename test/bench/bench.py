@@ -379,7 +379,7 @@ def bench_ga(tmp, episodes=6) -> dict:
                "--workers", str(w), "--episode-duration", "10", "--output-dir",
                str(tmp / f"ga{w}")]
         subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
-        s = json.loads(next((tmp / f"ga{w}").glob("tune-*/summary.json")).read_text())
+        s = json.loads(next((tmp / f"ga{w}").glob("*-tune/summary.json")).read_text())
         out[f"{w}_workers"] = {"episodes_per_minute": s["episodes_per_minute"],
                                "episode_s_simulated": 10.0}
     return out
