@@ -27,12 +27,21 @@ def exe(name: str) -> str:
     return str(find_executable("quad_ga_tuner", name))
 
 
-def run(name: str, *args, env=None, timeout=REFUSAL_TIMEOUT) -> subprocess.CompletedProcess:
-    """``name`` run to its end in a ROS domain of its own (its workers pick theirs)."""
+def run(name: str, *args, env_change=None,
+        timeout=REFUSAL_TIMEOUT) -> subprocess.CompletedProcess:
+    """``name`` run to its end in a ROS domain of its own (its workers pick theirs), which
+    also stands for ``{domain}`` in ``args``; ``env_change``: variables set (None: removed)
+    on top of that environment."""
     domain = pick_domain_id()
+    env = graph_env(domain)
+    for k, v in (env_change or {}).items():
+        if v is None:
+            env.pop(k, None)
+        else:
+            env[k] = v
     try:
-        return subprocess.run([exe(name), *args], env=env or graph_env(domain),
-                              capture_output=True, text=True, timeout=timeout,
+        return subprocess.run([exe(name), *(a.replace("{domain}", str(domain)) for a in args)],
+                              env=env, capture_output=True, text=True, timeout=timeout,
                               stdin=subprocess.DEVNULL)
     finally:
         release_domain_id(domain)
@@ -108,7 +117,7 @@ def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
 @pytest.mark.parametrize("name, args, why", [
     ("tuner", ["--output-dir", "/dev/null/x"], "output_dir /dev/null/x: /dev/null is not a folder"),
     ("compare", ["--output-dir", "/dev/null/x"], "--output-dir /dev/null/x: /dev/null is not a folder"),
-    ("worker_graph", ["--domain-id", "7", "--log-dir", "/dev/null/x"],
+    ("worker_graph", ["--domain-id", "{domain}", "--log-dir", "/dev/null/x"],
      "--log-dir /dev/null/x: /dev/null is not a folder"),
     ("tuner", ["--workers", "100"], "Max: 64"),
     ("compare", ["--workers", "100"], "--workers 100: must be in [0, 64]"),
@@ -118,10 +127,10 @@ def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
                                      "--duration > 5"),
     ("compare", ["--trajectories", "hover,step", "--duration", "8"],
      "the errors of step are taken from t = 10 s on"),
-    ("tuner", ["--attach", "7,x"], "attach: 'x' is not a ROS_DOMAIN_ID (0..232)"),
-    ("compare", ["--attach", "7,x"], "--attach: 'x' is not a ROS_DOMAIN_ID (0..232)"),
-    ("tuner", ["--attach", "7,7"], "attach: domain 7 is listed twice"),
-    ("compare", ["--attach", "7,7"], "--attach: domain 7 is listed twice"),
+    ("tuner", ["--attach", "{domain},x"], "attach: 'x' is not a ROS_DOMAIN_ID (0..232)"),
+    ("compare", ["--attach", "{domain},x"], "--attach: 'x' is not a ROS_DOMAIN_ID (0..232)"),
+    ("tuner", ["--attach", "{domain},{domain}"], "is listed twice"),
+    ("compare", ["--attach", "{domain},{domain}"], "is listed twice"),
     ("tuner", ["--attach", "300"], "attach: '300' is not a ROS_DOMAIN_ID"),
     ("worker_graph", ["--domain-id", "300"], "--domain-id 300: a ROS_DOMAIN_ID is an integer"),
 ])
@@ -143,16 +152,10 @@ def test_a_setting_that_cannot_work_is_one_line_and_exit_2_for_every_coordinator
 ])
 def test_an_environment_rclpy_cannot_start_in_is_one_line_exit_2_and_no_folder(
         tmp_path, name, change, why):
-    env = graph_env(0)
-    for k, v in change.items():
-        if v is None:
-            env.pop(k, None)
-        else:
-            env[k] = v
     out = tmp_path / "out"
-    args = ["--domain-id", "7", "--log-dir", str(out)] if name == "worker_graph" \
+    args = ["--domain-id", "{domain}", "--log-dir", str(out)] if name == "worker_graph" \
         else ["--output-dir", str(out)]
-    p = run(name, *args, env=env)
+    p = run(name, *args, env_change=change)
     assert_one_line_exit_2(p, f"environment: {why}")
     assert not out.exists()
 
