@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import threading
@@ -208,6 +209,13 @@ def test_attaching_to_a_domain_without_a_worker_graph_is_refused(tmp_path, name,
 
 
 # -- nothing left running ------------------------------------------------------------------
+def flown(lines: list) -> int:
+    """The last episode count of the tuner's progress lines (``  episode    3/1000 ...``)."""
+    counts = [int(m.group(1)) for m in map(re.compile(r"^\s+episode\s+(\d+)/").match,
+                                           list(lines)) if m]
+    return max(counts, default=0)
+
+
 def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_path):
     """kill -9 of a worker's MPC node: the tuner restarts that graph from its pool thread;
     then kill -9 of the tuner: every node of the run, the restarted ones too, exits."""
@@ -230,6 +238,11 @@ def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_pat
                                       and now)(set(nodes_logging_under(out))), 120,
                              "the tuner to restart the graph")
         assert any("/lib/quad_mpc/" in cmdline(x) for x in restarted)
+        # Up and flying, not just forked: an episode begun after the restart has ended.
+        at_restart = flown(lines)
+        wait_for(lambda: flown(lines) >= at_restart + 2, 180,
+                 "an episode flown on the restarted graph")
+        assert set(nodes_logging_under(out)) == restarted
         p.send_signal(signal.SIGKILL)
         p.wait(10)
         wait_for(lambda: not nodes_logging_under(out), 30,
