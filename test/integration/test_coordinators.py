@@ -116,8 +116,10 @@ def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
 
 # -- one validation for the three coordinators -------------------------------------------
 @pytest.mark.parametrize("name, args, why", [
-    ("tuner", ["--output-dir", "/dev/null/x"], "output_dir /dev/null/x: /dev/null is not a folder"),
-    ("compare", ["--output-dir", "/dev/null/x"], "--output-dir /dev/null/x: /dev/null is not a folder"),
+    ("tuner", ["--output-dir", "/dev/null/x"],
+     "output_dir /dev/null/x: /dev/null is not a folder"),
+    ("compare", ["--output-dir", "/dev/null/x"],
+     "--output-dir /dev/null/x: /dev/null is not a folder"),
     ("worker_graph", ["--domain-id", "{domain}", "--log-dir", "/dev/null/x"],
      "--log-dir /dev/null/x: /dev/null is not a folder"),
     ("tuner", ["--workers", "100"], "Max: 64"),
@@ -191,6 +193,49 @@ def test_tune_and_compare_fly_on_one_attached_worker_graph(tmp_path):
     assert code == 0, g.stderr.read()
 
 
+def test_a_tuner_drops_an_attached_graph_it_lost_and_flies_its_candidate_again(tmp_path):
+    """kill -9 of the attached worker_graph (its nodes follow it) once the tuning runs: the
+    tuner goes on on its own graph; the lost graph's candidate is flown again, never
+    scored as a penalty."""
+    import csv
+    domain = pick_domain_id()
+    g = subprocess.Popen([exe("worker_graph"), "--domain-id", str(domain)],
+                         env=graph_env(domain), stdout=subprocess.PIPE,
+                         stderr=subprocess.DEVNULL, text=True)
+    me = pick_domain_id()
+    try:
+        assert f"in ROS_DOMAIN_ID {domain}" in g.stdout.readline()
+        t = subprocess.Popen([exe("tuner"), "--episodes", "6", "--population", "4",
+                              "--episode-duration", "2.0", "--workers", "1", "--attach",
+                              str(domain), "--output-dir", str(tmp_path)], env=graph_env(me),
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines: list = []
+        reader = threading.Thread(target=lambda: lines.extend(t.stderr), daemon=True)
+        reader.start()
+        wait_for(lambda: flown(lines) >= 2, 300, "two episodes flown")
+        g.send_signal(signal.SIGKILL)
+        g.wait(10)
+        t.wait(600)                  # stderr is the reader thread's; stdout is one line
+        out = t.stdout.read()
+        reader.join(30)
+    finally:
+        for p in (g, locals().get("t")):
+            if p is not None and p.poll() is None:
+                p.kill()
+        release_domain_id(domain)
+        release_domain_id(me)
+    err = "".join(lines)
+    assert t.returncode == 0, err[-3000:]
+    assert "worker 1 lost" in err and "flown again" in err, err[-3000:]
+    run_dir = Path(out.strip()).parent
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["lost_workers"] == [domain] and summary["episodes"] == 6
+    with open(run_dir / "history.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 6 and [r["episode"] for r in rows] == [str(i) for i in range(1, 7)]
+    assert all(r["status"] != "failed" for r in rows if r["worker"] == "1"), rows
+
+
 @pytest.mark.parametrize("name, args", [
     ("tuner", ["--workers", "0"]),
     ("tuner", ["--workers", "1"]),          # a spawned worker besides: still refused
@@ -226,7 +271,8 @@ def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_pat
                          env=graph_env(domain), stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
     lines: list = []
-    threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True).start()
+    reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
+    reader.start()
     try:
         wait_for(lambda: out.exists() and len(nodes_logging_under(out)) == 4, 120,
                  "the worker graph's four nodes")
@@ -253,4 +299,5 @@ def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_pat
         for pid in nodes_logging_under(out) if out.exists() else []:
             os.kill(pid, signal.SIGKILL)
         release_domain_id(domain)
+    reader.join(30)
     assert "Traceback" not in "".join(lines), "".join(lines)

@@ -18,8 +18,12 @@ study: one GA per axis over the gains acting on it -- (k1, k2), (k3, k4), (k5, k
 backstepping loop -- each scored by its own axis' fitness, all served by one episode) or
 ``joint`` (one GA over all, scored by the total). Fitness: quad_ga_tuner.fitness. The
 baseline is scored first and joins the population (the result is never worse than it): the
-study's Table 1 for the backstepping gains, otherwise the values the config gives. Output folder: gains.yaml (load with ``--params-file`` or
-``./quad fly --gains``), history.csv, convergence.png, summary.json.
+study's Table 1 for the backstepping gains, otherwise the values the config gives. Output: a
+new folder ``<output_dir>/<time>-tune`` (quad_bringup.runfolder.make_run_dir) with
+gains.yaml (load with ``--params-file`` or ``./quad fly --gains``), history.csv,
+convergence.png, summary.json. An ``attach`` domain must show a worker graph of the pair
+within options.ATTACH_PROBE_S s, or the tuning is refused (exit 2); an attached graph lost
+on the way is dropped and its candidate flown again on another.
 """
 from __future__ import annotations
 
@@ -67,7 +71,7 @@ PARAMS = (
     Param("gain_high", 0.0, "upper bound of every gain (0: declared ranges)", 0.0, 1e6,
           read_only=True),
     Param("config", "tuned", "config the worker graphs load", read_only=True),
-    Param("output_dir", "runs", "where the tune-* folder goes", read_only=True),
+    Param("output_dir", "runs", "where the <time>-tune folder goes", read_only=True),
 )
 DEFAULTS = {p.name: p.default for p in PARAMS}
 
