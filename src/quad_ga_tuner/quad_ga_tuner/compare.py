@@ -44,8 +44,12 @@ def options(argv=None):
                     help=f"of {', '.join(C.CONDITIONS)} [%(default)s]")
     ap.add_argument("--seeds", type=int, default=10, help="seeds per cell [%(default)s]")
     ap.add_argument("--first-seed", type=int, default=1, help="[%(default)s]")
-    ap.add_argument("--duration", type=float, default=20.0, help="s per episode [%(default)s]")
-    ap.add_argument("--workers", type=int, default=2, help="graphs spawned here [%(default)s]")
+    ap.add_argument("--duration", type=float, default=20.0,
+                    help=f"s per episode, longer than the error window (from t = "
+                         f"{C.TRANSIENT:g} s; for step from {C.error_window('step'):g} s) "
+                         f"[%(default)s]")
+    ap.add_argument("--workers", type=int, default=2,
+                    help=f"graphs spawned here, 0..{opt.MAX_WORKERS} [%(default)s]")
     ap.add_argument("--attach", default="", help="ROS_DOMAIN_IDs of running worker graphs")
     ap.add_argument("--tune-episodes", type=int, default=0,
                     help="GA budget per pair before the campaign; 0: the configs' gains")
