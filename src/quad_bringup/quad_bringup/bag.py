@@ -346,49 +346,193 @@ class BagWriter:
 
 
 # -- reading ---------------------------------------------------------------------------
+MAGIC = b"\x89MCAP0\r\n"
+
+
+class NotARecording(ValueError):
+    """A file that is not an MCAP recording, not even a cut one."""
+
+
+def recording_state(path) -> str | None:
+    """None when ``path`` is an MCAP recording the mcap library reads as it is (summary and
+    footer complete); otherwise why not, for a recording that was cut (a killed writer, a
+    full disk): ``CutRecording`` reads what it holds. NotARecording for anything else: a
+    folder, an empty file, a file that does not start as MCAP does; OSError when it cannot
+    be read."""
+    from mcap.reader import make_reader
+    path = Path(path)
+    if path.is_dir():
+        raise NotARecording(f"{path} is a folder, not an MCAP recording")
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+        if not head:
+            raise NotARecording(f"{path} is empty, not an MCAP recording")
+        if not MAGIC.startswith(head):
+            raise NotARecording(f"{path} is not an MCAP recording (it does not start with "
+                                f"the MCAP magic)")
+        if len(head) < len(MAGIC):
+            return "cut inside the magic"
+        f.seek(0)
+        try:
+            if make_reader(f).get_summary() is not None:
+                return None
+            return "no summary section"
+        except Exception as e:      # noqa: BLE001 (whatever a cut file makes the library raise)
+            return _why(e)
+
+
+def _why(e: BaseException) -> str:
+    text = str(e).splitlines()[0] if str(e) else ""
+    return f"{type(e).__name__}{': ' + text[:120] if text else ''}"
+
+
+class CutRecording:
+    """The complete records of an MCAP recording that may be cut anywhere: in the magic, the
+    header, a chunk, the summary section, the footer. :meth:`records` yields each schema
+    and channel once (a channel is written in the data and again in the summary section;
+    the first, with its id, wins) and every message of a known channel, in file order, up
+    to the first record that is incomplete or fails its CRC; ``stopped`` then says why
+    (None when the file was complete), ``profile`` and ``library`` are the header's."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        self.stopped: str | None = None
+        self.profile = ""
+        self.library = ""
+
+    def records(self):
+        from mcap.records import Channel as ChannelRecord, Footer, Header, Message, Schema
+        from mcap.stream_reader import StreamReader
+
+        schemas, channels = set(), set()
+        with open(self.path, "rb") as f:
+            head = f.read(len(MAGIC))
+            if head != MAGIC:
+                if head and MAGIC.startswith(head):
+                    self.stopped = "cut inside the magic"
+                    return
+                raise NotARecording(f"{self.path} is not an MCAP recording")
+            f.seek(0)
+            size = os.fstat(f.fileno()).st_size
+            reader = StreamReader(f, validate_crcs=True, record_size_limit=max(1 << 16, size))
+            self.stopped = "end of file before the footer"
+            try:
+                for rec in reader.records:
+                    if isinstance(rec, Message):
+                        if rec.channel_id in channels:
+                            yield rec
+                    elif isinstance(rec, ChannelRecord):
+                        if rec.id not in channels and (rec.schema_id == 0
+                                                       or rec.schema_id in schemas):
+                            channels.add(rec.id)
+                            yield rec
+                    elif isinstance(rec, Schema):
+                        if rec.id not in schemas:
+                            schemas.add(rec.id)
+                            yield rec
+                    elif isinstance(rec, Header):
+                        self.profile, self.library = rec.profile, rec.library
+                    elif isinstance(rec, Footer):
+                        self.stopped = None
+            except Exception as e:     # noqa: BLE001 (a cut or damaged tail ends the reading)
+                self.stopped = _why(e)
+
+
+def _messages(path):
+    """(topics, iterate(topics) -> (schema, channel, message), cut): the messages of a
+    recording through the mcap library's indexed reader when it reads the file as it is,
+    else through :class:`CutRecording` (``cut`` then says why the file ends early)."""
+    from mcap.reader import make_reader
+    from mcap.records import Channel as ChannelRecord, Schema
+
+    cut = recording_state(path)
+    if cut is None:
+        def iterate(wanted):
+            with open(path, "rb") as f:
+                yield from make_reader(f).iter_messages(topics=list(wanted))
+        with open(path, "rb") as f:
+            topics = [c.topic for c in make_reader(f).get_summary().channels.values()]
+        return topics, iterate, None
+    scan = CutRecording(path)
+    topics = []
+    for rec in scan.records():
+        if isinstance(rec, ChannelRecord):
+            topics.append(rec.topic)
+        elif not isinstance(rec, Schema):
+            continue
+
+    def iterate(wanted):
+        wanted = set(wanted)
+        schemas, channels = {}, {}
+        for rec in CutRecording(path).records():
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, ChannelRecord):
+                channels[rec.id] = rec
+            elif channels[rec.channel_id].topic in wanted:
+                ch = channels[rec.channel_id]
+                yield schemas.get(ch.schema_id), ch, rec
+    return topics, iterate, scan.stopped or cut
 
 
 def read_table(path, namespace: str | None = None):
     """The flight table (quad_bringup.metrics.COLUMNS) of a recording, rows paired by stamp
-    exactly as the launcher's FlightRecorder pairs them: the same table as flight.csv.
+    exactly as the launcher's FlightRecorder pairs them: the same table as flight.csv. A
+    recording cut anywhere gives the rows of its complete records, up to the last step
+    that holds every lockstep topic (``ft.cut`` says why it ends early; None otherwise).
 
     ``namespace``: the graph's namespace when the file holds several (default: the one of
-    its only ``state`` topic)."""
-    from mcap.reader import make_reader
+    its only ``state`` topic). NotARecording when ``path`` is not an MCAP recording."""
     from mcap_ros2.decoder import DecoderFactory
 
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        topics = [c.topic for c in summary.channels.values()] if summary else []
-        if namespace is None:
-            states = [t[:-len("state")] for t in topics if t.rsplit("/", 1)[-1] == "state"]
-            if len(states) > 1:
-                raise ValueError(f"{path} holds several graphs ({', '.join(states)}): "
-                                 f"pick a namespace")
-            prefix = states[0] if states else "/"
-        else:
-            prefix = resolve("x", namespace)[:-1]
-        ft = flight_table.FlightTable()
-        handlers = {prefix + name: ft.handler(name) for name in flight_table.TOPICS}
-        status = prefix + "status"
-        factory = DecoderFactory()
-        decode_status = None
-        ft.bad_records = 0
-        for schema, channel, message in reader.iter_messages(topics=[*handlers, status]):
-            # The recorded bytes go to the table's own decoders, as the live recorder's do.
-            # A record that is not a valid message of its topic is counted and skipped: one
-            # bad record never costs the rest of the recording.
-            try:
-                if channel.topic == status:
-                    if decode_status is None:
-                        decode_status = factory.decoder_for(channel.message_encoding, schema)
-                    ft.on_status(decode_status(message.data))
-                elif handlers[channel.topic](message.data) is False:
-                    ft.bad_records += 1
-            except Exception:      # noqa: BLE001 (whatever a bad record raises)
+    topics, iterate, cut = _messages(path)
+    if namespace is None:
+        states = sorted({t[:-len("state")] for t in topics if t.rsplit("/", 1)[-1] == "state"})
+        if len(states) > 1:
+            raise ValueError(f"{path} holds several graphs ({', '.join(states)}): "
+                             f"pick a namespace")
+        prefix = states[0] if states else "/"
+    else:
+        prefix = resolve("x", namespace)[:-1]
+    ft = flight_table.FlightTable()
+    handlers = {prefix + name: ft.handler(name) for name in flight_table.TOPICS}
+    status = prefix + "status"
+    factory = DecoderFactory()
+    decode_status = None
+    ft.bad_records = 0
+    ft.cut = cut
+    for schema, channel, message in iterate([*handlers, status]):
+        # The recorded bytes go to the table's own decoders, as the live recorder's do.
+        # A record that is not a valid message of its topic is counted and skipped: one
+        # bad record never costs the rest of the recording.
+        try:
+            if channel.topic == status:
+                if decode_status is None:
+                    decode_status = factory.decoder_for(channel.message_encoding, schema)
+                ft.on_status(decode_status(message.data))
+            elif handlers[channel.topic](message.data) is False:
                 ft.bad_records += 1
-    return ft.table(), ft
+        except Exception:      # noqa: BLE001 (whatever a bad record raises)
+            ft.bad_records += 1
+    table = ft.table()
+    if cut is not None:
+        table = _up_to_last_complete_step(ft, table)
+    return table, ft
+
+
+def _up_to_last_complete_step(ft, table):
+    """The rows of ``table`` (``ft.table()``) up to the last one whose step holds every
+    lockstep topic: a cut recording's last steps lose the topics written after the cut."""
+    d = ft.data
+    states = d["truth"] if (ft.truth_seen or d["truth"]) else d["state"]
+    start = max(ft.episode_starts) if ft.episode_starts else min(states, default=0)
+    stamps = [ns for ns in sorted(states) if ns >= start and ns in d["ref"]]
+    if len(stamps) != len(table):
+        return table
+    n = len(stamps)
+    while n and not ft.complete(stamps[n - 1]):
+        n -= 1
+    return table[:n]
 
 
 def summary(path) -> dict:

@@ -1,11 +1,14 @@
-"""Flight metrics (ROS-free): tracking errors, attitude errors, tilt.
+"""Flight metrics (ROS-free): tracking errors, attitude errors, tilt; and the flight table's
+CSV form (``flight.csv``).
 
 All errors are reference - actual; position in m, angles in rad. "After the transient"
 means episode time t >= transient (5 s, as the paper reads its Figure 7).
 """
 from __future__ import annotations
 
+import io
 import math
+import os
 
 import numpy as np
 
@@ -16,6 +19,64 @@ COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q
            "roll_sp", "pitch_sp", "yaw_sp", "u1", "u2", "u3", "u4",
            "omega1", "omega2", "omega3", "omega4")
 IDX = {c: i for i, c in enumerate(COLUMNS)}
+CSV_HEADER = ",".join(COLUMNS)
+
+
+def csv_text(table: np.ndarray) -> str:
+    """``flight.csv`` of a table: the COLUMNS header, one row per line, ``%.9g``."""
+    buf = io.StringIO()
+    np.savetxt(buf, np.asarray(table, dtype=float).reshape(-1, len(COLUMNS)), delimiter=",",
+               header=CSV_HEADER, comments="", fmt="%.9g")
+    return buf.getvalue()
+
+
+def parse_csv(text: str, name: str = "flight.csv") -> tuple:
+    """(table, cut) of a ``flight.csv`` text. ``flight.csv`` is appended as a flight goes, so
+    a writer stopped mid-line leaves a last line without its newline: that line is ``cut``
+    (its text, "" when there is none) and left out; every complete line is kept. ValueError
+    saying where, for anything else: another header, a row that is not len(COLUMNS)
+    numbers."""
+    lines = text.split("\n")
+    cut = lines.pop()                   # "" when the text ends with a newline
+    if not lines:                       # not even the header is complete
+        if not CSV_HEADER.startswith(cut):
+            raise ValueError(f"{name} is not a flight table (its first line is not the "
+                             f"header {COLUMNS[0]},{COLUMNS[1]},...)")
+        return np.zeros((0, len(COLUMNS))), cut
+    if lines[0].rstrip("\r") != CSV_HEADER:
+        raise ValueError(f"{name} is not a flight table (its first line is not the header "
+                         f"{COLUMNS[0]},{COLUMNS[1]},...)")
+    rows = []
+    for n, line in enumerate(lines[1:], start=2):
+        cells = line.rstrip("\r").split(",")
+        try:
+            if len(cells) != len(COLUMNS):
+                raise ValueError(f"{len(cells)} cells, not {len(COLUMNS)}")
+            rows.append([float(c) for c in cells])
+        except ValueError as e:
+            raise ValueError(f"{name} line {n} is not a row of the flight table "
+                             f"({str(e).splitlines()[0][:80]})") from None
+    return np.array(rows, dtype=float).reshape(-1, len(COLUMNS)), cut
+
+
+def read_csv_cut(path) -> tuple:
+    """(table, cut) of a ``flight.csv`` file (see :func:`parse_csv`); OSError, or ValueError
+    when it is not a flight table (a folder, not text, garbage)."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{path} is a folder, not a flight table")
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{path} is not a flight table (not text)") from None
+    return parse_csv(text, path)
+
+
+def read_csv(path) -> np.ndarray:
+    """The complete rows of a ``flight.csv`` (a cut last line left out)."""
+    return read_csv_cut(path)[0]
 
 
 def tilt(roll, pitch):

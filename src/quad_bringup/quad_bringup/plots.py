@@ -39,7 +39,7 @@ def plot_flight(data: np.ndarray, out_dir: Path, title: str = "") -> list:
     ax.legend()
     ax.set_title(f"3-D path {title}")
     files.append(out_dir / "fig4_path3d.png")
-    fig.savefig(files[-1], dpi=110)
+    _save(fig, files[-1])
     plt.close(fig)
 
     def grid(name, rows, ylabel_unit):
@@ -55,7 +55,7 @@ def plot_flight(data: np.ndarray, out_dir: Path, title: str = "") -> list:
         fig.suptitle(f"{name} {title}")
         fig.tight_layout()
         files.append(out_dir / f"{name}.png")
-        fig.savefig(files[-1], dpi=110)
+        _save(fig, files[-1])
         plt.close(fig)
 
     grid("fig5a_position", [(a, [(c(f"{a}_ref"), "b-", "reference"), (c(a), "r--", "actual")])
@@ -73,59 +73,83 @@ def plot_flight(data: np.ndarray, out_dir: Path, title: str = "") -> list:
     return files
 
 
-def _recover_if_killed(run: Path) -> None:
-    """A run folder whose launcher was killed is recovered first (quad_bringup.recover)."""
-    import json
+def load(src: Path, say=lambda m: None) -> np.ndarray:
+    """The flight table of a run folder (its flight.csv, else its flight.mcap; a killed
+    launcher's folder or a cut recording recovered first, quad_bringup.recover) or of an
+    .mcap recording (one cut anywhere gives its complete steps; nothing is written beside
+    it). FileNotFoundError / ValueError (recover.BadRun, bag.NotARecording) with the
+    reason; OSError (disk) from the recovery."""
+    from quad_bringup import bag
+    from quad_bringup.recover import BadRun, examine, needs_recovery, recover
 
-    from quad_bringup.recover import launcher_gone, mcap_readable, recover
-    try:
-        summary = json.loads((run / "summary.json").read_text())
-    except (OSError, ValueError):
-        summary = {}
-    mcap = run / "flight.mcap"
-    if launcher_gone(summary) or (summary.get("exit_status") not in (None, "running")
-                                  and mcap.exists() and not mcap_readable(mcap)):
-        recover(run, say=lambda m: print(m, file=sys.stderr))
-
-
-def load(src: Path) -> np.ndarray:
-    """The flight table of a run folder (its flight.csv, else its flight.mcap) or of an .mcap
-    recording; FileNotFoundError / ValueError with the reason."""
     src = Path(src)
+    if src.suffix == ".mcap" and src.is_dir():
+        raise BadRun(f"{src} is a folder, not an MCAP recording")
     if src.is_dir():
-        _recover_if_killed(src)
-        if (src / "flight.csv").exists():
-            from quad_bringup.recorder import read_csv
-            return read_csv(src / "flight.csv")
-        if (src / "flight.mcap").exists():
+        folder = examine(src)
+        if needs_recovery(folder):
+            recover(src, say=say)
+            folder = examine(src)
+        if folder.csv is not None:
+            if folder.csv_cut:
+                say(f"plot: the last line of {src / 'flight.csv'} is cut: left out")
+            return folder.csv
+        if folder.has_mcap:
             src = src / "flight.mcap"
         else:
             raise FileNotFoundError(f"{src} holds neither flight.csv nor flight.mcap")
-    if src.suffix == ".mcap" and src.is_file():
-        from quad_bringup.bag import read_table
-        return read_table(src)[0]
+    elif not src.exists():
+        raise FileNotFoundError(f"{src} is neither a run folder nor an .mcap recording (it "
+                                f"does not exist)")
+    if src.suffix == ".mcap":
+        table, ft = bag.read_table(src)
+        if ft.cut:
+            say(f"plot: {src} is cut ({ft.cut}): drawing its {len(table)} complete steps")
+        return table
     raise FileNotFoundError(f"{src} is neither a run folder nor an .mcap recording")
 
 
+def _save(fig, path: Path) -> None:
+    """Save a figure whole or not at all: into a temp file beside it, then renamed."""
+    import os
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
 def main(argv=None) -> int:
+    from quad_bringup.runfolder import disk_problem
+
     ap = argparse.ArgumentParser(prog="plot", description=__doc__.splitlines()[0])
     ap.add_argument("run", help="run folder (flight.csv) or MCAP recording (flight.mcap)")
     ap.add_argument("--out", help="folder for the figures (default: the run folder, or the "
                     "recording's folder)")
     a = ap.parse_args(argv)
     src = Path(a.run)
+    say = lambda m: print(m, file=sys.stderr)  # noqa: E731
     try:
-        data = load(src)
-    except (FileNotFoundError, ValueError, OSError) as e:
+        data = load(src, say)
+        if len(data) < 2:
+            print(f"plot: {src} has fewer than two control steps", file=sys.stderr)
+            return 2
+        out = Path(a.out) if a.out else (src if src.is_dir() else src.parent)
+        out.mkdir(parents=True, exist_ok=True)
+        name = src.name if src.is_dir() else f"{src.parent.name}/{src.name}"
+        files = plot_flight(data, out, name)
+    except (FileNotFoundError, ValueError) as e:
         print(f"plot: {e}", file=sys.stderr)
         return 2
-    if len(data) < 2:
-        print(f"plot: {src} has fewer than two control steps", file=sys.stderr)
-        return 2
-    out = Path(a.out) if a.out else (src if src.is_dir() else src.parent)
-    out.mkdir(parents=True, exist_ok=True)
-    name = src.name if src.is_dir() else f"{src.parent.name}/{src.name}"
-    for f in plot_flight(data, out, name):
+    except OSError as e:
+        print(f"plot: {disk_problem(e) or e}", file=sys.stderr)
+        return 1
+    for f in files:
         print(f)
     return 0
 

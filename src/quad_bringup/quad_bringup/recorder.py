@@ -28,6 +28,7 @@ from quad_core import wire as W
 from quad_bringup.flight_table import LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS, FlightTable
 from quad_core import messages as M
 from quad_core.contract import publishers as contract_publishers
+from quad_bringup import metrics
 from quad_bringup.metrics import COLUMNS
 from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, REPLAY_REQUEST_TOPIC, QoSProfile,
                                  SourceGuard, guarded_subscription, replay_topic)
@@ -153,8 +154,7 @@ def write_csv(path, table: np.ndarray) -> None:
     np.savetxt(path, table, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.9g")
 
 
-def read_csv(path) -> np.ndarray:
-    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+read_csv = metrics.read_csv
 
 
 # -- every topic into flight.mcap -------------------------------------------------------
