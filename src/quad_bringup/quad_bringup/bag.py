@@ -347,6 +347,10 @@ class BagWriter:
 
 # -- reading ---------------------------------------------------------------------------
 MAGIC = b"\x89MCAP0\r\n"
+# The metadata record a recording rebuilt from a cut one carries (quad_bringup.recover):
+# {"stopped_at": why the original ends early}. Its last steps may lack topics written
+# after the cut, so readers treat it as cut.
+RECOVERED_METADATA = "quad_recovered"
 
 
 class NotARecording(ValueError):
@@ -376,9 +380,9 @@ def recording_state(path) -> str | None:
         try:
             if make_reader(f).get_summary() is not None:
                 return None
-            return "no summary section"
-        except Exception as e:      # noqa: BLE001 (whatever a cut file makes the library raise)
-            return _why(e)
+        except Exception:           # noqa: BLE001 (whatever a cut file makes the library raise)
+            pass
+        return "its summary section or footer is missing or cut"
 
 
 def _why(e: BaseException) -> str:
@@ -401,8 +405,9 @@ class CutRecording:
         self.library = ""
 
     def records(self):
+        from mcap.exceptions import EndOfFile
         from mcap.records import Channel as ChannelRecord, Footer, Header, Message, Schema
-        from mcap.stream_reader import StreamReader
+        from mcap.stream_reader import CRCValidationError, StreamReader
 
         schemas, channels = set(), set()
         with open(self.path, "rb") as f:
@@ -434,8 +439,12 @@ class CutRecording:
                         self.profile, self.library = rec.profile, rec.library
                     elif isinstance(rec, Footer):
                         self.stopped = None
-            except Exception as e:     # noqa: BLE001 (a cut or damaged tail ends the reading)
-                self.stopped = _why(e)
+            except (EndOfFile, struct.error):
+                self.stopped = "a record the file ends inside"
+            except CRCValidationError:
+                self.stopped = "a record that fails its CRC"
+            except Exception as e:     # noqa: BLE001 (a damaged tail ends the reading)
+                self.stopped = f"a damaged record ({_why(e)})"
 
 
 def _messages(path):
@@ -451,8 +460,12 @@ def _messages(path):
             with open(path, "rb") as f:
                 yield from make_reader(f).iter_messages(topics=list(wanted))
         with open(path, "rb") as f:
-            topics = [c.topic for c in make_reader(f).get_summary().channels.values()]
-        return topics, iterate, None
+            reader = make_reader(f)
+            topics = [c.topic for c in reader.get_summary().channels.values()]
+            for m in reader.iter_metadata():
+                if m.name == RECOVERED_METADATA:
+                    cut = f"rebuilt from a cut recording ({m.metadata.get('stopped_at')})"
+        return topics, iterate, cut
     scan = CutRecording(path)
     topics = []
     for rec in scan.records():
@@ -529,8 +542,9 @@ def _up_to_last_complete_step(ft, table):
     stamps = [ns for ns in sorted(states) if ns >= start and ns in d["ref"]]
     if len(stamps) != len(table):
         return table
+    keys = [k for k in flight_table.LOCKSTEP_KEYS if d[k]]      # the topics it holds at all
     n = len(stamps)
-    while n and not ft.complete(stamps[n - 1]):
+    while n and not all(stamps[n - 1] in d[k] for k in keys):
         n -= 1
     return table[:n]
 

@@ -206,11 +206,13 @@ def recover_mcap(src: Path, dst: Path) -> dict:
         if not started:
             w.start(profile=scan.profile or bag.PROFILE,
                     library=scan.library or "quad_sim recover")
+        stopped = scan.stopped or "end of file"
+        if scan.stopped:
+            w.add_metadata(bag.RECOVERED_METADATA, {"stopped_at": stopped})
         w.finish()
         out.flush()
         os.fsync(out.fileno())
-    return {"messages": n_msgs, "channels": len(channels),
-            "stopped_at": scan.stopped or "end of file"}
+    return {"messages": n_msgs, "channels": len(channels), "stopped_at": stopped}
 
 
 def _kept_name(path: Path) -> Path:
