@@ -364,9 +364,12 @@ def recording_state(path) -> str | None:
     folder, an empty file, a file that does not start as MCAP does; OSError when it cannot
     be read."""
     from mcap.reader import make_reader
+    from quad_bringup.metrics import regular_file
     path = Path(path)
-    if path.is_dir():
-        raise NotARecording(f"{path} is a folder, not an MCAP recording")
+    try:
+        regular_file(path, "an MCAP recording")
+    except ValueError as e:
+        raise NotARecording(str(e)) from None
     with open(path, "rb") as f:
         head = f.read(len(MAGIC))
         if not head:

@@ -59,12 +59,26 @@ def parse_csv(text: str, name: str = "flight.csv") -> tuple:
     return np.array(rows, dtype=float).reshape(-1, len(COLUMNS)), cut
 
 
+def regular_file(path, what: str) -> None:
+    """ValueError unless ``path`` is a regular file (or a link to one): a folder, a broken
+    link, a pipe or a device where a run folder holds ``what`` is said as such, and never
+    opened (a pipe would block the reader)."""
+    import stat
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise ValueError(f"{path} is a broken link, not {what}") from None
+    if stat.S_ISDIR(mode):
+        raise ValueError(f"{path} is a folder, not {what}")
+    if not stat.S_ISREG(mode):
+        raise ValueError(f"{path} is not a regular file, not {what}")
+
+
 def read_csv_cut(path) -> tuple:
     """(table, cut) of a ``flight.csv`` file (see :func:`parse_csv`); OSError, or ValueError
     when it is not a flight table (a folder, not text, garbage)."""
     path = os.fspath(path)
-    if os.path.isdir(path):
-        raise ValueError(f"{path} is a folder, not a flight table")
+    regular_file(path, "a flight table")
     with open(path, "rb") as f:
         data = f.read()
     try:

@@ -42,10 +42,13 @@ def read_summary(run: Path) -> dict | None:
     """The run's summary.json as a dict, None when there is none; BadRun when it is not a
     run summary. ``null`` stands where a number was NaN (runfolder.json_text)."""
     path = Path(run) / "summary.json"
-    if not path.exists():
+    from quad_bringup.metrics import regular_file
+    if not (path.exists() or path.is_symlink()):
         return None
-    if path.is_dir():
-        raise BadRun(f"{path} is a folder, not a run summary")
+    try:
+        regular_file(path, "a run summary")
+    except ValueError as e:
+        raise BadRun(str(e)) from None
     try:
         data = json.loads(path.read_bytes())
     except UnicodeDecodeError:
@@ -90,7 +93,7 @@ def launcher_gone(summary: dict | None) -> bool:
         cmd = Path(f"/proc/{pid}/cmdline").read_bytes()
     except OSError:
         return True
-    return b"fly" not in cmd and b"launcher" not in cmd
+    return b"fly" not in cmd and b"quad_bringup.launcher" not in cmd
 
 
 def mcap_readable(path: Path) -> bool:
@@ -169,9 +172,9 @@ def examine(run) -> Folder:
 
 
 def needs_recovery(folder: Folder) -> bool:
-    """True when plot should recover the folder before drawing it: a killed launcher's
-    folder not yet recovered, or a cut recording."""
-    return folder.unrecovered or folder.mcap_cut is not None
+    """True when plot should recover the folder before drawing it: a folder whose summary
+    says its launcher was killed and that is not recovered yet, or a cut recording."""
+    return (folder.summary is not None and folder.unrecovered) or folder.mcap_cut is not None
 
 
 def recover_mcap(src: Path, dst: Path) -> dict:
