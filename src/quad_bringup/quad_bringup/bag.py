@@ -398,7 +398,8 @@ class CutRecording:
     header, a chunk, the summary section, the footer. :meth:`records` yields each schema
     and channel once (a channel is written in the data and again in the summary section;
     the first, with its id, wins) and every message of a known channel, in file order, up
-    to the first record that is incomplete or fails its CRC; ``stopped`` then says why
+    to the first record that is incomplete or fails its CRC (of a chunk the file ends
+    inside: the complete records it begins with); ``stopped`` then says why
     (None when the file was complete), ``profile`` and ``library`` are the header's."""
 
     def __init__(self, path):
@@ -444,10 +445,80 @@ class CutRecording:
                         self.stopped = None
             except (EndOfFile, struct.error):
                 self.stopped = "a record the file ends inside"
+                kept = 0
+                for rec in self._cut_chunk(f, size):
+                    if isinstance(rec, Message):
+                        if rec.channel_id in channels:
+                            kept += 1
+                            yield rec
+                    elif isinstance(rec, ChannelRecord):
+                        if rec.id not in channels and (rec.schema_id == 0
+                                                       or rec.schema_id in schemas):
+                            channels.add(rec.id)
+                            yield rec
+                    elif rec.id not in schemas:
+                        schemas.add(rec.id)
+                        yield rec
+                if kept:
+                    self.stopped = (f"a chunk the file ends inside, {kept} complete messages "
+                                    f"of it kept")
             except CRCValidationError:
                 self.stopped = "a record that fails its CRC"
             except Exception as e:     # noqa: BLE001 (a damaged tail ends the reading)
                 self.stopped = f"a damaged record ({_why(e)})"
+
+
+    @staticmethod
+    def _cut_chunk(f, size: int):
+        """The complete schemas, channels and messages at the start of the chunk the file
+        ends inside (none when it ends inside another record): a zstd or uncompressed chunk
+        decompresses as far as its bytes go, and its records are length-framed."""
+        import io
+
+        from mcap.data_stream import ReadDataStream
+        from mcap.records import Channel as ChannelRecord, Message, Schema
+
+        pos = len(MAGIC)
+        while True:                                  # walk the top-level records
+            f.seek(pos)
+            head = f.read(9)
+            if len(head) < 9:
+                return
+            op, length = struct.unpack("<BQ", head)
+            if pos + 9 + length > size:
+                break
+            pos += 9 + length
+        if op != 0x06:                               # not a chunk
+            return
+        body = f.read()
+        if len(body) < 32:
+            return
+        n = struct.unpack_from("<I", body, 28)[0]
+        compression, data = body[32:32 + n], body[32 + n + 8:]
+        if compression == b"zstd":
+            import zstandard
+            try:
+                data = zstandard.ZstdDecompressor().decompressobj().decompress(data)
+            except zstandard.ZstdError:
+                return
+        elif compression != b"":
+            return
+        p = 0
+        while p + 9 <= len(data):
+            op, length = struct.unpack_from("<BQ", data, p)
+            if p + 9 + length > len(data):
+                return
+            stream = ReadDataStream(io.BytesIO(data[p + 9:p + 9 + length]))
+            try:
+                if op == 0x03:
+                    yield Schema.read(stream)
+                elif op == 0x04:
+                    yield ChannelRecord.read(stream)
+                elif op == 0x05:
+                    yield Message.read(stream, length)
+            except Exception:      # noqa: BLE001 (a damaged record ends the chunk)
+                return
+            p += 9 + length
 
 
 def _messages(path):

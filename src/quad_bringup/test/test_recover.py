@@ -111,8 +111,8 @@ def test_a_folder_that_is_no_run_folder_is_refused(tmp_path):
 
 
 # -- recordings cut anywhere -------------------------------------------------------------
-def _write_flight(path, steps=STEPS):
-    w = bag.BagWriter(path, chunk_size=4096)
+def _write_flight(path, steps=STEPS, **kw):
+    w = bag.BagWriter(path, chunk_size=4096, **kw)
     for topic, typ in (("/state", "nav_msgs/msg/Odometry"),
                        ("/reference", "trajectory_msgs/msg/MultiDOFJointTrajectory"),
                        ("/episode_time", "sensor_msgs/msg/TimeReference")):
@@ -200,3 +200,20 @@ def test_bytes_that_are_no_recording_are_refused(tmp_path, content, why):
     (tmp_path / "d.mcap").mkdir()
     with pytest.raises(bag.NotARecording, match="folder"):
         bag.read_table(tmp_path / "d.mcap")
+
+
+@pytest.mark.parametrize("compression", ["none", "zstd"])
+def test_the_chunk_a_file_ends_inside_gives_the_records_it_begins_with(tmp_path, compression):
+    path = tmp_path / "flight.mcap"
+    _write_flight(path, compression=compression)
+    full, _ = bag.read_table(path)
+    data = path.read_bytes()
+    chunks = [(s, e) for op, s, e in top_level_records(data) if op == 0x06]
+    start, end = chunks[len(chunks) // 2]
+    (tmp_path / "a.mcap").write_bytes(data[:start])              # the chunks before it
+    (tmp_path / "b.mcap").write_bytes(data[:end - 1])            # and most of it
+    before, _ = bag.read_table(tmp_path / "a.mcap")
+    inside, ft = bag.read_table(tmp_path / "b.mcap")
+    assert np.array_equal(inside, full[:len(inside)], equal_nan=True)
+    if compression == "none":                                   # zstd: whole blocks only
+        assert len(inside) > len(before) and "kept" in ft.cut
