@@ -319,3 +319,24 @@ def test_a_run_path_that_does_not_exist_or_is_a_file_gets_one_line_and_exit_2(fl
             p = run(tool, path)
             assert p.returncode == 2, (tool, path, p.stderr)
             one_line(p)
+
+
+def test_a_folder_still_being_flown_is_not_recovered_but_plot_draws_what_it_holds(flown,
+                                                                                  tmp_path):
+    data = (flown / "flight.mcap").read_bytes()
+    text = (flown / "flight.csv").read_bytes()
+    # A process whose command line names fly stands for the launcher still running.
+    flier = subprocess.Popen([sys.executable, "-c", "import sys; sys.stdin.read()", "fly"],
+                             stdin=subprocess.PIPE)
+    try:
+        r = copy_run(flown, tmp_path / "run", mcap=data[:len(data) // 2], csv=text[:-40],
+                     summary={"exit_status": "running", "launcher_pid": flier.pid})
+        before = snapshot(r)
+        p = run("recover", r)
+        assert p.returncode == 2 and "still being flown" in one_line(p)
+        p = run("plot", r, "--out", str(tmp_path / "figs"))
+        assert p.returncode == 0, p.stderr
+        assert snapshot(r) == before
+    finally:
+        flier.kill()
+        flier.wait(10)

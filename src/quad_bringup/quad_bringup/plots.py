@@ -86,7 +86,7 @@ def load(src: Path, say=lambda m: None) -> np.ndarray:
     if src.suffix == ".mcap" and src.is_dir():
         raise BadRun(f"{src} is a folder, not an MCAP recording")
     if src.is_dir():
-        folder = examine(src)
+        folder = examine(src, allow_live=True)      # a flight under way: what it holds
         if needs_recovery(folder):
             recover(src, say=say)
             folder = examine(src)

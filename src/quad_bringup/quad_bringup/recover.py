@@ -110,6 +110,7 @@ class Folder:
     """What :func:`examine` found in a run folder."""
     run: Path
     summary: dict | None
+    live: bool                   # its launcher still runs: the files are being written
     killed: bool                 # the launcher ended without finishing the folder
     mcap_cut: str | None         # why flight.mcap needs rebuilding; None: absent or readable
     has_mcap: bool
@@ -134,9 +135,10 @@ class Folder:
         return out
 
 
-def examine(run) -> Folder:
+def examine(run, allow_live: bool = False) -> Folder:
     """Look at a run folder without changing it; BadRun (one line) for a folder or file that
-    is not what a run folder holds, OSError when the disk will not let it be read."""
+    is not what a run folder holds, or one whose launcher still runs (unless
+    ``allow_live``); OSError when the disk will not let it be read."""
     from quad_bringup import bag
     from quad_bringup.metrics import read_csv_cut
 
@@ -150,10 +152,12 @@ def examine(run) -> Folder:
                                    for n in ("flight.csv", "flight.mcap")):
         raise BadRun(f"{run} is not a run folder (no summary.json, flight.csv or "
                      f"flight.mcap)")
-    if summary is not None and summary.get("exit_status") == "running" and \
-            not launcher_gone(summary):
+    live = summary is not None and summary.get("exit_status") == "running" and \
+        not launcher_gone(summary)
+    if live and not allow_live:
         raise BadRun(f"{run} is still being flown (launcher pid {summary['launcher_pid']})")
-    killed = summary is None or summary.get("exit_status") in ("running", "killed")
+    killed = not live and (summary is None or summary.get("exit_status") in ("running",
+                                                                              "killed"))
     mcap = run / "flight.mcap"
     mcap_cut, has_mcap = None, mcap.exists() or mcap.is_symlink()
     if has_mcap:
@@ -168,12 +172,14 @@ def examine(run) -> Folder:
             table, cut = read_csv_cut(csv)
         except ValueError as e:
             raise BadRun(str(e)) from None
-    return Folder(run, summary, killed, mcap_cut, has_mcap, table, cut)
+    return Folder(run, summary, live, killed, mcap_cut, has_mcap, table, cut)
 
 
 def needs_recovery(folder: Folder) -> bool:
     """True when plot should recover the folder before drawing it: a folder whose summary
     says its launcher was killed and that is not recovered yet, or a cut recording."""
+    if folder.live:
+        return False
     return (folder.summary is not None and folder.unrecovered) or folder.mcap_cut is not None
 
 
