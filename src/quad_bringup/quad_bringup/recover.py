@@ -332,7 +332,7 @@ def recover(run, say=print) -> dict:
             c = done["flight_csv"]
             how = (f"its cut last line dropped ({len(f.csv_cut)} characters)"
                    if c["from"] == "flight.csv" else "rebuilt from flight.mcap")
-            say(f"recover: flight.csv {how}: {c['rows_before']} -> {c['rows']} steps" +
+            say(f"recover: flight.csv: {how}: {c['rows_before']} -> {c['rows']} steps" +
                 (f"; the original is {kept.name}" if kept else ""))
         os.replace(staging / "summary.json", run / "summary.json")
         say(f"recover: summary.json says {out.get('exit_status')}; {len(table)} steps "
