@@ -267,7 +267,7 @@ def recover(run, say=print) -> dict:
     folder needs nothing). BadRun for a folder that is not a run folder; OSError (disk)
     with the folder left as it was."""
     from quad_bringup import bag
-    from quad_bringup.metrics import csv_text, summarize
+    from quad_bringup.metrics import COLUMNS, csv_text, summarize
     from quad_bringup.runfolder import write_json, write_text
 
     import numpy as np
@@ -289,14 +289,14 @@ def recover(run, say=print) -> dict:
             source = staging / "flight.mcap"
             done["mcap"] = recover_mcap(mcap, source)
             if bag.recording_state(source) is not None:
-                raise RuntimeError(f"the rebuilt {source} does not read back")
+                raise BadRun(f"the flight.mcap rebuilt from {mcap} does not read back")
         from_mcap = None
         if f.has_mcap:
             try:
                 from_mcap, _ = bag.read_table(source)
             except ValueError as e:
                 say(f"recover: flight.mcap gives no flight table ({e})")
-        table = f.csv if f.csv is not None else np.zeros((0, 31))
+        table = f.csv if f.csv is not None else np.zeros((0, len(COLUMNS)))
         new_csv = None
         if from_mcap is not None and len(from_mcap) > len(table):
             new_csv = from_mcap
