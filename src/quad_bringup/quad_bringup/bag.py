@@ -496,7 +496,10 @@ class CutRecording:
         n = struct.unpack_from("<I", body, 28)[0]
         compression, data = body[32:32 + n], body[32 + n + 8:]
         if compression == b"zstd":
-            import zstandard
+            # The decompressor the mcap library reads chunks with (None without one).
+            from mcap.stream_reader import zstandard
+            if zstandard is None:
+                return
             try:
                 data = zstandard.ZstdDecompressor().decompressobj().decompress(data)
             except zstandard.ZstdError:
