@@ -1,6 +1,6 @@
 """Reading what a killed launcher, a full disk or a hostile user leaves, without ROS: a
 flight.csv whose last line is cut, an MCAP recording cut anywhere, summaries that are not
-run summaries. (test/integration/test_recover.py runs recover and plot on real run
+run summaries. (test/integration/test_recover_run.py runs recover and plot on real run
 folders.)"""
 from __future__ import annotations
 
