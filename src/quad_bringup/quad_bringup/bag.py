@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from quad_bringup import flight_table
+from quad_bringup.runfolder import WholeWrites
 from quad_core.contract import STEPPED, TOPICS
 
 PROFILE = "ros2"
@@ -389,57 +390,26 @@ class BagWriter:
         return info
 
 
-class RecordStream:
-    """The file under an MCAP writer: unbuffered, and each ``write`` (the writer hands
-    over whole records: a chunk, its message indexes, a channel) lands whole or not at all.
-    A write the disk refuses part-way is cut back to where it started, so the file always
-    ends after a complete record. Notes the log time of the last chunk written."""
+class RecordStream(WholeWrites):
+    """The file under an MCAP writer: the writer hands over whole records (a chunk, its
+    message indexes, a channel), and :class:`~quad_bringup.runfolder.WholeWrites` lands
+    each whole or cuts it back, so the file always ends after a complete record. Notes the
+    log time of the last chunk written."""
 
     CHUNK_OPCODE = 0x06
 
     def __init__(self, path):
-        self.path = path
-        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-        self.size = 0
+        super().__init__(path)
         self.chunks = 0
         self.chunk_end_ns = -1
 
     def write(self, data) -> int:
-        view = memoryview(data).cast("B")
-        start = self.size
-        try:
-            while len(view):
-                n = os.write(self.fd, view)
-                view = view[n:]
-                self.size += n
-        except BaseException as e:      # a refusal, or Ctrl-C between two writes
-            try:
-                os.ftruncate(self.fd, start)
-                self.size = start
-            except OSError:
-                pass
-            if isinstance(e, OSError):
-                e.filename = e.filename or str(self.path)
-            raise
+        n = super().write(data)
         if len(data) >= 25 and data[0] == self.CHUNK_OPCODE:
             # Chunk record: opcode, u64 length, u64 message_start_time, u64 message_end_time.
             self.chunks += 1
             self.chunk_end_ns = struct.unpack_from("<Q", data, 17)[0]
-        return len(data)
-
-    def tell(self) -> int:
-        return self.size
-
-    def flush(self) -> None:
-        """Nothing is buffered here: each write is the system's already."""
-
-    def close(self) -> None:
-        if self.fd >= 0:
-            fd, self.fd = self.fd, -1
-            try:
-                os.close(fd)
-            except OSError:
-                pass
+        return n
 
 
 # -- reading ---------------------------------------------------------------------------

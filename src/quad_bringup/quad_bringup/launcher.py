@@ -17,12 +17,10 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import errno
 import json
 import math
 import os
 from pathlib import Path
-import shutil
 import signal
 import sys
 import threading
@@ -31,7 +29,7 @@ import time
 import numpy as np
 
 from quad_bringup.metrics import COLUMNS
-from quad_bringup.runfolder import check_name, disk_problem, make_run_dir, write_json
+from quad_bringup.runfolder import RunFolder, check_name, disk_problem
 
 from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
                                 node_args, pick_domain_id, release_domain_id, rss_mb,
@@ -134,7 +132,13 @@ def main(argv=None) -> int:
     period_ns = int(round(plant_values["control_period"] * 1e9))
     domain = a.domain_id if a.domain_id is not None else pick_domain_id()
     try:
-        run = RunFolder.create(a, domain, overrides)
+        pair = "" if (a.position, a.attitude) == (DEFAULT_LOOPS[POSITION_LOOP],
+                                                   DEFAULT_LOOPS[ATTITUDE_LOOP]) else \
+            f"-{a.position}-{a.attitude}"
+        run = RunFolder.create(a.runs_dir, a.name, Path(a.config).stem + pair, {
+            "config": a.config, "position_loop": a.position, "attitude_loop": a.attitude,
+            "ros_domain_id": domain, "overrides": overrides, "gains_file": a.gains,
+            "started": dt.datetime.now().isoformat(timespec="seconds")})
     except OSError as e:
         if a.domain_id is None:
             release_domain_id(domain)
@@ -435,236 +439,10 @@ def main(argv=None) -> int:
     return 0 if status == "finished" and not bad_exit else 1
 
 
-# What fly decides itself, beside the plant's outcomes (FINAL): a node died, the flight
-# took longer than --timeout, the run folder lacks steps, the disk refused a write.
-NODE_DIED, TIMEOUT, RECORD_INCOMPLETE, DISK_FULL, DISK_ERROR = (
-    "node_died", "timeout", "record_incomplete", "disk_full", "disk_error")
-FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT)
-RESERVE_BYTES = 256 * 1024   # kept free in the run folder for the final summary.json
-RESERVE_NAME = ".fly-reserve"
-
-
-class RowFile:
-    """flight.csv as it grows: rows as ``np.savetxt(fmt="%.9g")`` writes them, each chunk
-    one write. A write the disk refuses is cut back to the last complete row, so the file
-    never ends in half a row; ``error`` keeps the refusal and later rows are not written."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-        self.size = 0
-        self.rows = 0
-        self.first_t = self.last_t = None
-        self.error: OSError | None = None
-        self.cut = False          # True if a refused write could not be cut back
-        self._write((",".join(COLUMNS) + "\n").encode())
-
-    def _write(self, data: bytes) -> None:
-        view = memoryview(data)
-        start = self.size
-        try:
-            while len(view):
-                n = os.write(self.fd, view)
-                view = view[n:]
-                self.size += n
-        except BaseException as e:      # a refusal, or Ctrl-C between two writes
-            try:
-                os.ftruncate(self.fd, start)
-                self.size = start
-            except OSError:
-                self.cut = self.size != start
-            if isinstance(e, OSError):
-                e.filename = e.filename or str(self.path)
-            raise
-
-    def append(self, rows: np.ndarray) -> bool:
-        """Append ``rows``; False (and ``error``) when the disk refused them."""
-        if self.error is not None:
-            return False
-        fmt = ",".join(["%.9g"] * rows.shape[1]) + "\n"
-        try:
-            self._write("".join(fmt % tuple(r) for r in rows).encode())
-        except OSError as e:
-            self.error = e
-            return False
-        self.rows += len(rows)
-        self.first_t = rows[0, 0] if self.first_t is None else self.first_t
-        self.last_t = rows[-1, 0]
-        return True
-
-    def close(self) -> None:
-        if self.fd >= 0:
-            fd, self.fd = self.fd, -1
-            try:
-                os.close(fd)
-            except OSError:
-                pass
-
-    def linked(self) -> bool:
-        """False once the file has been deleted (its folder removed) while open."""
-        try:
-            return self.fd < 0 or os.fstat(self.fd).st_nlink > 0
-        except OSError:
-            return False
-
-
-class RunFolder:
-    """The run folder of one flight and the disk errors its writers met: which one came
-    first, the outcome it makes, what the folder still holds, and the final summary.json
-    written in the room kept for it (RESERVE_BYTES, freed on a disk error)."""
-
-    def __init__(self, path: Path, csv: RowFile):
-        self.path = path
-        self.summary_path = path / "summary.json"
-        self.csv = csv
-        self.reserve = path / RESERVE_NAME
-        st = os.stat(path)
-        self.ident = (st.st_dev, st.st_ino)
-        self._error: OSError | None = None
-        self.gone = False             # the folder was deleted (or replaced) under the flight
-        self.summary_problem = ""
-
-    @classmethod
-    def create(cls, a, domain: int, overrides: dict) -> "RunFolder":
-        """The new run folder with flight.csv's header, the reserve and a ``running``
-        summary. OSError (the folder removed again) or FileExistsError otherwise."""
-        pair = "" if (a.position, a.attitude) == (DEFAULT_LOOPS[POSITION_LOOP],
-                                                   DEFAULT_LOOPS[ATTITUDE_LOOP]) else \
-            f"-{a.position}-{a.attitude}"
-        path = make_run_dir(a.runs_dir, a.name, Path(a.config).stem + pair)
-        csv = None
-        try:
-            csv = RowFile(path / "flight.csv")
-            run = cls(path, csv)
-            _reserve(run.reserve, RESERVE_BYTES)
-            # Written now and at the end: a launcher killed in between leaves "running" and
-            # its pid, which ./quad recover and ./quad plot read as "killed".
-            write_json(run.summary_path, {
-                "config": a.config, "position_loop": a.position, "attitude_loop": a.attitude,
-                "exit_status": "running", "launcher_pid": os.getpid(),
-                "ros_domain_id": domain, "overrides": overrides, "gains_file": a.gains,
-                "started": dt.datetime.now().isoformat(timespec="seconds")})
-            return run
-        except BaseException:
-            if csv is not None:
-                csv.close()
-            shutil.rmtree(path, ignore_errors=True)      # ours, made just now: nothing flew
-            raise
-
-    def remove(self) -> None:
-        """Remove the run folder of a flight that could not start."""
-        self.csv.close()
-        shutil.rmtree(self.path, ignore_errors=True)
-
-    def fail(self, e: OSError) -> None:
-        if self._error is None:
-            self._error = e
-
-    def error(self, graph_rec=None) -> OSError | None:
-        """The first disk error of the run folder's writers (None: none so far)."""
-        if self._error is None:
-            for e in (self.csv.error, getattr(graph_rec, "error", None)):
-                if e is not None:
-                    self._error = e
-                    break
-        return self._error
-
-    def check_still_there(self) -> None:
-        """Note a run folder deleted or replaced under the flight (its files, still open,
-        would take every write and keep none)."""
-        if self.gone:
-            return
-        try:
-            st = os.stat(self.path)
-            same = (st.st_dev, st.st_ino) == self.ident
-        except OSError:
-            same = False
-        if not same or not self.csv.linked():
-            self.gone = True
-            self._error = FileNotFoundError(errno.ENOENT, "the run folder was deleted",
-                                            str(self.path))
-
-    def outcome(self, graph_rec=None) -> tuple:
-        """(exit status, message) of the first disk error."""
-        e = self.error(graph_rec)
-        if self.gone:
-            return DISK_ERROR, f"the run folder was deleted ({self.path})"
-        status = DISK_FULL if e.errno in FULL_ERRNOS else DISK_ERROR
-        return status, disk_problem(e) or f"{e.strerror or e} ({e.filename})"
-
-    def kept(self, recording: dict) -> str:
-        """What the run folder holds after a disk error, in one line."""
-        if self.gone:
-            return "nothing (the run folder was deleted)"
-        c = self.csv
-        if c.rows:
-            csv = (f"flight.csv holds {c.rows} complete rows, "
-                   f"t = {c.first_t:.2f}..{c.last_t:.2f} s")
-        else:
-            csv = "flight.csv holds no row"
-        if c.cut:
-            csv += " and a cut row at its end"
-        out = [csv]
-        if recording:
-            if recording.get("mcap_finished", True):
-                out.append(f"flight.mcap finished ({recording['mcap_messages']} messages)")
-            elif recording.get("mcap_chunks_kept"):
-                out.append(f"flight.mcap holds {recording['mcap_chunks_kept']} complete "
-                           f"chunks up to log time {recording['mcap_kept_until_s']:.2f} s, "
-                           f"unfinished (./quad recover {self.path} makes it readable)")
-            else:
-                out.append("flight.mcap holds no complete chunk")
-        return "; ".join(out)
-
-    def write_summary(self, summary: dict) -> bool:
-        """The final summary.json. When the disk refuses it, the reserve is given back, the
-        summary takes the disk's outcome and it is tried once more; ``summary_problem``
-        (also on the console) says why it could not be written."""
-        if self.error() is not None:
-            self.release()
-        for attempt in (1, 2):
-            if self.gone:
-                self.summary_problem = "summary.json not written: the run folder was deleted"
-                break
-            try:
-                write_json(self.summary_path, summary)
-                self.summary_problem = ""
-                return True
-            except OSError as e:
-                why = disk_problem(e)
-                if why is None:
-                    raise
-                self.fail(e)
-                self.check_still_there()
-                self.release()
-                self.summary_problem = f"summary.json not written: {why}"
-                if summary.get("exit_status") not in (DISK_FULL, DISK_ERROR):
-                    status, message = self.outcome()
-                    summary.update(exit_status=status, message=message)
-                    summary["record"].update(complete=False, problem=message)
-        return False
-
-    def release(self) -> None:
-        """Give the reserved room back to the disk."""
-        try:
-            self.reserve.unlink()
-        except OSError:
-            pass
-
-
-def _reserve(path: Path, size: int) -> None:
-    """A file of ``size`` bytes really allocated (a file system without fallocate gets
-    zeros written)."""
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    try:
-        try:
-            os.posix_fallocate(fd, 0, size)
-        except OSError as e:
-            if e.errno not in (errno.EOPNOTSUPP, errno.EINVAL):
-                raise
-            os.write(fd, b"\0" * size)
-    finally:
-        os.close(fd)
+# What fly decides itself, beside the plant's outcomes (FINAL) and the disk's (DISK_FULL,
+# DISK_ERROR in quad_bringup.runfolder): a node died, the flight took longer than
+# --timeout, the run folder lacks steps.
+NODE_DIED, TIMEOUT, RECORD_INCOMPLETE = "node_died", "timeout", "record_incomplete"
 
 
 DEADLINE_KEYS = ("command_latency_ms_p50", "command_latency_ms_p99", "command_latency_ms_max",

@@ -110,18 +110,9 @@ def load(src: Path, say=lambda m: None) -> np.ndarray:
 
 
 def _save(fig, path: Path) -> None:
-    """Save a figure whole or not at all: into a temp file beside it, then renamed."""
-    import os
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
+    """Save a figure whole or not at all (runfolder.replace_with)."""
+    from quad_bringup.runfolder import replace_with
+    replace_with(path, lambda tmp: fig.savefig(tmp, dpi=110))
 
 
 def main(argv=None) -> int:

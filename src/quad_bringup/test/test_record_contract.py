@@ -14,7 +14,8 @@ from quad_bringup import bag
 from quad_core import wire as W
 from quad_sim.deadlines import Deadlines
 from quad_bringup.flight_table import FlightTable
-from quad_bringup.launcher import check_record, make_run_dir
+from quad_bringup.launcher import check_record
+from quad_bringup.runfolder import make_run_dir
 from quad_bringup.metrics import COLUMNS
 from quad_bringup.preflight import (PreflightError, check_domain_id, check_namespace, coerce,
                                 read_params_file)

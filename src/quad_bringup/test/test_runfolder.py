@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from quad_bringup.bag import BagWriter, RecordStream
-from quad_bringup.launcher import RowFile
+from quad_bringup.runfolder import RowFile
 from quad_bringup.metrics import COLUMNS
 from quad_bringup.runfolder import RunNameError, check_name, disk_problem, write_json
 
@@ -121,7 +121,7 @@ def test_an_mcap_writer_on_a_full_disk_stops_without_raising(tmp_path):
                                            (errno.EROFS, "disk_error"),
                                            (errno.EACCES, "disk_error")])
 def test_the_first_disk_error_names_the_outcome(tmp_path, code, outcome):
-    from quad_bringup.launcher import RunFolder
+    from quad_bringup.runfolder import RunFolder
     run = RunFolder(tmp_path, RowFile(tmp_path / "flight.csv"))
     assert run.error() is None
     run.fail(OSError(code, os.strerror(code), str(tmp_path / "flight.csv")))
@@ -133,7 +133,7 @@ def test_the_first_disk_error_names_the_outcome(tmp_path, code, outcome):
 def test_a_run_folder_deleted_under_its_open_files_is_noticed(tmp_path):
     import shutil
 
-    from quad_bringup.launcher import RunFolder
+    from quad_bringup.runfolder import RunFolder
     d = tmp_path / "run"
     d.mkdir()
     run = RunFolder(d, RowFile(d / "flight.csv"))
