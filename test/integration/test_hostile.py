@@ -328,7 +328,7 @@ BAD_COMMAND_LINES = {
     "gains_missing": (["--gains", "/nonexistent/gains.yaml"], "does not exist"),
     "gains_without_ros_parameters": (["--gains", "@k1: 20.0"], "ros__parameters"),
     "bad_namespace": (["--namespace", "bad name"], "not a valid ROS 2 namespace"),
-    "domain_out_of_range": (["--domain-id", "999"], "ROS_DOMAIN_ID is 0..232"),
+    "domain_out_of_range": (["--domain-id", "999"], "--domain-id 999: a ROS_DOMAIN_ID is an integer 0..232"),
     "no_such_config": (["--config", "nosuch"], "no config 'nosuch'"),
     "mpc_horizon_refused": (["--set", "quad_mpc.control_horizon=300"], "control_horizon"),
 }
