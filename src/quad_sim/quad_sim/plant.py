@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import math
 import random
 
+from quad_core import lockstep
 from quad_sim.dynamics import rk4_steps
 from quad_core.contract import omega_d
 from quad_sim.mixer import Mixer
@@ -25,14 +26,14 @@ from quad_sim.vehicle import VehicleParams
 class Outcome:
     """Exit statuses of a flight (strings, so they go into JSON and messages as they are)."""
 
-    RUNNING = "running"
-    FINISHED = "finished"              # reached the episode duration
+    RUNNING = lockstep.RUNNING
+    FINISHED = lockstep.FINISHED       # reached the episode duration
     DIVERGED = "diverged"              # a state became NaN or infinite
     FLEW_AWAY = "flew_away"            # farther than max_distance from the origin
     TUMBLED = "tumbled"                # tilt beyond 90 degrees: upside down
-    COMMAND_TIMEOUT = "command_timeout"  # lockstep: a controller did not answer in time
-    ABORTED = "aborted"                # stopped by the user (Ctrl-C) or a reset
-    RECORD_TIMEOUT = "record_timeout"  # lockstep: the recorder stopped acknowledging steps
+    COMMAND_TIMEOUT = lockstep.COMMAND_TIMEOUT  # lockstep: a controller did not answer in time
+    ABORTED = lockstep.ABORTED                  # stopped by the user (Ctrl-C) or a reset
+    RECORD_TIMEOUT = lockstep.RECORD_TIMEOUT    # lockstep: the recorder stopped acknowledging
 
 
 @dataclass

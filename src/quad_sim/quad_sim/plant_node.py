@@ -17,12 +17,15 @@ for a step it missed. Only the graph's own publishers drive a flight: a topic wi
 publisher is refused by every node (node_tools.SourceGuard); while the plant sees one on any
 lockstep topic, and ``foreign_grace`` s after, it does not step (and does not time out),
 then sends the step again so that every node gets it from the graph's own publishers.
+Every rule of this protocol is quad_core.lockstep's (ROS-free, tested without DDS); this
+node carries out its decisions.
 
 Real-time mode: a wall-clock timer steps the plant with the latest commands, each a step
 of the episode at most ``command_window`` s old (deadline figures in ``status``). When thrust
 or torque has not come for ``failsafe_timeout`` s (a controller died or hangs), the onboard
 failsafe (quad_sim.failsafe) levels the vehicle, holds altitude 1 s, then descends at
 0.5 m/s; normal control resumes as soon as both commands flow again. The status says so.
+The commands' stamp checks are quad_core.lockstep's too (quad_sim.realtime).
 
 Services: ``~/reset`` (std_srvs/Trigger) ends the episode and starts a new one from the
 initial-state parameters (vehicle and disturbance parameters take effect there too);
@@ -54,15 +57,15 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from quad_core import lockstep as L
 from quad_core import messages as M
 from quad_sim import viz
 from quad_core import wire as W
-from quad_sim.deadlines import Deadlines
 from quad_sim.failsafe import Failsafe
 from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, STEADY,
-                                 Param, Refusals, ReplayCache, StampSync, declare,
-                                 guarded_subscription)
+                                 Param, Refusals, ReplayCache, declare, guarded_subscription)
 from quad_sim.plant import Disturbances, Outcome, Plant
+from quad_sim.realtime import RealtimeInputs
 from quad_sim.vehicle import PRESETS
 
 # The reference for the markers: the latest one is enough, no acknowledgements needed.
@@ -158,17 +161,112 @@ def build_plant(v: dict) -> Plant:
     return Plant(params, dist, max_substep=v["max_substep"])
 
 
+WATCH_PERIOD = 0.02    # s (wall), the lockstep watchdog
+FOREIGN_CHECK_PERIOD = 0.1   # s (wall), graph queries for foreign publishers
+# The lockstep topics the plant watches for publishers other than the graph's own.
+WATCHED = ("thrust", "torque", "state", "reference", "attitude_setpoint", "rotor_speeds",
+           "episode_time", "/clock")
+
+
+class PlantViz:
+    """The flown path and the vehicle's markers, every ``viz_period`` s of simulated time.
+
+    The latest reference, for its marker: a callback per step would cost the plant ~0.1 ms
+    of Python in the lockstep loop, so the subscription belongs to a helper node with an
+    executor of its own that only runs when drawing: DDS keeps the latest message (depth 1),
+    taken raw (decoded only if drawn)."""
+
+    def __init__(self, node: Node, path_length: int):
+        self.node = node
+        self.pub_path = node.create_publisher(Path, "path", QOS_PUB)
+        self.pub_markers = node.create_publisher(MarkerArray, "markers", QOS_PUB)
+        self.next_ns = 0
+        self.path = M.PathBuffer(path_length)
+        self.helper = None
+        self._executor = None
+        self._ref_raw = None
+        self._markers = None
+
+    def restart(self, path_length: int, t_ns: int) -> None:
+        self.path = M.PathBuffer(path_length)
+        self.next_ns = t_ns
+
+    def due(self, t_ns: int, viz_period: float) -> bool:
+        return t_ns >= self.next_ns and viz_period > 0.0
+
+    def draw(self, t_ns: int, state, params, viz_period: float, path_length: int) -> None:
+        """The flown path and the vehicle's markers at the current step (true state)."""
+        viz_ns = round(viz_period * 1e9)
+        self.next_ns += viz_ns          # on the grid of the episode start...
+        if self.next_ns <= t_ns:        # ...unless it fell behind (period changed)
+            self.next_ns = t_ns + viz_ns
+        self._take_reference()
+        if not viz.finite(state.position, state.quat):
+            return
+        stamp = M.ns_to_stamp(t_ns)
+        self.path.resize(path_length)
+        self.path.append(state.position, state.quat, stamp)
+        self.pub_path.publish(self.path.serialized(stamp))
+        ref = None
+        if self._ref_raw is not None:
+            _, r, _ = W.decode_reference(self._ref_raw)
+            ref = r.position if r is not None else None
+        self._markers = M.markers_to_msg(
+            viz.vehicle_markers(state.position, state.quat, params.arm_length, params.frame,
+                                ref), stamp, self._markers)
+        self.pub_markers.publish(self._markers)
+
+    def _take_reference(self) -> None:
+        if self.helper is None:
+            ctx = self.node.context
+            self.helper = Node("plant_viz", context=ctx, enable_rosout=False,
+                               start_parameter_services=False)
+            self.helper.create_subscription(MultiDOFJointTrajectory, "reference",
+                                            self._on_reference, QOS_VIZ_INPUT, raw=True)
+            self._executor = SingleThreadedExecutor(context=ctx)
+            self._executor.add_node(self.helper)
+        self._executor.spin_once(timeout_sec=0.0)
+
+    def _on_reference(self, raw: bytes) -> None:
+        self._ref_raw = raw
+
+
 class PlantNode(Node):
+    """The ROS side of the plant: publishers, subscriptions, timers, graph queries. The
+    lockstep protocol's decisions are quad_core.lockstep's; the vehicle is quad_sim.plant."""
+
     def __init__(self):
         super().__init__("plant")
         self.plant = None
+        self.failsafe = None
+        self.last_cmd = None
+        self._state_cache = None
+        self._announced_ns = -1        # latest episode_time stamp sent
+        self._foreign_checked = -math.inf
+        self.exit_code = 0
+        self.done = False
+        self.lock = None
         self.values = declare(self, PARAMS, build_plant, self._on_params)
         self.period_ns = int(round(self.values["control_period"] * 1e9))
         self.lockstep = self.values["mode"] == "lockstep"
+        self.lock = L.Lockstep(L.Settings.from_values(self.values, WATCH_PERIOD),
+                               time.monotonic())
+        self.rt = RealtimeInputs(time.monotonic())
         # The plant is the clock: its reports carry its own simulated time.
-        self.refusals = Refusals(self, stamp=lambda: M.ns_to_stamp(getattr(self, "t_ns", 0)))
-        self.exit_code = 0
+        self.refusals = Refusals(self, stamp=lambda: M.ns_to_stamp(self.lock.ep.t_ns))
+        self._make_publishers()
+        self._make_subscriptions()
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        if self.lockstep:
+            self.create_timer(WATCH_PERIOD, self._watchdog, clock=STEADY)
+        else:
+            if self.values["autostart"]:
+                self._start_episode()
+            self.create_timer(self.values["control_period"], self._realtime_step,
+                              clock=STEADY)
+        self._publish_status("waiting for controllers" if self.lockstep else "running")
 
+    def _make_publishers(self) -> None:
         # Every lockstep message is kept for a recorder's replay requests (ReplayCache).
         self.replay = ReplayCache(self)
         lockstep_pub = lambda t, n: self.replay.add(  # noqa: E731
@@ -179,245 +277,240 @@ class PlantNode(Node):
         self.pub_truth = lockstep_pub(Odometry, "ground_truth")
         self.pub_rotors = lockstep_pub(JointState, "rotor_speeds")
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
-        self.pub_path = self.create_publisher(Path, "path", QOS_PUB)
-        self.pub_markers = self.create_publisher(MarkerArray, "markers", QOS_PUB)
-        self._viz_next_ns = 0
-        self._path = M.PathBuffer(self.values["path_length"])
-        self._ref_sub = None
-        self._viz_node = None
-        self._ref_raw = None
-        self._markers = None
-        # Lockstep traffic as serialized bytes both ways (quad_core.wire): same messages on
-        # the wire, no message objects built per step.
-        # Only the controllers' own publishers are taken (node_tools.SourceGuard).
-        self.input_guards = {}
-        _, self.input_guards["thrust"] = guarded_subscription(
-            self, WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP, self.refusals, raw=True)
-        _, self.input_guards["torque"] = guarded_subscription(
-            self, WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP, self.refusals, raw=True)
-        # The recorder's acknowledgements (record_window > 0): the stamp up to which it
-        # holds every lockstep message of the episode.
-        self.record_window_ns = self.values["record_window"] * self.period_ns
-        self.acked_ns = -1
-        self._held = None              # (stamp, commands) waiting for the recorder
-        self._held_since = None
-        if self.record_window_ns:
-            self.ack_sub, self.input_guards["record_ack"] = guarded_subscription(
-                self, Time, "record_ack", self._on_ack, QOS_LOCKSTEP, self.refusals)
-        self.create_service(Trigger, "~/reset", self._on_reset)
-        # Publishers of the graph's lockstep topics other than the graph's own (checked by
-        # the watchdog): while there are any, the flight is held, not timed out.
-        self.foreign = {}
-        self.foreign_seen = {}         # every foreign publisher seen: topic -> node names
-        self.foreign_held_s = 0.0
-        self.deadlines = Deadlines()
-        self.sync = StampSync(("thrust", "torque"), self._on_commands)
+        self.viz = PlantViz(self, self.values["path_length"])
 
-        self.t_ns = 0                  # current simulated time
-        self._announced_ns = -1        # latest episode_time stamp sent
-        self.episode = 0
-        self.episode_start_ns = 0
-        self.steps = 0
-        self.saturated_steps = 0
-        self.resent_ticks = 0
-        self.outcome = Outcome.RUNNING
-        self.running = False
-        self.last_cmd = None
-        self.latest = {"thrust": None, "torque": None}
-        self.fresh = {"thrust": -math.inf, "torque": -math.inf}   # wall time of receipt
-        self.failsafe = None
-        self.failsafe_since = None
-        self.failsafe_steps = 0
-        self.waiting_steps = 0
-        self.wall_started = time.monotonic()
-        if self.lockstep:
-            self._wait_since = time.monotonic()
-            self._last_send = time.monotonic()
-            self.create_timer(0.02, self._watchdog, clock=STEADY)
-        else:
-            if self.values["autostart"]:
-                self._start_episode()
-            self.create_timer(self.values["control_period"], self._realtime_step,
-                              clock=STEADY)
-        self._publish_status("waiting for controllers" if self.lockstep else "running")
+    def _make_subscriptions(self) -> None:
+        # Lockstep traffic as serialized bytes both ways (quad_core.wire): same messages on
+        # the wire, no message objects built per step. Only the controllers' own publishers
+        # are taken (node_tools.SourceGuard).
+        guarded_subscription(self, WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP,
+                             self.refusals, raw=True)
+        guarded_subscription(self, WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP,
+                             self.refusals, raw=True)
+        if self.values["record_window"]:
+            # The recorder's acknowledgements: the stamp up to which it holds every
+            # lockstep message of the episode.
+            guarded_subscription(self, Time, "record_ack", self._on_ack, QOS_LOCKSTEP,
+                                 self.refusals)
+
+    def helper_nodes(self) -> list:
+        return [self.viz.helper] if self.viz.helper is not None else []
 
     # -- parameters ----------------------------------------------------------------------
     def _on_params(self, values: dict) -> None:
         self.values = values   # vehicle and disturbances are rebuilt at the next episode
+        if self.lock is not None:
+            self.lock.cfg = L.Settings.from_values(values, WATCH_PERIOD)
 
     # -- episodes ------------------------------------------------------------------------
     def _start_episode(self) -> None:
+        """A new episode from the parameters (ValueError with the reason if they do not fit):
+        the vehicle's, the protocol's and the real-time inputs' state, all new."""
         v = self.values
-        self.plant = build_plant(v)
-        p = self.plant.params
+        plant = build_plant(v)
+        now = time.monotonic()
+        t_ns = self.lock.next_start_ns(self._announced_ns)
+        p = plant.params
+        self.plant = plant
         self.failsafe = Failsafe(p.mass, p.gravity, (p.ixx, p.iyy, p.izz),
                                  0.9 * p.max_thrust())
-        self.plant.reset(position=v["initial_position"], euler=v["initial_euler"],
-                         t=self.t_ns * 1e-9)
-        self.episode += 1
-        self.episode_start_ns = self.t_ns
-        self.steps = 0
-        self.saturated_steps = 0
-        self.resent_ticks = 0
-        self.outcome = Outcome.RUNNING
-        self.running = True
-        self.sync.reset()
-        self.sync.last_fired = self.t_ns - 1
+        plant.reset(position=v["initial_position"], euler=v["initial_euler"], t=t_ns * 1e-9)
+        self.lock.start(t_ns, now)
         self.last_cmd = None
-        self.latest = {"thrust": None, "torque": None}
-        self.fresh = dict.fromkeys(self.latest, time.monotonic())   # grace at the start
-        self.failsafe_since = None
-        self.failsafe_steps = 0
-        self.waiting_steps = 0
-        self.deadlines = Deadlines()
-        self._held = None
-        self._held_since = None
-        self.foreign_held_s = 0.0
-        self._last_watchdog = time.monotonic()
+        self.rt = RealtimeInputs(now)                # grace at the start
         self._state_cache = None
-        self._path = M.PathBuffer(v["path_length"])
-        self._viz_next_ns = self.t_ns
+        self.viz.restart(v["path_length"], t_ns)
         self._publish_status("running")
         self._send_tick()
         self._send_state()
 
-    def _end_episode(self, outcome: str, message: str = "") -> None:
-        self.running = False
-        self.outcome = outcome
-        self._publish_status(message or outcome)
-        if outcome != Outcome.FINISHED:
-            self.get_logger().warning(f"episode {self.episode} ended: {message or outcome}")
+    def _ended(self, end: L.End) -> None:
+        ep = self.lock.ep
+        if end.last_state:
+            self._send_state()
+        self._publish_status(end.message)
+        if end.outcome != Outcome.FINISHED:
+            self.get_logger().warning(f"episode {ep.number} ended: {end.message}")
         else:
-            self.get_logger().info(f"episode {self.episode} finished at "
-                                   f"t={self.t_ns * 1e-9:.2f} s after {self.steps} steps")
+            self.get_logger().info(f"episode {ep.number} finished at "
+                                   f"t={ep.t_ns * 1e-9:.2f} s after {ep.steps} steps")
+        if end.give_up:
+            self.get_logger().error(f"{end.message} ({self.values['startup_timeout']} s); "
+                                    f"exiting")
+            self.exit_code = 3
+            self.done = True
 
     def _on_reset(self, request, response):
-        if self.running:
-            self._end_episode(Outcome.ABORTED, "reset")
-        if self.episode > 0:
-            # /clock stays monotonic across episodes, and the new episode's stamps start
-            # after any tick announced in the old one (an aborted flight announced t_(k+1)).
-            self.t_ns = max(self.t_ns, self._announced_ns) + self.period_ns
+        end = self.lock.abort()
+        if end is not None:
+            self._ended(end)
         try:
             self._start_episode()
         except ValueError as e:
             response.success = False
             response.message = f"cannot reset: {e}"
             return response
+        ep = self.lock.ep
         response.success = True
-        response.message = (f"episode {self.episode} started at t={self.t_ns * 1e-9:.3f} s")
+        response.message = f"episode {ep.number} started at t={ep.t_ns * 1e-9:.3f} s"
         return response
+
+    def _carry_out(self, actions: list) -> None:
+        """What the protocol decided (quad_core.lockstep), in order."""
+        for a in actions:
+            if a is L.RESEND:
+                # The current step again (same bytes): an answer, or a record, is missing.
+                self._send_tick()
+                self._send_state()
+            elif a is L.START:
+                self._start_episode()
+            elif isinstance(a, L.Step):
+                self._step(a.commands)
+            elif isinstance(a, L.End):
+                self._ended(a)
+            elif isinstance(a, L.Refuse):
+                self.refusals.refuse(a.reason)
+
+    def _step(self, cmds: dict) -> None:
+        u1, tau = cmds["thrust"], cmds["torque"]
+        if u1 is None or tau is None:
+            # Refused (counted): hold the previous command for this step.
+            if self.last_cmd is None:
+                p = self.plant.params
+                self.last_cmd = (p.mass * p.gravity, 0.0, 0.0, 0.0)
+            cmd = self.last_cmd
+        else:
+            cmd = (u1, *tau)
+        if self._advance(cmd):
+            self.lock.sent(time.monotonic())
+
+    def _advance(self, cmd) -> bool:
+        """One control period with ``cmd``; the next state goes out. False: the episode
+        ended (its last state went out too, recorded like every other)."""
+        self.last_cmd = cmd
+        t_ns = self.lock.advance()
+        # episode_time for this time went out with the last state: the trajectory has
+        # computed its reference meanwhile (lockstep order is still exact: stamps match).
+        self._send_tick(episode_time=False)
+        # ns / 1e9 is the double nearest the period (10_000_000 * 1e-9 is 0.010000000000000002)
+        out = self.plant.step(cmd, self.period_ns / 1e9)
+        self.plant.t = t_ns * 1e-9    # integer-ns time, no float drift
+        ep = self.lock.ep
+        if self.plant.saturated:
+            ep.saturated_steps += 1
+        end = self.lock.judge(out)
+        if end is not None:
+            self._ended(end)
+            return False
+        if ep.steps % 100 == 0:
+            self._publish_status("running")
+        self._send_state()
+        return True
+
+    def _watchdog(self) -> None:
+        now = time.monotonic()
+        self._check_foreign(now)
+        ep = self.lock.ep
+        ready = ep.number == 0 and self.values["autostart"] and self._controllers_there()
+        self._carry_out(self.lock.watch(now, ready))
+
+    def _controllers_there(self) -> bool:
+        return bool(self.count_publishers("thrust") and self.count_publishers("torque")
+                    and self.count_subscribers("episode_time")
+                    and self.count_subscribers("state") >= self.values["min_subscribers"])
+
+    def _check_foreign(self, now: float) -> None:
+        """Which lockstep topics have more than one publisher (every 0.1 s)."""
+        if now - self._foreign_checked < FOREIGN_CHECK_PERIOD:
+            return
+        self._foreign_checked = now
+        found = {}
+        for t in WATCHED + (("record_ack",) if self.values["record_window"] else ()):
+            if self.count_publishers(t) > 1:
+                name = self.resolve_topic_name(t)
+                found[name] = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                                     for i in self.get_publishers_info_by_topic(name))
+        hold = self.lock.foreign
+        if not hold.update(found, now):
+            return
+        if found:
+            msg = f"held: foreign publishers on {hold.describe()}"
+            self.get_logger().warning(msg + " (their messages are refused)")
+        else:
+            ep = self.lock.ep
+            msg = "running" if ep.running else (ep.outcome or "waiting")
+            self.get_logger().info("no foreign publishers left")
+        self._publish_status(msg)
 
     # -- publishing ----------------------------------------------------------------------
     def _send_tick(self, episode_time: bool = True) -> None:
         """/clock for t_k, and episode_time for it unless it was announced with t_(k-1)."""
-        if episode_time or self._announced_ns != self.t_ns:
-            self._announce(self.t_ns)
-        self.replay.publish(self.pub_clock, self.t_ns, W.encode_clock(self.t_ns))
+        t_ns = self.lock.ep.t_ns
+        if episode_time or self._announced_ns != t_ns:
+            self._announce(t_ns)
+        self.replay.publish(self.pub_clock, t_ns, W.encode_clock(t_ns))
 
     def _announce(self, t_ns: int) -> None:
+        ep = self.lock.ep
         self.replay.publish(self.pub_episode, t_ns, W.encode_time_reference(
-            t_ns, self.episode_start_ns, f"episode {self.episode}"))
+            t_ns, ep.start_ns, f"episode {ep.number}"))
         self._announced_ns = max(self._announced_ns, t_ns)
 
     def _send_state(self) -> None:
+        t_ns = self.lock.ep.t_ns
         # Encoded once per step: a re-sent tick sends the same bytes (a second measure()
         # would draw new sensor noise and make the flight depend on the re-sends).
-        if self._state_cache is None or self._state_cache[0] != self.t_ns:
-            meas = self.plant.measure()
-            truth = None
-            if self.plant.dist.position_noise or self.plant.dist.velocity_noise \
-                    or self.plant.dist.attitude_noise or self.plant.dist.rate_noise:
-                truth = W.encode_state(self.t_ns, self.plant.state())
-            omega = self.plant.omega
-            b = self.plant.params.thrust_factor
-            self._state_cache = (self.t_ns, W.encode_state(self.t_ns, meas), truth,
-                                 W.encode_rotors(self.t_ns, omega, [b * w * w for w in omega]))
+        if self._state_cache is None or self._state_cache[0] != t_ns:
+            self._state_cache = self._encode_state(t_ns)
         _, state, truth, rotors = self._state_cache
-        self.replay.publish(self.pub_state, self.t_ns, state)
+        self.replay.publish(self.pub_state, t_ns, state)
         if truth is not None:
-            self.replay.publish(self.pub_truth, self.t_ns, truth)
-        self.replay.publish(self.pub_rotors, self.t_ns, rotors)
+            self.replay.publish(self.pub_truth, t_ns, truth)
+        self.replay.publish(self.pub_rotors, t_ns, rotors)
         if not self.lockstep:
-            self.deadlines.sent(self.t_ns, time.monotonic())
-        nxt = self.t_ns + self.period_ns
-        dur = self.values["duration"]
-        if self.running and not (dur > 0.0 and nxt - self.episode_start_ns > round(dur * 1e9)):
+            self.rt.deadlines.sent(t_ns, time.monotonic())
+        nxt = t_ns + self.period_ns
+        if self.lock.announces(nxt):
             self._announce(nxt)            # the trajectory's next tick, ahead of the step
-        self._last_send = time.monotonic()
-        if self.t_ns >= self._viz_next_ns and self.values["viz_period"] > 0.0:
-            self._publish_viz(M.ns_to_stamp(self.t_ns))
+        v = self.values
+        if self.viz.due(t_ns, v["viz_period"]):
+            self.viz.draw(t_ns, self.plant.state(), self.plant.params, v["viz_period"],
+                          v["path_length"])
 
-    def _publish_viz(self, stamp) -> None:
-        """The flown path and the vehicle's markers at the current step (true state)."""
-        viz_ns = round(self.values["viz_period"] * 1e9)
-        self._viz_next_ns += viz_ns          # on the grid of the episode start...
-        if self._viz_next_ns <= self.t_ns:   # ...unless it fell behind (period changed)
-            self._viz_next_ns = self.t_ns + viz_ns
-        self._take_reference()
-        s = self.plant.state()
-        if not viz.finite(s.position, s.quat):
-            return
-        self._path.resize(self.values["path_length"])
-        self._path.append(s.position, s.quat, stamp)
-        self.pub_path.publish(self._path.serialized(stamp))
-        ref = None
-        if self._ref_raw is not None:
-            _, r, _ = W.decode_reference(self._ref_raw)
-            ref = r.position if r is not None else None
-        p = self.plant.params
-        self._markers = M.markers_to_msg(
-            viz.vehicle_markers(s.position, s.quat, p.arm_length, p.frame, ref), stamp,
-            self._markers)
-        self.pub_markers.publish(self._markers)
-
-    def _take_reference(self) -> None:
-        """The latest reference, for its marker. A callback per step would cost the plant
-        ~0.1 ms of Python in the lockstep loop, so the subscription belongs to a helper
-        node with an executor of its own that only runs here, when drawing: DDS keeps the
-        latest message (depth 1), taken raw (decoded only if drawn)."""
-        if self._ref_sub is None:
-            self._viz_node = Node("plant_viz", context=self.context, enable_rosout=False,
-                                  start_parameter_services=False)
-            self._ref_sub = self._viz_node.create_subscription(
-                MultiDOFJointTrajectory, "reference", self._on_viz_reference, QOS_VIZ_INPUT,
-                raw=True)
-            self._viz_executor = SingleThreadedExecutor(context=self.context)
-            self._viz_executor.add_node(self._viz_node)
-        self._viz_executor.spin_once(timeout_sec=0.0)
-
-    def _on_viz_reference(self, raw: bytes) -> None:
-        self._ref_raw = raw
-
-    def helper_nodes(self) -> list:
-        return [self._viz_node] if self._viz_node is not None else []
+    def _encode_state(self, t_ns: int) -> tuple:
+        meas = self.plant.measure()
+        truth = None if self.plant.noise_free else W.encode_state(t_ns, self.plant.state())
+        omega = self.plant.omega
+        b = self.plant.params.thrust_factor
+        return (t_ns, W.encode_state(t_ns, meas), truth,
+                W.encode_rotors(t_ns, omega, [b * w * w for w in omega]))
 
     def _publish_status(self, message: str) -> None:
+        ep, rt, hold = self.lock.ep, self.rt, self.lock.foreign
         st = DiagnosticStatus()
         st.name = self.get_fully_qualified_name()
         st.hardware_id = "quad_sim"
-        ok = self.outcome in (Outcome.RUNNING, Outcome.FINISHED)
+        ok = ep.outcome in (Outcome.RUNNING, Outcome.FINISHED)
         st.level = DiagnosticStatus.OK if ok else DiagnosticStatus.ERROR
         st.message = message
-        vals = {"outcome": self.outcome, "episode": self.episode,
-                "sim_time": f"{self.t_ns * 1e-9:.6f}",
-                "episode_start": f"{self.episode_start_ns * 1e-9:.6f}",
-                "steps": self.steps, "saturated_steps": self.saturated_steps,
+        vals = {"outcome": ep.outcome, "episode": ep.number,
+                "sim_time": f"{ep.t_ns * 1e-9:.6f}",
+                "episode_start": f"{ep.start_ns * 1e-9:.6f}",
+                "steps": ep.steps, "saturated_steps": ep.saturated_steps,
                 "refused_inputs": self.refusals.total,
-                "failsafe": int(self.failsafe_since is not None),
-                "failsafe_steps": self.failsafe_steps, "resent_ticks": self.resent_ticks,
+                "failsafe": int(rt.failsafe_since is not None),
+                "failsafe_steps": rt.failsafe_steps, "resent_ticks": ep.resent_ticks,
                 "mode": self.values["mode"], "control_period": f"{self.period_ns * 1e-9:.9f}",
-                "foreign_held_s": f"{self.foreign_held_s:.3f}",
+                "foreign_held_s": f"{ep.foreign_held_s:.3f}",
                 "foreign_publishers": "; ".join(f"{t}: {', '.join(n)}"
-                                                for t, n in self.foreign.items()),
+                                                for t, n in hold.present.items()),
                 "foreign_publishers_seen": "; ".join(
-                    f"{self.resolve_topic_name(t)}: {', '.join(sorted(n))}"
-                    for t, n in sorted(self.foreign_seen.items())),
+                    f"{t}: {', '.join(sorted(n))}" for t, n in sorted(hold.seen.items())),
                 "refused": "; ".join(f"{k}: {v}" for k, v in self.refusals.counts.items())}
         if not self.lockstep:
-            vals["waiting_steps"] = self.waiting_steps
+            vals["waiting_steps"] = rt.waiting_steps
             vals.update({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in
-                         self.deadlines.figures(self.steps + 1 if self.episode else 0).items()})
+                         rt.deadlines.figures(ep.steps + 1 if ep.number else 0).items()})
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         self.pub_status.publish(st)
 
@@ -427,276 +520,58 @@ class PlantNode(Node):
                                          else 1e3)
         if why:
             self.refusals.refuse(why)
-        if self.lockstep:
-            self._offer("thrust", stamp, u1)
-        elif u1 is not None:
-            self._take_realtime("thrust", stamp, u1)
+        self._on_command("thrust", stamp, u1)
 
     def _on_torque(self, data: bytes) -> None:
         stamp, tau, why = W.decode_torque(data)
         if why:
             self.refusals.refuse(why)
-        if self.lockstep:
-            self._offer("torque", stamp, tau)
-        elif tau is not None:
-            self._take_realtime("torque", stamp, tau)
+        self._on_command("torque", stamp, tau)
 
-    def _take_realtime(self, key, stamp, value) -> None:
-        """Real time: a command answers a state the plant sent in this episode, at most
-        ``command_window`` s ago; it must not be older than the one already held."""
-        if not self.running:
-            return
-        if stamp > self.t_ns:
-            self.refusals.refuse(f"{key}: stamp from the future")
-            return
-        if (stamp < self.episode_start_ns or (stamp - self.episode_start_ns) % self.period_ns
-                or self.t_ns - stamp > self.values["command_window"] * 1e9):
-            self.refusals.refuse(f"{key}: stamp outside the command window")
-            return
-        held = self.latest[key]
-        if held is not None and stamp < held[0]:
-            self.refusals.refuse(f"{key}: out-of-order stamp")
-            return
-        self.latest[key] = (stamp, value)
-        self.fresh[key] = time.monotonic()
-        other = self.latest["torque" if key == "thrust" else "thrust"]
-        if other is not None and other[0] == stamp:
-            self.deadlines.answered(stamp, time.monotonic())
+    def _on_command(self, key: str, stamp, value) -> None:
+        now = time.monotonic()
+        if self.lockstep:
+            self._carry_out(self.lock.offer(key, stamp, value, now))
+        elif value is not None and self.lock.ep.running:
+            why = self.rt.take(key, stamp, value, now, self.lock.ep, self.period_ns,
+                               self.values["command_window"])
+            if why:
+                self.refusals.refuse(why)
 
     def _on_ack(self, msg) -> None:
         ns = msg.sec * 1_000_000_000 + msg.nanosec
-        if ns > self.acked_ns:
-            self.acked_ns = ns
-        if self._held is not None and self._record_allows():
-            stamp, cmds = self._held
-            self._held = None
-            self._held_since = None
-            self._on_commands(stamp, cmds)
-
-    def _record_allows(self) -> bool:
-        """May the plant step from t_k to t_(k+1)? Only while the recorder holds every step
-        up to t_(k+1) - record_window: the publishers' replay caches keep 1000 steps, more
-        than the window, so whatever the recorder still misses can be sent again from them."""
-        if not self.record_window_ns:
-            return True
-        acked = max(self.acked_ns, self.episode_start_ns - self.period_ns)
-        return self.t_ns + self.period_ns - acked <= self.record_window_ns
-
-    def _offer(self, key, stamp, value) -> None:
-        if not self.running or stamp is None:     # None: not even a message (refused)
-            return
-        if stamp != self.t_ns:
-            if stamp > self.t_ns:
-                self.refusals.refuse(f"{key}: stamp from the future")
-            elif (stamp < self.episode_start_ns
-                  or (stamp - self.episode_start_ns) % self.period_ns):
-                self.refusals.refuse(f"{key}: stale stamp (not a step of this episode)")
-            return   # else a late duplicate of an answered step: dropped, not an error
-        self.sync.add(key, stamp, value)
-
-    def _on_commands(self, stamp: int, cmds: dict) -> None:
-        if self._holding(time.monotonic()):
-            # Someone else publishes on a lockstep topic (or did a moment ago): another
-            # node may have refused this step's messages. Do not step; the step is sent
-            # again once the graph is clean, and answered again (same bytes) for everyone.
-            self.sync.last_fired = stamp - 1
-            self._resend_after_hold = True
-            return
-        if not self._record_allows():
-            self._held = (stamp, cmds)           # stepped when the recorder catches up
-            self._held_since = time.monotonic()
-            return
-        u1, tau = cmds["thrust"], cmds["torque"]
-        if u1 is None or tau is None:
-            # Refused (counted above): hold the previous command for this step.
-            if self.last_cmd is None:
-                p = self.plant.params
-                self.last_cmd = (p.mass * p.gravity, 0.0, 0.0, 0.0)
-            cmd = self.last_cmd
-        else:
-            cmd = (u1, *tau)
-        self._advance(cmd)
-        if self.running:
-            self._send_state()
-            self._wait_since = time.monotonic()
-
-    def _advance(self, cmd) -> None:
-        self.last_cmd = cmd
-        self.t_ns += self.period_ns
-        self.steps += 1
-        # episode_time for this time went out with the last state: the trajectory has
-        # computed its reference meanwhile (lockstep order is still exact: stamps match).
-        self._send_tick(episode_time=False)
-        # ns / 1e9 is the double nearest the period (10_000_000 * 1e-9 is 0.010000000000000002)
-        out = self.plant.step(cmd, self.period_ns / 1e9)
-        self.plant.t = self.t_ns * 1e-9    # integer-ns time, no float drift
-        if self.plant.saturated:
-            self.saturated_steps += 1
-        if out != Outcome.RUNNING:
-            self._end_episode(out)
-            return
-        dur = self.values["duration"]
-        if dur > 0.0 and self.t_ns - self.episode_start_ns >= int(round(dur * 1e9)):
-            self._send_state()
-            self._end_episode(Outcome.FINISHED)
-        elif self.steps % 100 == 0:
-            self._publish_status("running")
-
-    def _watchdog(self) -> None:
-        now = time.monotonic()
-        self._check_foreign(now)
-        if self.episode == 0:
-            if not self.values["autostart"]:
-                if now - self.wall_started > self.values["startup_timeout"]:
-                    self._give_up("nobody started an episode (~/reset) within "
-                                  "startup_timeout")
-                return
-            if self.count_publishers("thrust") and self.count_publishers("torque") \
-                    and self.count_subscribers("episode_time") \
-                    and self.count_subscribers("state") >= self.values["min_subscribers"] \
-                    and not self.foreign:
-                self._start_episode()
-                self._wait_since = now
-            elif now - self.wall_started > self.values["startup_timeout"]:
-                self._give_up("controllers did not appear within startup_timeout")
-            return
-        if not self.running:
-            return
-        if self._holding(now):
-            # Someone else publishes on a lockstep topic: the nodes refuse that topic's
-            # messages. Hold (and keep re-sending) rather than time out; the flight goes on
-            # unchanged once only the graph is left.
-            self.foreign_held_s += now - self._last_watchdog
-            self._wait_since = now
-            if self._held_since is not None:
-                self._held_since = now
-        elif self._resend_after_hold:
-            self._resend_after_hold = False
-            self._resend()
-        self._last_watchdog = now
-        if self._held is not None:
-            if now - self._held_since > self.values["record_timeout"]:
-                self._end_episode(Outcome.RECORD_TIMEOUT,
-                                  f"the recorder acknowledged nothing after "
-                                  f"t={self.acked_ns * 1e-9:.3f} s within "
-                                  f"{self.values['record_timeout']} s")
-            elif now - self._last_send > self.values["resend_period"]:
-                # The recorder may have refused this step's messages (a foreign publisher
-                # on its topics): send it again so it sees where the flight is and asks for
-                # the steps it lacks.
-                self._resend()
-            return
-        waited = now - self._wait_since
-        # The first step of an episode may also wait for discovery to finish.
-        limit = self.values["command_timeout"] if self.steps else max(
-            self.values["command_timeout"], self.values["startup_timeout"])
-        if waited > limit:
-            missing = [k for k in self.sync.keys
-                       if k not in self.sync.pending.get(self.t_ns, {})]
-            self._end_episode(Outcome.COMMAND_TIMEOUT,
-                              f"no {' and '.join(missing)} for t={self.t_ns * 1e-9:.3f} s "
-                              f"within {limit} s")
-        elif now - self._last_send > self.values["resend_period"]:
-            self._resend()
-
-    def _resend(self) -> None:
-        """Send the current step again (same bytes): an answer, or a record, is missing."""
-        self.resent_ticks += 1
-        self._send_tick()
-        self._send_state()
-
-    _last_watchdog = 0.0
-    _resend_after_hold = False
-    _foreign_gone_at = -math.inf
-
-    def _holding(self, now: float) -> bool:
-        return bool(self.foreign) or now - self._foreign_gone_at < self.values["foreign_grace"]
-    # The lockstep topics the plant watches for publishers other than the graph's own.
-    WATCHED = ("thrust", "torque", "state", "reference", "attitude_setpoint",
-               "rotor_speeds", "episode_time", "/clock")
-
-    def _check_foreign(self, now: float) -> None:
-        """Which lockstep topics have more than one publisher (every 0.1 s)."""
-        if now - getattr(self, "_foreign_checked", 0.0) < 0.1:
-            return
-        self._foreign_checked = now
-        found = {}
-        for t in self.WATCHED + (("record_ack",) if self.record_window_ns else ()):
-            if self.count_publishers(t) > 1:
-                infos = self.get_publishers_info_by_topic(self.resolve_topic_name(t))
-                found[t] = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                                  for i in infos)
-        for t, n in found.items():
-            self.foreign_seen.setdefault(t, set()).update(n)
-        if found != self.foreign:
-            self.foreign = found
-            if found:
-                what = "; ".join(f"{self.resolve_topic_name(t)} from {', '.join(n)}"
-                                 for t, n in found.items())
-                msg = f"held: foreign publishers on {what}"
-                self.get_logger().warning(msg + " (their messages are refused)")
-                self.foreign_events += 1
-            else:
-                self._foreign_gone_at = now
-                msg = "running" if self.running else (self.outcome or "waiting")
-                self.get_logger().info("no foreign publishers left")
-            self._publish_status(msg)
-
-    foreign_events = 0
-    foreign_seen: dict = {}
-
-    def _give_up(self, why: str) -> None:
-        """No episode can start: say so and end the node (exit code 3)."""
-        self.episode = 1
-        self._end_episode(Outcome.COMMAND_TIMEOUT, why)
-        self.get_logger().error(f"{why} ({self.values['startup_timeout']} s); exiting")
-        self.exit_code = 3
-        self.done = True
-
-    done = False
-    _last_rt_tick = None
+        self._carry_out(self.lock.ack(ns, time.monotonic()))
 
     # -- real-time mode ------------------------------------------------------------------
     def _realtime_step(self) -> None:
-        if not self.running:
+        ep, rt = self.lock.ep, self.rt
+        if not ep.running:
             return
         now = time.monotonic()
-        self.deadlines.tick(now)
-        # A loop that was itself held up (descheduled on a loaded machine) has not yet
-        # handled the commands that came meanwhile: its own stall is not the controllers'
-        # silence.
-        period = self.period_ns * 1e-9
-        gap = now - self._last_rt_tick if self._last_rt_tick is not None else period
-        self._last_rt_tick = now
-        if gap > 2.0 * period:
-            for k in self.fresh:
-                self.fresh[k] += gap - period
-        silent = [k for k, t in self.fresh.items()
-                  if now - t > self.values["failsafe_timeout"]]
+        silent = rt.silent(now, self.period_ns * 1e-9, self.values["failsafe_timeout"])
+        cmds = rt.commands()
         if silent:
-            if self.failsafe_since is None:
-                self.failsafe_since = now
+            if rt.failsafe_since is None:
+                rt.failsafe_since = now
                 msg = f"failsafe: no {' and '.join(silent)} for " \
                       f"{self.values['failsafe_timeout']} s; levelling, then descending"
                 self.get_logger().warning(msg)
                 self._publish_status(msg)
-            cmd = self.failsafe.command(self.plant.state(), now - self.failsafe_since)
-            self.failsafe_steps += 1
-        elif self.latest["thrust"] is None or self.latest["torque"] is None:
+            cmd = self.failsafe.command(self.plant.state(), now - rt.failsafe_since)
+            rt.failsafe_steps += 1
+        elif cmds is None:
             # A new episode before its first commands: hold level, like the failsafe's hold.
             cmd = self.failsafe.command(self.plant.state(), 0.0)
-            self.waiting_steps += 1
+            rt.waiting_steps += 1
         else:
-            if self.failsafe_since is not None:
-                self.failsafe_since = None
+            if rt.failsafe_since is not None:
+                rt.failsafe_since = None
                 self.get_logger().info("controllers are back: normal control resumed")
                 self._publish_status("resumed after failsafe")
-            thrust, torque = self.latest["thrust"], self.latest["torque"]
-            self.deadlines.applied(min(thrust[0], torque[0]), self.t_ns)
+            thrust, torque = cmds
+            rt.deadlines.applied(min(thrust[0], torque[0]), ep.t_ns)
             cmd = (thrust[1], *torque[1])
         self._advance(cmd)
-        if self.running:
-            self._send_state()
 
 
 def main(args=None):
