@@ -231,6 +231,98 @@ class PlantViz:
         self._ref_raw = raw
 
 
+class Outbox:
+    """The plant's lockstep messages, each kept for a recorder's replay requests
+    (node_tools.ReplayCache): the tick (/clock, episode_time) and the state of a step.
+    Lockstep traffic as serialized bytes (quad_core.wire): same messages on the wire, no
+    message objects built per step."""
+
+    def __init__(self, node: Node):
+        self.replay = ReplayCache(node)
+        pub = lambda t, n: self.replay.add(  # noqa: E731
+            node.create_publisher(t, n, QOS_LOCKSTEP_PUB))
+        self.clock = pub(Clock, "/clock")
+        self.episode = pub(TimeReference, "episode_time")
+        self.state = pub(Odometry, "state")
+        self.truth = pub(Odometry, "ground_truth")
+        self.rotors = pub(JointState, "rotor_speeds")
+        self.announced_ns = -1          # latest episode_time stamp sent
+        self._state_cache = None
+
+    def tick(self, ep, episode_time: bool = True) -> None:
+        """/clock for t_k, and episode_time for it unless it was announced with t_(k-1)."""
+        if episode_time or self.announced_ns != ep.t_ns:
+            self.announce(ep, ep.t_ns)
+        self.replay.publish(self.clock, ep.t_ns, W.encode_clock(ep.t_ns))
+
+    def announce(self, ep, t_ns: int) -> None:
+        self.replay.publish(self.episode, t_ns, W.encode_time_reference(
+            t_ns, ep.start_ns, f"episode {ep.number}"))
+        self.announced_ns = max(self.announced_ns, t_ns)
+
+    def new_episode(self) -> None:
+        self._state_cache = None
+
+    def send_state(self, t_ns: int, plant: Plant) -> None:
+        # Encoded once per step: a re-sent tick sends the same bytes (a second measure()
+        # would draw new sensor noise and make the flight depend on the re-sends).
+        if self._state_cache is None or self._state_cache[0] != t_ns:
+            meas = plant.measure()
+            truth = None if plant.noise_free else W.encode_state(t_ns, plant.state())
+            omega = plant.omega
+            b = plant.params.thrust_factor
+            self._state_cache = (t_ns, W.encode_state(t_ns, meas), truth,
+                                 W.encode_rotors(t_ns, omega, [b * w * w for w in omega]))
+        _, state, truth, rotors = self._state_cache
+        self.replay.publish(self.state, t_ns, state)
+        if truth is not None:
+            self.replay.publish(self.truth, t_ns, truth)
+        self.replay.publish(self.rotors, t_ns, rotors)
+
+
+def status_message(name: str, message: str, lock: L.Lockstep, rt: RealtimeInputs,
+                   refusals: Refusals, values: dict, realtime: bool) -> DiagnosticStatus:
+    """The plant's ``status``: the episode's outcome and figures (latched)."""
+    ep, hold = lock.ep, lock.foreign
+    st = DiagnosticStatus()
+    st.name = name
+    st.hardware_id = "quad_sim"
+    ok = ep.outcome in (Outcome.RUNNING, Outcome.FINISHED)
+    st.level = DiagnosticStatus.OK if ok else DiagnosticStatus.ERROR
+    st.message = message
+    vals = {"outcome": ep.outcome, "episode": ep.number,
+            "sim_time": f"{ep.t_ns * 1e-9:.6f}",
+            "episode_start": f"{ep.start_ns * 1e-9:.6f}",
+            "steps": ep.steps, "saturated_steps": ep.saturated_steps,
+            "refused_inputs": refusals.total,
+            "failsafe": int(rt.failsafe_since is not None),
+            "failsafe_steps": rt.failsafe_steps, "resent_ticks": ep.resent_ticks,
+            "mode": values["mode"], "control_period": f"{lock.cfg.period_ns * 1e-9:.9f}",
+            "foreign_held_s": f"{ep.foreign_held_s:.3f}",
+            "foreign_publishers": "; ".join(f"{t}: {', '.join(n)}"
+                                            for t, n in hold.present.items()),
+            "foreign_publishers_seen": "; ".join(
+                f"{t}: {', '.join(sorted(n))}" for t, n in sorted(hold.seen.items())),
+            "refused": "; ".join(f"{k}: {v}" for k, v in refusals.counts.items())}
+    if realtime:
+        vals["waiting_steps"] = rt.waiting_steps
+        vals.update({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in
+                     rt.deadlines.figures(ep.steps + 1 if ep.number else 0).items()})
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
+    return st
+
+
+def foreign_publishers(node: Node, topics) -> dict:
+    """The topics with more than one publisher: resolved name -> every publisher's node."""
+    found = {}
+    for t in topics:
+        if node.count_publishers(t) > 1:
+            name = node.resolve_topic_name(t)
+            found[name] = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                                 for i in node.get_publishers_info_by_topic(name))
+    return found
+
+
 class PlantNode(Node):
     """The ROS side of the plant: publishers, subscriptions, timers, graph queries. The
     lockstep protocol's decisions are quad_core.lockstep's; the vehicle is quad_sim.plant."""
@@ -240,8 +332,6 @@ class PlantNode(Node):
         self.plant = None
         self.failsafe = None
         self.last_cmd = None
-        self._state_cache = None
-        self._announced_ns = -1        # latest episode_time stamp sent
         self._foreign_checked = -math.inf
         self.exit_code = 0
         self.done = False
@@ -267,22 +357,13 @@ class PlantNode(Node):
         self._publish_status("waiting for controllers" if self.lockstep else "running")
 
     def _make_publishers(self) -> None:
-        # Every lockstep message is kept for a recorder's replay requests (ReplayCache).
-        self.replay = ReplayCache(self)
-        lockstep_pub = lambda t, n: self.replay.add(  # noqa: E731
-            self.create_publisher(t, n, QOS_LOCKSTEP_PUB))
-        self.pub_clock = lockstep_pub(Clock, "/clock")
-        self.pub_episode = lockstep_pub(TimeReference, "episode_time")
-        self.pub_state = lockstep_pub(Odometry, "state")
-        self.pub_truth = lockstep_pub(Odometry, "ground_truth")
-        self.pub_rotors = lockstep_pub(JointState, "rotor_speeds")
+        self.out = Outbox(self)
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
         self.viz = PlantViz(self, self.values["path_length"])
 
     def _make_subscriptions(self) -> None:
-        # Lockstep traffic as serialized bytes both ways (quad_core.wire): same messages on
-        # the wire, no message objects built per step. Only the controllers' own publishers
-        # are taken (node_tools.SourceGuard).
+        # Commands as serialized bytes (quad_core.wire); only the controllers' own
+        # publishers are taken (node_tools.SourceGuard).
         guarded_subscription(self, WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP,
                              self.refusals, raw=True)
         guarded_subscription(self, WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP,
@@ -309,7 +390,7 @@ class PlantNode(Node):
         v = self.values
         plant = build_plant(v)
         now = time.monotonic()
-        t_ns = self.lock.next_start_ns(self._announced_ns)
+        t_ns = self.lock.next_start_ns(self.out.announced_ns)
         p = plant.params
         self.plant = plant
         self.failsafe = Failsafe(p.mass, p.gravity, (p.ixx, p.iyy, p.izz),
@@ -318,7 +399,7 @@ class PlantNode(Node):
         self.lock.start(t_ns, now)
         self.last_cmd = None
         self.rt = RealtimeInputs(now)                # grace at the start
-        self._state_cache = None
+        self.out.new_episode()
         self.viz.restart(v["path_length"], t_ns)
         self._publish_status("running")
         self._send_tick()
@@ -424,12 +505,8 @@ class PlantNode(Node):
         if now - self._foreign_checked < FOREIGN_CHECK_PERIOD:
             return
         self._foreign_checked = now
-        found = {}
-        for t in WATCHED + (("record_ack",) if self.values["record_window"] else ()):
-            if self.count_publishers(t) > 1:
-                name = self.resolve_topic_name(t)
-                found[name] = sorted(f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                                     for i in self.get_publishers_info_by_topic(name))
+        found = foreign_publishers(
+            self, WATCHED + (("record_ack",) if self.values["record_window"] else ()))
         hold = self.lock.foreign
         if not hold.update(found, now):
             return
@@ -444,75 +521,25 @@ class PlantNode(Node):
 
     # -- publishing ----------------------------------------------------------------------
     def _send_tick(self, episode_time: bool = True) -> None:
-        """/clock for t_k, and episode_time for it unless it was announced with t_(k-1)."""
-        t_ns = self.lock.ep.t_ns
-        if episode_time or self._announced_ns != t_ns:
-            self._announce(t_ns)
-        self.replay.publish(self.pub_clock, t_ns, W.encode_clock(t_ns))
-
-    def _announce(self, t_ns: int) -> None:
-        ep = self.lock.ep
-        self.replay.publish(self.pub_episode, t_ns, W.encode_time_reference(
-            t_ns, ep.start_ns, f"episode {ep.number}"))
-        self._announced_ns = max(self._announced_ns, t_ns)
+        self.out.tick(self.lock.ep, episode_time)
 
     def _send_state(self) -> None:
-        t_ns = self.lock.ep.t_ns
-        # Encoded once per step: a re-sent tick sends the same bytes (a second measure()
-        # would draw new sensor noise and make the flight depend on the re-sends).
-        if self._state_cache is None or self._state_cache[0] != t_ns:
-            self._state_cache = self._encode_state(t_ns)
-        _, state, truth, rotors = self._state_cache
-        self.replay.publish(self.pub_state, t_ns, state)
-        if truth is not None:
-            self.replay.publish(self.pub_truth, t_ns, truth)
-        self.replay.publish(self.pub_rotors, t_ns, rotors)
+        ep = self.lock.ep
+        self.out.send_state(ep.t_ns, self.plant)
         if not self.lockstep:
-            self.rt.deadlines.sent(t_ns, time.monotonic())
-        nxt = t_ns + self.period_ns
+            self.rt.deadlines.sent(ep.t_ns, time.monotonic())
+        nxt = ep.t_ns + self.period_ns
         if self.lock.announces(nxt):
-            self._announce(nxt)            # the trajectory's next tick, ahead of the step
+            self.out.announce(ep, nxt)     # the trajectory's next tick, ahead of the step
         v = self.values
-        if self.viz.due(t_ns, v["viz_period"]):
-            self.viz.draw(t_ns, self.plant.state(), self.plant.params, v["viz_period"],
+        if self.viz.due(ep.t_ns, v["viz_period"]):
+            self.viz.draw(ep.t_ns, self.plant.state(), self.plant.params, v["viz_period"],
                           v["path_length"])
 
-    def _encode_state(self, t_ns: int) -> tuple:
-        meas = self.plant.measure()
-        truth = None if self.plant.noise_free else W.encode_state(t_ns, self.plant.state())
-        omega = self.plant.omega
-        b = self.plant.params.thrust_factor
-        return (t_ns, W.encode_state(t_ns, meas), truth,
-                W.encode_rotors(t_ns, omega, [b * w * w for w in omega]))
-
     def _publish_status(self, message: str) -> None:
-        ep, rt, hold = self.lock.ep, self.rt, self.lock.foreign
-        st = DiagnosticStatus()
-        st.name = self.get_fully_qualified_name()
-        st.hardware_id = "quad_sim"
-        ok = ep.outcome in (Outcome.RUNNING, Outcome.FINISHED)
-        st.level = DiagnosticStatus.OK if ok else DiagnosticStatus.ERROR
-        st.message = message
-        vals = {"outcome": ep.outcome, "episode": ep.number,
-                "sim_time": f"{ep.t_ns * 1e-9:.6f}",
-                "episode_start": f"{ep.start_ns * 1e-9:.6f}",
-                "steps": ep.steps, "saturated_steps": ep.saturated_steps,
-                "refused_inputs": self.refusals.total,
-                "failsafe": int(rt.failsafe_since is not None),
-                "failsafe_steps": rt.failsafe_steps, "resent_ticks": ep.resent_ticks,
-                "mode": self.values["mode"], "control_period": f"{self.period_ns * 1e-9:.9f}",
-                "foreign_held_s": f"{ep.foreign_held_s:.3f}",
-                "foreign_publishers": "; ".join(f"{t}: {', '.join(n)}"
-                                                for t, n in hold.present.items()),
-                "foreign_publishers_seen": "; ".join(
-                    f"{t}: {', '.join(sorted(n))}" for t, n in sorted(hold.seen.items())),
-                "refused": "; ".join(f"{k}: {v}" for k, v in self.refusals.counts.items())}
-        if not self.lockstep:
-            vals["waiting_steps"] = rt.waiting_steps
-            vals.update({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in
-                         rt.deadlines.figures(ep.steps + 1 if ep.number else 0).items()})
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
-        self.pub_status.publish(st)
+        self.pub_status.publish(status_message(
+            self.get_fully_qualified_name(), message, self.lock, self.rt, self.refusals,
+            self.values, not self.lockstep))
 
     # -- commands ------------------------------------------------------------------------
     def _on_thrust(self, data: bytes) -> None:
@@ -544,33 +571,16 @@ class PlantNode(Node):
 
     # -- real-time mode ------------------------------------------------------------------
     def _realtime_step(self) -> None:
-        ep, rt = self.lock.ep, self.rt
+        ep = self.lock.ep
         if not ep.running:
             return
-        now = time.monotonic()
-        silent = rt.silent(now, self.period_ns * 1e-9, self.values["failsafe_timeout"])
-        cmds = rt.commands()
-        if silent:
-            if rt.failsafe_since is None:
-                rt.failsafe_since = now
-                msg = f"failsafe: no {' and '.join(silent)} for " \
-                      f"{self.values['failsafe_timeout']} s; levelling, then descending"
-                self.get_logger().warning(msg)
-                self._publish_status(msg)
-            cmd = self.failsafe.command(self.plant.state(), now - rt.failsafe_since)
-            rt.failsafe_steps += 1
-        elif cmds is None:
-            # A new episode before its first commands: hold level, like the failsafe's hold.
-            cmd = self.failsafe.command(self.plant.state(), 0.0)
-            rt.waiting_steps += 1
-        else:
-            if rt.failsafe_since is not None:
-                rt.failsafe_since = None
-                self.get_logger().info("controllers are back: normal control resumed")
-                self._publish_status("resumed after failsafe")
-            thrust, torque = cmds
-            rt.deadlines.applied(min(thrust[0], torque[0]), ep.t_ns)
-            cmd = (thrust[1], *torque[1])
+        cmd, note = self.rt.command(time.monotonic(), self.period_ns * 1e-9,
+                                    self.values["failsafe_timeout"], self.failsafe,
+                                    self.plant.state(), ep.t_ns)
+        if note is not None:
+            level, text = note
+            getattr(self.get_logger(), level)(text)
+            self._publish_status("resumed after failsafe" if level == "info" else text)
         self._advance(cmd)
 
 

@@ -53,3 +53,29 @@ class RealtimeInputs:
         """The newest (thrust, torque), or None before both came in this episode."""
         thrust, torque = self.latest["thrust"], self.latest["torque"]
         return None if thrust is None or torque is None else (thrust, torque)
+
+    def command(self, now: float, period: float, timeout: float, failsafe, state,
+                t_ns: int):
+        """The command to fly for the step from t_ns, and what to say (None, or
+        (level, text) when the failsafe takes over or hands back)."""
+        silent = self.silent(now, period, timeout)
+        cmds = self.commands()
+        if silent:
+            note = None
+            if self.failsafe_since is None:
+                self.failsafe_since = now
+                note = ("warning", f"failsafe: no {' and '.join(silent)} for {timeout} s; "
+                                   f"levelling, then descending")
+            self.failsafe_steps += 1
+            return failsafe.command(state, now - self.failsafe_since), note
+        if cmds is None:
+            # A new episode before its first commands: hold level, like the failsafe's hold.
+            self.waiting_steps += 1
+            return failsafe.command(state, 0.0), None
+        note = None
+        if self.failsafe_since is not None:
+            self.failsafe_since = None
+            note = ("info", "controllers are back: normal control resumed")
+        thrust, torque = cmds
+        self.deadlines.applied(min(thrust[0], torque[0]), t_ns)
+        return (thrust[1], *torque[1]), note
