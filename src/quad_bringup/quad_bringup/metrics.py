@@ -2,6 +2,11 @@
 
 All errors are reference - actual; position in m, angles in rad. "After the transient"
 means episode time t >= transient (5 s, as the paper reads its Figure 7).
+
+The plant judges only what it sees (quad_sim.plant.Outcome: NaN, 1000 m away, upside
+down); whether a flight that ran its course still tracked the reference is judged here,
+from the flight table, which holds both: ``far_off`` when it ends more than
+``FAR_OFF_M`` from the reference.
 """
 from __future__ import annotations
 
@@ -16,6 +21,8 @@ COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q
            "roll_sp", "pitch_sp", "yaw_sp", "u1", "u2", "u3", "u4",
            "omega1", "omega2", "omega3", "omega4")
 IDX = {c: i for i, c in enumerate(COLUMNS)}
+
+FAR_OFF_M = 1.0    # m from the reference at the end: no longer tracking it
 
 
 def tilt(roll, pitch):
@@ -46,4 +53,13 @@ def summarize(data: np.ndarray, transient: float = 5.0) -> dict:
     out["max_tilt_rad"] = float(np.max(tl))
     out["max_tilt_deg"] = float(np.degrees(np.max(tl)))
     out["sim_time_s"] = float(t[-1] - t[0])
+    out.update(off_reference(data))
     return out
+
+
+def off_reference(data: np.ndarray) -> dict:
+    """The distance (m) from the reference at the last step, and whether that is far off."""
+    last = data[-1]
+    d = math.dist([last[IDX[c]] for c in ("x", "y", "z")],
+                  [last[IDX[c]] for c in ("x_ref", "y_ref", "z_ref")])
+    return {"final_position_error_m": d, "far_off": bool(not d <= FAR_OFF_M)}

@@ -1,0 +1,125 @@
+"""The lockstep protocol's rules (quad_core.lockstep) with real processes: a stopped plant,
+a tumbling vehicle, an intruder there before the start, a vehicle that drifts off.
+docs/design.md (Lockstep) says what each rule is."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from flights import fly
+from harness import wait_for
+from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
+
+TOOLS = Path(__file__).parent / "tools"
+
+
+def _pid_of(exe: bytes, domain: int) -> int | None:
+    """The pid of this project's node ``exe`` (e.g. b"/lib/quad_sim/plant") in ``domain``."""
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / "environ").read_bytes().split(b"\0")
+            cmd = (d / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in env and exe in cmd:
+            return int(d.name)
+    return None
+
+
+def _launch(tmp_path, name, domain, *args):
+    return subprocess.Popen(
+        [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
+         name, "--no-plots", "--domain-id", str(domain), *args],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=graph_env(domain))
+
+
+def _summary(tmp_path, name) -> dict:
+    return json.loads((tmp_path / name / "summary.json").read_text())
+
+
+def test_a_plant_stopped_for_longer_than_the_lease_resumes_to_the_same_flight(tmp_path):
+    """kill -STOP of the plant for 6 s in a 40 s flight, then kill -CONT: the plant's own
+    stall is not the controllers' silence (command_timeout 5 s); the flight goes on and is
+    the unstopped flight, to the byte."""
+    p, clean, s = fly(tmp_path, "clean", "--duration", "40", "--no-plots")
+    assert p.returncode == 0 and s["record"]["complete"], p.stderr[-2000:]
+    domain = pick_domain_id()
+    try:
+        launcher = _launch(tmp_path, "stopped", domain, "--duration", "40", "--quiet")
+        csv = tmp_path / "stopped" / "flight.csv"
+        wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
+                 "the flight to be under way")
+        plant = wait_for(lambda: _pid_of(b"/lib/quad_sim/plant", domain), 30, "the plant")
+        os.kill(plant, signal.SIGSTOP)
+        try:
+            time.sleep(6.0)          # the fault itself: the plant stopped for 6 s
+        finally:
+            os.kill(plant, signal.SIGCONT)
+        out, err = launcher.communicate(timeout=600)
+    finally:
+        release_domain_id(domain)
+    s = _summary(tmp_path, "stopped")
+    assert launcher.returncode == 0, err[-3000:]
+    assert s["exit_status"] == "finished" and s["record"]["complete"], (s["message"], s["record"])
+    assert (tmp_path / "stopped" / "flight.csv").read_bytes() == \
+        (clean / "flight.csv").read_bytes()
+
+
+def test_a_tumbling_flight_has_a_complete_record(tmp_path):
+    """Started upside down, the vehicle tumbles at the first step: the episode ends as
+    tumbled, and its last state is recorded like a finished flight's."""
+    p, run, s = fly(tmp_path, "tumble", "--duration", "5", "--no-plots",
+                    "--set", "plant.initial_euler=[3.0, 0.0, 0.0]")
+    assert p.returncode == 1, p.stderr[-2000:]
+    assert s["exit_status"] == "tumbled", (s["exit_status"], s["message"])
+    assert s["record"]["complete"], s["record"]
+    assert s["steps"] >= 1 and s["record"]["rows"] == s["steps"] + 1
+    assert "THE RECORD IS INCOMPLETE" not in p.stderr
+    assert all(n == s["steps"] + 1 for n in s["record"]["mcap_stamps"].values()), s["record"]
+
+
+def test_an_intruder_there_before_the_start_is_named_and_the_start_is_held(tmp_path):
+    """A foreign state publisher running before ./quad fly, never leaving: within
+    startup_timeout the flight ends naming it, on the console and in the summary, and the
+    time is counted as held."""
+    domain = pick_domain_id()
+    try:
+        intruder = subprocess.Popen(
+            [sys.executable, str(TOOLS / "intruder.py"), "--topics", "state", "--seconds", "1",
+             "--max-wait", "120"], env=graph_env(domain), stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
+        try:
+            launcher = _launch(tmp_path, "intruded", domain, "--duration", "5",
+                               "--set", "plant.startup_timeout=10.0")
+            out, err = launcher.communicate(timeout=300)
+        finally:
+            intruder.send_signal(signal.SIGINT)
+            intruder.communicate(timeout=30)
+    finally:
+        release_domain_id(domain)
+    s = _summary(tmp_path, "intruded")
+    assert launcher.returncode == 1, err[-3000:]
+    assert s["exit_status"] == "command_timeout"
+    assert "foreign publishers on /state from /intruder" in s["message"], s["message"]
+    assert "foreign publishers on /state from /intruder" in err        # the console
+    assert "/intruder" in s["record"]["foreign_publishers_seen"]
+    assert s["held_for_foreign_publishers_s"] > 5.0
+
+
+def test_a_vehicle_that_drifts_off_is_told_apart_from_one_that_tracks(tmp_path):
+    """An upward wind beyond the vehicle's weight: the flight runs its course (finished, as the plant sees it),
+    and the summary says it ended far off the reference."""
+    p, run, s = fly(tmp_path, "blown", "--duration", "8", "--no-plots",
+                    "--set", "plant.wind_force=[0.0, 0.0, 20.0]")
+    assert s["flight_outcome"] == "finished", (s["exit_status"], s["message"])
+    assert s["far_off"] and s["final_position_error_m"] > 10.0, s["final_position_error_m"]
+    p, run, s = fly(tmp_path, "calm", "--duration", "8", "--no-plots")
+    assert p.returncode == 0 and s["exit_status"] == "finished"
+    assert not s["far_off"] and s["final_position_error_m"] < 0.01
