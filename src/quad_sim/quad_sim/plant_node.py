@@ -579,8 +579,12 @@ class PlantNode(Node):
                                     self.plant.state(), ep.t_ns)
         if note is not None:
             level, text = note
-            getattr(self.get_logger(), level)(text)
-            self._publish_status("resumed after failsafe" if level == "info" else text)
+            if level == "warning":
+                self.get_logger().warning(text)
+                self._publish_status(text)
+            else:
+                self.get_logger().info(text)
+                self._publish_status("resumed after failsafe")
         self._advance(cmd)
 
 
