@@ -312,6 +312,15 @@ def status_message(name: str, message: str, lock: L.Lockstep, rt: RealtimeInputs
     return st
 
 
+def command_of(cmds: dict, last_cmd, params) -> tuple:
+    """(U1, U2, U3, U4) of a step's thrust and torque; when one was refused for its content
+    (None, counted), the previous command is held (hover before any)."""
+    u1, tau = cmds["thrust"], cmds["torque"]
+    if u1 is not None and tau is not None:
+        return (u1, *tau)
+    return last_cmd if last_cmd is not None else (params.mass * params.gravity, 0.0, 0.0, 0.0)
+
+
 def foreign_publishers(node: Node, topics) -> dict:
     """The topics with more than one publisher: resolved name -> every publisher's node."""
     found = {}
@@ -453,16 +462,7 @@ class PlantNode(Node):
                 self.refusals.refuse(a.reason)
 
     def _step(self, cmds: dict) -> None:
-        u1, tau = cmds["thrust"], cmds["torque"]
-        if u1 is None or tau is None:
-            # Refused (counted): hold the previous command for this step.
-            if self.last_cmd is None:
-                p = self.plant.params
-                self.last_cmd = (p.mass * p.gravity, 0.0, 0.0, 0.0)
-            cmd = self.last_cmd
-        else:
-            cmd = (u1, *tau)
-        if self._advance(cmd):
+        if self._advance(command_of(cmds, self.last_cmd, self.plant.params)):
             self.lock.sent(time.monotonic())
 
     def _advance(self, cmd) -> bool:
