@@ -3,6 +3,11 @@ CSV form (``flight.csv``).
 
 All errors are reference - actual; position in m, angles in rad. "After the transient"
 means episode time t >= transient (5 s, as the paper reads its Figure 7).
+
+The plant judges only what it sees (quad_sim.plant.Outcome: NaN, 1000 m away, upside
+down); whether a flight that ran its course still tracked the reference is judged here,
+from the flight table, which holds both: ``far_off`` when it ends more than
+``FAR_OFF_M`` from the reference.
 """
 from __future__ import annotations
 
@@ -92,6 +97,8 @@ def read_csv(path) -> np.ndarray:
     """The complete rows of a ``flight.csv`` (a cut last line left out)."""
     return read_csv_cut(path)[0]
 
+FAR_OFF_M = 1.0    # m from the reference at the end: no longer tracking it
+
 
 def tilt(roll, pitch):
     """Angle (rad) between body z and world z for ZYX Euler angles."""
@@ -121,4 +128,13 @@ def summarize(data: np.ndarray, transient: float = 5.0) -> dict:
     out["max_tilt_rad"] = float(np.max(tl))
     out["max_tilt_deg"] = float(np.degrees(np.max(tl)))
     out["sim_time_s"] = float(t[-1] - t[0])
+    out.update(off_reference(data))
     return out
+
+
+def off_reference(data: np.ndarray) -> dict:
+    """The distance (m) from the reference at the last step, and whether that is far off."""
+    last = data[-1]
+    d = math.dist([last[IDX[c]] for c in ("x", "y", "z")],
+                  [last[IDX[c]] for c in ("x_ref", "y_ref", "z_ref")])
+    return {"final_position_error_m": d, "far_off": bool(not d <= FAR_OFF_M)}
