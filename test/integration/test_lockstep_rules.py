@@ -141,12 +141,14 @@ def test_an_intruder_there_before_the_start_is_named_and_the_start_is_held(tmp_p
 
 
 def test_a_vehicle_that_drifts_off_is_told_apart_from_one_that_tracks(tmp_path):
-    """An upward wind beyond the vehicle's weight: the flight runs its course (finished, as the plant sees it),
-    and the summary says it ended far off the reference."""
+    """An upward wind beyond the vehicle's weight: the flight runs its course (finished, as
+    the plant sees it), and fly says it ended far off the reference (exit 1)."""
     p, run, s = fly(tmp_path, "blown", "--duration", "8", "--no-plots",
                     "--set", "plant.wind_force=[0.0, 0.0, 20.0]")
     assert s["flight_outcome"] == "finished", (s["exit_status"], s["message"])
     assert s["far_off"] and s["final_position_error_m"] > 10.0, s["final_position_error_m"]
+    assert p.returncode == 1 and s["exit_status"] == "far_off", (s["exit_status"], p.returncode)
+    assert "m off the reference" in s["message"]
     p, run, s = fly(tmp_path, "calm", "--duration", "8", "--no-plots")
     assert p.returncode == 0 and s["exit_status"] == "finished"
     assert not s["far_off"] and s["final_position_error_m"] < 0.01

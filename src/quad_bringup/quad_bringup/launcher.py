@@ -28,7 +28,7 @@ import time
 
 import numpy as np
 
-from quad_bringup.metrics import COLUMNS
+from quad_bringup.metrics import COLUMNS, FAR_OFF_M
 from quad_bringup.runfolder import RunFolder, check_name, disk_problem
 
 from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
@@ -37,9 +37,9 @@ from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, g
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
 from quad_core.dds import DDS_PROFILE_VAR
 from quad_core.environment import check_ros_environment
+from quad_core.lockstep import ENDED
 
-FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted",
-         "record_timeout")
+FINAL = ENDED            # the plant's outcomes that end a flight (quad_core.lockstep)
 RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder (lockstep)
 REALTIME_NICE = -10      # scheduling priority of the nodes in real-time mode
 REALTIME_FIFO = 10       # SCHED_FIFO priority before that (1..99; kernel IRQ threads run at 50)
@@ -361,6 +361,10 @@ def main(argv=None) -> int:
     if status == "finished" and not record["complete"]:
         status = RECORD_INCOMPLETE
         message = record["problem"]
+    elif status == "finished" and summary.get("far_off"):
+        status = FAR_OFF
+        message = (f"finished {summary['final_position_error_m']:.2f} m off the reference "
+                   f"(more than {FAR_OFF_M} m at the end)")
     summary.update({
         "config": a.config, "position_loop": a.position, "attitude_loop": a.attitude,
         "exit_status": status, "flight_outcome": flight_status,
@@ -441,8 +445,9 @@ def main(argv=None) -> int:
 
 # What fly decides itself, beside the plant's outcomes (FINAL) and the disk's (DISK_FULL,
 # DISK_ERROR in quad_bringup.runfolder): a node died, the flight took longer than
-# --timeout, the run folder lacks steps.
-NODE_DIED, TIMEOUT, RECORD_INCOMPLETE = "node_died", "timeout", "record_incomplete"
+# --timeout, the run folder lacks steps, the flight ended far off the reference.
+NODE_DIED, TIMEOUT, RECORD_INCOMPLETE, FAR_OFF = (
+    "node_died", "timeout", "record_incomplete", "far_off")
 
 
 DEADLINE_KEYS = ("command_latency_ms_p50", "command_latency_ms_p99", "command_latency_ms_max",

@@ -29,12 +29,18 @@ import math
 
 FUTURE, OFF_GRID, PAST, CURRENT = "future", "off_grid", "past", "current"
 
-# Outcomes this protocol decides (quad_sim.plant.Outcome names every outcome).
+# The outcomes of an episode, as the plant's status names them: the ones this protocol
+# decides, and the vehicle's own (quad_sim.plant.Outcome). ENDED is every outcome that ends
+# an episode: the launcher, the tuner and the campaign wait for one of these.
 RUNNING = "running"
 FINISHED = "finished"
 COMMAND_TIMEOUT = "command_timeout"
 RECORD_TIMEOUT = "record_timeout"
 ABORTED = "aborted"
+DIVERGED = "diverged"          # a state became NaN or infinite
+FLEW_AWAY = "flew_away"        # farther than max_distance from the origin
+TUMBLED = "tumbled"            # tilt beyond 90 degrees: upside down
+ENDED = (FINISHED, DIVERGED, FLEW_AWAY, TUMBLED, COMMAND_TIMEOUT, ABORTED, RECORD_TIMEOUT)
 
 COMMANDS = ("thrust", "torque")
 

@@ -31,10 +31,11 @@ from quad_ga_tuner.space import GeneSpace
 from quad_bringup.graph import (graph_env, graph_nodes, pick_domain_id, release_domain_id,
                                 start_graph, stop_all)
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_of_node
+from quad_core.lockstep import ENDED
 from quad_core.node_tools import make_executor, spin
 from quad_bringup.recorder import FlightRecorder
 
-FINAL = ("finished", "diverged", "flew_away", "tumbled", "command_timeout", "aborted")
+FINAL = ENDED            # the plant's outcomes that end an episode (quad_core.lockstep)
 
 
 def _value(v) -> ParameterValue:

@@ -28,9 +28,9 @@ class Outcome:
 
     RUNNING = lockstep.RUNNING
     FINISHED = lockstep.FINISHED       # reached the episode duration
-    DIVERGED = "diverged"              # a state became NaN or infinite
-    FLEW_AWAY = "flew_away"            # farther than max_distance from the origin
-    TUMBLED = "tumbled"                # tilt beyond 90 degrees: upside down
+    DIVERGED = lockstep.DIVERGED       # a state became NaN or infinite
+    FLEW_AWAY = lockstep.FLEW_AWAY     # farther than max_distance from the origin
+    TUMBLED = lockstep.TUMBLED         # tilt beyond 90 degrees: upside down
     COMMAND_TIMEOUT = lockstep.COMMAND_TIMEOUT  # lockstep: a controller did not answer in time
     ABORTED = lockstep.ABORTED                  # stopped by the user (Ctrl-C) or a reset
     RECORD_TIMEOUT = lockstep.RECORD_TIMEOUT    # lockstep: the recorder stopped acknowledging
