@@ -128,13 +128,16 @@ def summarize(data: np.ndarray, transient: float = 5.0) -> dict:
     out["max_tilt_rad"] = float(np.max(tl))
     out["max_tilt_deg"] = float(np.degrees(np.max(tl)))
     out["sim_time_s"] = float(t[-1] - t[0])
-    out.update(off_reference(data))
+    out.update(off_reference(data, transient))
     return out
 
 
-def off_reference(data: np.ndarray) -> dict:
-    """The distance (m) from the reference at the last step, and whether that is far off."""
+def off_reference(data: np.ndarray, transient: float = 5.0) -> dict:
+    """The distance (m) from the reference at the last step, and whether that is far off.
+    A flight that ends inside its first ``transient`` s is still converging (the error
+    metrics start there too): it is not judged, ``far_off`` is False."""
     last = data[-1]
     d = math.dist([last[IDX[c]] for c in ("x", "y", "z")],
                   [last[IDX[c]] for c in ("x_ref", "y_ref", "z_ref")])
-    return {"final_position_error_m": d, "far_off": bool(not d <= FAR_OFF_M)}
+    judged = last[IDX["t"]] - data[0, IDX["t"]] >= transient
+    return {"final_position_error_m": d, "far_off": bool(judged and not d <= FAR_OFF_M)}

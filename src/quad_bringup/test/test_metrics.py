@@ -29,3 +29,11 @@ def test_a_non_finite_end_is_far_off():
     d = table(0.0)
     d[-1, IDX["x"]] = np.nan
     assert summarize(d)["far_off"]
+
+
+def test_a_flight_that_ends_inside_its_transient_is_not_judged():
+    """A 1 s flight is still converging on the reference: the far-off judgement, like the
+    error metrics, starts after the transient."""
+    s = summarize(table(15.8, n=101))
+    assert not s["far_off"] and abs(s["final_position_error_m"] - 15.8) < 1e-9
+    assert summarize(table(15.8, n=101), transient=0.5)["far_off"]
