@@ -158,6 +158,40 @@ def omega_d(omega) -> float:
     return omega[3] + omega[1] - omega[2] - omega[0]
 
 
+# Spin sign sigma_i of rotors m1..m4: +1 when the rotor's reaction torque on the body is
+# +z, i.e. the rotor turns clockwise seen from above (angular velocity -Omega_i e_z). The
+# one definition of the spin directions: the mixer's yaw row (eq. 10) is
+# U4 = d sum(sigma_i W_i) and the rotors' angular momentum below follows from the same
+# signs (docs/model.md §3).
+SPIN = (-1.0, 1.0, -1.0, 1.0)
+
+
+def rotor_momentum_z(omega, jr: float) -> float:
+    """Body-z angular momentum of the rotors h_z = sum Jr (-sigma_i) Omega_i (N m s), of the
+    rotor speeds (rad/s, m1..m4) and the rotor inertia Jr (kg m^2)."""
+    return jr * sum(-s * w for s, w in zip(SPIN, omega))
+
+
+def _momentum_per_omega_d() -> float:
+    """k with h_z = k Jr Omega_d for every rotor speed, from SPIN and omega_d."""
+    ks = set()
+    for i in range(4):
+        unit = [0.0] * 4
+        unit[i] = 1.0
+        ks.add(rotor_momentum_z(unit, 1.0) / omega_d(unit))
+    if len(ks) != 1:
+        raise AssertionError(f"the spin signs {SPIN} make h no multiple of Omega_d")
+    return ks.pop()
+
+
+# h = H_PER_OMEGA_D Jr Omega_d e_z (-1 with SPIN above). The body equation is
+# I w_dot = -w x (I w) - w x h + tau, so its gyroscopic term is
+# -H_PER_OMEGA_D Jr Omega_d (w x e_z) = GYRO_SIGN Jr Omega_d (w x e_z): the plant and the
+# LPV model take the sign from here.
+H_PER_OMEGA_D = _momentum_per_omega_d()
+GYRO_SIGN = -H_PER_OMEGA_D
+
+
 # -- the checks of a received message --------------------------------------------------
 def finite_bounded(values, bound) -> bool:
     """Every value finite and within +-bound (abs(NaN) <= b and abs(inf) <= b are false)."""

@@ -3,17 +3,19 @@
 State x = (phi, phi_dot, theta, theta_dot, psi, psi_dot), input u = (U2, U3, U4).
 Under Assumption 1 (near hover: p = phi_dot, q = theta_dot, r = psi_dot), eqs. (15)-(17):
 
-    phi_ddot   = a1 theta_dot psi_dot - (Jr/Ixx) theta_dot Omega_d + U2/Ixx
-    theta_ddot = a2 phi_dot psi_dot   + (Jr/Iyy) phi_dot Omega_d   + U3/Iyy
+    phi_ddot   = a1 theta_dot psi_dot + (Jr/Ixx) theta_dot Omega_d + U2/Ixx
+    theta_ddot = a2 phi_dot psi_dot   - (Jr/Iyy) phi_dot Omega_d   + U3/Iyy
     psi_ddot   = a3 phi_dot theta_dot                              + U4/Izz
 
-with a1 = (Iyy - Izz)/Ixx, a2 = (Izz - Ixx)/Iyy, a3 = (Ixx - Iyy)/Izz.
+with a1 = (Iyy - Izz)/Ixx, a2 = (Izz - Ixx)/Iyy, a3 = (Ixx - Iyy)/Izz. The Jr terms are
+GYRO_SIGN Jr Omega_d (w x e_z) with the sign from the mixer's spins (quad_core.contract),
+the plant's term (docs/model.md §2, §3); eq. (11) prints the opposite sign.
 The printed matrix (34) is garbled (wrong rows, a2 written as a1). This module writes each
 product of two rates as (frozen rate) x (state), with the scheduling variables
 rho = (phi_dot_s, theta_dot_s, psi_dot_s, Omega_d):
 
-    A[1,3] = a1 psi_dot_s - (Jr/Ixx) Omega_d      (phi_ddot   <- theta_dot)
-    A[3,1] = a2 psi_dot_s + (Jr/Iyy) Omega_d      (theta_ddot <- phi_dot)
+    A[1,3] = a1 psi_dot_s + (Jr/Ixx) Omega_d      (phi_ddot   <- theta_dot)
+    A[3,1] = a2 psi_dot_s - (Jr/Iyy) Omega_d      (theta_ddot <- phi_dot)
     A[5,1] = a3 theta_dot_s / 2                   (psi_ddot   <- phi_dot)
     A[5,3] = a3 phi_dot_s / 2                     (psi_ddot   <- theta_dot)
 
@@ -28,6 +30,8 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
+from quad_core.contract import GYRO_SIGN
+
 NX, NU = 6, 3
 # Entries the scheduling variables can make nonzero (row, col): kept structural for OSQP.
 SCHEDULED = ((1, 3), (3, 1), (5, 1), (5, 3))
@@ -41,8 +45,9 @@ def continuous(ixx: float, iyy: float, izz: float, jr: float, rho) -> tuple:
     a3 = (ixx - iyy) / izz
     A = np.zeros((NX, NX))
     A[0, 1] = A[2, 3] = A[4, 5] = 1.0
-    A[1, 3] = a1 * dpsi - jr / ixx * om_d
-    A[3, 1] = a2 * dpsi + jr / iyy * om_d
+    gj = GYRO_SIGN * jr
+    A[1, 3] = a1 * dpsi + gj / ixx * om_d
+    A[3, 1] = a2 * dpsi - gj / iyy * om_d
     A[5, 1] = a3 * dtheta / 2.0
     A[5, 3] = a3 * dphi / 2.0
     B = np.zeros((NX, NU))
@@ -55,11 +60,12 @@ def continuous(ixx: float, iyy: float, izz: float, jr: float, rho) -> tuple:
 def nonlinear_rhs(ixx, iyy, izz, jr, x, u, om_d) -> np.ndarray:
     """x_dot of eqs. (15)-(17) under Assumption 1, for checking the factorisation."""
     _, dphi, _, dtheta, _, dpsi = x
+    gj = GYRO_SIGN * jr
     return np.array([
         dphi,
-        (iyy - izz) / ixx * dtheta * dpsi - jr / ixx * dtheta * om_d + u[0] / ixx,
+        (iyy - izz) / ixx * dtheta * dpsi + gj / ixx * dtheta * om_d + u[0] / ixx,
         dtheta,
-        (izz - ixx) / iyy * dphi * dpsi + jr / iyy * dphi * om_d + u[1] / iyy,
+        (izz - ixx) / iyy * dphi * dpsi - gj / iyy * dphi * om_d + u[1] / iyy,
         dpsi,
         (ixx - iyy) / izz * dphi * dtheta + u[2] / izz,
     ])
@@ -108,8 +114,9 @@ def zoh_structured(ixx: float, iyy: float, izz: float, jr: float, rho, ts: float
     of each block's size), or None when |lam| ts^2 > MU_MAX: use that instead then.
     """
     dphi, dtheta, dpsi, om_d = rho
-    al = (iyy - izz) / ixx * dpsi - jr / ixx * om_d
-    be = (izz - ixx) / iyy * dpsi + jr / iyy * om_d
+    gj = GYRO_SIGN * jr
+    al = (iyy - izz) / ixx * dpsi + gj / ixx * om_d
+    be = (izz - ixx) / iyy * dpsi - gj / iyy * om_d
     ga = (ixx - iyy) / izz * dtheta / 2.0
     de = (ixx - iyy) / izz * dphi / 2.0
     mu = al * be * ts * ts

@@ -42,6 +42,13 @@ def test_lpv_factorisation_reproduces_nonlinear_rhs():
         # Independent check of the psi_ddot product term itself.
         assert exp[5] == pytest.approx((IXX - IYY) / IZZ * x[1] * x[3] + u[2] / IZZ,
                                        rel=1e-12, abs=1e-12)
+        # And of the gyroscopic terms: the mixer's spins give the rotors the momentum
+        # h = -Jr Omega_d e_z, so -w x h = +Jr Omega_d (q, -p, 0) (docs/model.md §2, §3).
+        a1, a2 = (IYY - IZZ) / IXX, (IZZ - IXX) / IYY
+        assert exp[1] == pytest.approx(a1 * x[3] * x[5] + JR / IXX * x[3] * om + u[0] / IXX,
+                                       rel=1e-12, abs=1e-12)
+        assert exp[3] == pytest.approx(a2 * x[1] * x[5] - JR / IYY * x[1] * om + u[1] / IYY,
+                                       rel=1e-12, abs=1e-12)
 
 
 def test_lpv_scheduled_entries_are_the_only_varying_ones():

@@ -6,17 +6,20 @@ State vector s (13 floats): position (3, m, world), velocity (3, m/s, world),
 attitude quaternion (w, x, y, z, body-to-world), body rates (p, q, r, rad/s).
 
     m p_ddot = R [0 0 U1]^T - m g e_z - c_d v + F_ext                (eqs. 7, 12-14 corrected)
-    I w_dot  = -w x (I w) - Jr Omega_d (w x e_z) + (U2, U3, U4)       (eqs. 8, 11, 15-17)
+    I w_dot  = -w x (I w) - w x h + (U2, U3, U4),  h = -Jr Omega_d e_z   (eqs. 8, 15-17)
     q_dot    = 1/2 q (x) (0, w)
 
 The plant integrates this full model (no small-angle simplification); the controllers use
 the paper's near-hover model, so the plant is truer than the controllers' model.
-The rotor term has eq. (11)'s sign, which implies the opposite rotor spin directions to
-the mixer's yaw row (eq. 10): docs/model.md §3.
+The rotors' angular momentum h comes from the mixer's spin signs (quad_core.contract.SPIN,
+GYRO_SIGN), so the gyroscopic term is +Jr Omega_d (w x e_z), the opposite of eq. (11) as
+printed (a typo of the study: docs/model.md §3, §11).
 """
 from __future__ import annotations
 
 import math
+
+from quad_core.contract import GYRO_SIGN
 
 
 def derivative(s, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
@@ -40,9 +43,10 @@ def derivative(s, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     dqx = 0.5 * (qw * wp + qy * wr - qz * wq)
     dqy = 0.5 * (qw * wq + qz * wp - qx * wr)
     dqz = 0.5 * (qw * wr + qx * wq - qy * wp)
-    ixx, iyy, izz, jr = p.ixx, p.iyy, p.izz, p.rotor_inertia
-    dp = (wq * wr * (iyy - izz) - jr * wq * om_d + tau[0]) / ixx
-    dq = (wp * wr * (izz - ixx) + jr * wp * om_d + tau[1]) / iyy
+    ixx, iyy, izz = p.ixx, p.iyy, p.izz
+    gj = GYRO_SIGN * p.rotor_inertia   # I w_dot gets gj Omega_d (w x e_z) = gj Omega_d (q, -p, 0)
+    dp = (wq * wr * (iyy - izz) + gj * wq * om_d + tau[0]) / ixx
+    dq = (wp * wr * (izz - ixx) - gj * wp * om_d + tau[1]) / iyy
     dr = (wp * wq * (ixx - iyy) + tau[2]) / izz
     return (vx, vy, vz, ax, ay, az, dqw, dqx, dqy, dqz, dp, dq, dr)
 
@@ -69,7 +73,8 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     c = p.linear_drag / m
     g = p.gravity
     fx, fy, fz = f_ext[0] / m, f_ext[1] / m, f_ext[2] / m
-    ixx, iyy, izz, jr = p.ixx, p.iyy, p.izz, p.rotor_inertia
+    ixx, iyy, izz = p.ixx, p.iyy, p.izz
+    gj = GYRO_SIGN * p.rotor_inertia
     kp, kq, kr = iyy - izz, izz - ixx, ixx - iyy
     t0, t1, t2 = tau
     hh = 0.5 * h
@@ -86,8 +91,8 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
         s1x = qw * wp + qy * wr - qz * wq
         s1y = qw * wq + qz * wp - qx * wr
         s1z = qw * wr + qx * wq - qy * wp
-        e1p = (wq * wr * kp - jr * wq * om_d + t0) / ixx
-        e1q = (wp * wr * kq + jr * wp * om_d + t1) / iyy
+        e1p = (wq * wr * kp + gj * wq * om_d + t0) / ixx
+        e1q = (wp * wr * kq - gj * wp * om_d + t1) / iyy
         e1r = (wp * wq * kr + t2) / izz
         # k2 at s + h/2 k1
         v2x, v2y, v2z = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
@@ -101,8 +106,8 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
         s2x = bw * bp + by * br - bz * bq
         s2y = bw * bq + bz * bp - bx * br
         s2z = bw * br + bx * bq - by * bp
-        e2p = (bq * br * kp - jr * bq * om_d + t0) / ixx
-        e2q = (bp * br * kq + jr * bp * om_d + t1) / iyy
+        e2p = (bq * br * kp + gj * bq * om_d + t0) / ixx
+        e2q = (bp * br * kq - gj * bp * om_d + t1) / iyy
         e2r = (bp * bq * kr + t2) / izz
         # k3 at s + h/2 k2
         v3x, v3y, v3z = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
@@ -116,8 +121,8 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
         s3x = bw * bp + by * br - bz * bq
         s3y = bw * bq + bz * bp - bx * br
         s3z = bw * br + bx * bq - by * bp
-        e3p = (bq * br * kp - jr * bq * om_d + t0) / ixx
-        e3q = (bp * br * kq + jr * bp * om_d + t1) / iyy
+        e3p = (bq * br * kp + gj * bq * om_d + t0) / ixx
+        e3q = (bp * br * kq - gj * bp * om_d + t1) / iyy
         e3r = (bp * bq * kr + t2) / izz
         # k4 at s + h k3
         v4x, v4y, v4z = vx + h * a3x, vy + h * a3y, vz + h * a3z
@@ -131,8 +136,8 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
         s4x = bw * bp + by * br - bz * bq
         s4y = bw * bq + bz * bp - bx * br
         s4z = bw * br + bx * bq - by * bp
-        e4p = (bq * br * kp - jr * bq * om_d + t0) / ixx
-        e4q = (bp * br * kq + jr * bp * om_d + t1) / iyy
+        e4p = (bq * br * kp + gj * bq * om_d + t0) / ixx
+        e4q = (bp * br * kq - gj * bp * om_d + t1) / iyy
         e4r = (bp * bq * kr + t2) / izz
         # combine
         x = x + h6 * (vx + 2.0 * v2x + 2.0 * v3x + v4x)

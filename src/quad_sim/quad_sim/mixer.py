@@ -7,7 +7,8 @@ sigma_i (+1: its reaction torque is +z). In the plus frame of eq. (10), M1 is at
     U1 = b sum(W_i),  U2 = l b (W4 - W2),  U3 = l b (W3 - W1),  U4 = d (W2 + W4 - W1 - W3)
 
 with W_i = Omega_i^2. (The text's "U1 = l b sum" is a typo; its spin directions contradict
-the sign of U4 in a z-up frame, so eq. (10) is taken as the definition.) The X frame turns
+the sign of U4 in a z-up frame, so eq. (10) is taken as the definition; SPIN lives in
+quad_core.contract, which also derives the rotors' angular momentum from it.) The X frame turns
 every rotor by +45 degrees. Roll torque is sum(y_i F_i), pitch torque -sum(x_i F_i).
 Frames, spins and the saturation priority: docs/model.md §3.
 """
@@ -17,7 +18,7 @@ import math
 
 import numpy as np
 
-SPIN = (-1.0, 1.0, -1.0, 1.0)          # sigma_i for M1..M4
+from quad_core.contract import SPIN   # sigma_i for M1..M4: one definition, with h's sign
 PLUS_ANGLES = (0.0, -90.0, 180.0, 90.0)  # deg, M1..M4
 
 

@@ -23,7 +23,9 @@ def hamilton(a, b):
     aw, av = a[0], np.asarray(a[1:], dtype=float)
     bw, bv = b[0], np.asarray(b[1:], dtype=float)
     return np.concatenate(([aw * bw - av @ bv], aw * bv + bw * av + np.cross(av, bv)))
+from quad_core.contract import omega_d, rotor_momentum_z
 from quad_sim import dynamics as dyn
+from quad_sim.mixer import Mixer
 from quad_sim.vehicle import PAPER
 
 # Three distinct inertias so every gyroscopic product term is exercised.
@@ -39,8 +41,10 @@ def reference_derivative(s, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     I = np.diag([p.ixx, p.iyy, p.izz])
     acc = (R @ np.array([0.0, 0.0, u1]) - p.mass * p.gravity * E_Z - p.linear_drag * v
            + np.asarray(f_ext)) / p.mass
-    wdot = np.linalg.solve(I, -np.cross(w, I @ w) - p.rotor_inertia * om_d * np.cross(w, E_Z)
-                           + np.asarray(tau))
+    # Rotor momentum h = -Jr Omega_d e_z: the mixer's sigma = (-1, +1, -1, +1) turns M2, M4
+    # clockwise seen from above (angular velocity -z), M1, M3 counter-clockwise (§3).
+    h = -p.rotor_inertia * om_d * E_Z
+    wdot = np.linalg.solve(I, -np.cross(w, I @ w) - np.cross(w, h) + np.asarray(tau))
     qdot = 0.5 * hamilton(q, np.concatenate(([0.0], w)))
     return np.concatenate((v, acc, qdot, wdot))
 
@@ -64,12 +68,73 @@ def test_derivative_matches_independent_implementation(params):
         np.testing.assert_allclose(got, exp, rtol=1e-12, atol=1e-12)
 
 
+def spin_axes(frame="plus", p=PAPER):
+    """Each rotor's spin direction along body z (+1: angular velocity +z), from physics: the
+    motor drives its rotor along the spin against the air drag, so the reaction torque on
+    the body, the sign of the rotor's entry in the mixer's yaw row, is against the spin."""
+    return -np.sign(Mixer.from_params(p.with_(frame=frame)).matrix[3])
+
+
+def rotor_h(rotors, p=PAPER, frame="plus"):
+    """Body-frame angular momentum of the spinning rotors (their spin relative to the body)."""
+    return p.rotor_inertia * float(spin_axes(frame, p) @ np.asarray(rotors, dtype=float)) * E_Z
+
+
 def test_gyroscopic_term_sign():
-    # Rolling (p > 0) with Omega_d > 0: I q_dot = +Jr p Omega_d (from -Jr Om_d (w x e_z)).
-    s = (0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 2.0, 0.0, 0.0)
-    d = dyn.derivative(s, 0.0, (0, 0, 0), 100.0, PAPER)
-    assert d[11] == pytest.approx(PAPER.rotor_inertia * 2.0 * 100.0 / PAPER.iyy, rel=1e-14)
+    # Only M2 turns (Omega_d = +100 rad/s). Its yaw reaction on the body is +z (eq. 10), so it
+    # spins clockwise seen from above: h = -Jr 100 e_z. Rolling at p = 2 rad/s, the body
+    # equation I w_dot = -w x h gives I q_dot = -Jr p Omega_d: the pitch rate goes negative.
+    rotors = (0.0, 100.0, 0.0, 0.0)
+    h = rotor_h(rotors)
+    assert h[2] < 0.0
+    w = np.array([2.0, 0.0, 0.0])
+    s = (0, 0, 0, 0, 0, 0, 1, 0, 0, 0, *w)
+    d = dyn.derivative(s, 0.0, (0, 0, 0), omega_d(rotors), PAPER)
+    I = np.diag([PAPER.ixx, PAPER.iyy, PAPER.izz])
+    np.testing.assert_allclose(d[10:13], np.linalg.solve(I, -np.cross(w, h)), rtol=1e-14)
+    assert d[11] == pytest.approx(-PAPER.rotor_inertia * 2.0 * 100.0 / PAPER.iyy, rel=1e-14)
     assert d[10] == 0.0 and d[12] == 0.0
+
+
+@pytest.mark.parametrize("frame", ["plus", "x"])
+def test_rotor_momentum_from_spin_is_minus_jr_omega_d(frame):
+    # The one h of quad_core.contract, the mixer's spins and the plant's Omega_d agree.
+    rng = np.random.default_rng(23)
+    for _ in range(20):
+        rotors = rng.uniform(100.0, 1000.0, 4)
+        h = rotor_h(rotors, frame=frame)
+        assert h[2] == pytest.approx(-PAPER.rotor_inertia * omega_d(rotors), rel=1e-12)
+        assert rotor_momentum_z(rotors, PAPER.rotor_inertia) == pytest.approx(h[2], rel=1e-12)
+
+
+def test_single_rotor_precession_matches_two_body_simulation():
+    """The mixer's yaw reaction of M2 alone and the precession it produces under a roll rate
+    agree with body + spinning disc integrated independently: no torque acts on the pair,
+    so their world angular momentum L = R (I w + Jr w_rel e_z) is constant; the attitude
+    follows from R_dot = R [w]x with w = I^-1 (R^T L - Jr w_rel e_z)."""
+    p = ASYM
+    I = np.diag([p.ixx, p.iyy, p.izz])
+    rotors = (0.0, 2000.0, 0.0, 0.0)
+    w_rel = 2000.0 * spin_axes()[1]            # M2's spin, rad/s along body z: -2000
+    h = p.rotor_inertia * w_rel * E_Z
+    w0 = np.array([3.0, 0.0, 0.5])
+    L = I @ w0 + h                              # world = body at t = 0
+
+    def rhs(t, y):
+        R = y.reshape(3, 3)
+        w = np.linalg.solve(I, R.T @ L - h)
+        wx = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+        return (R @ wx).ravel()
+
+    T, n = 0.5, 500
+    ts = np.linspace(0.0, T, n + 1)
+    sol = solve_ivp(rhs, (0.0, T), np.eye(3).ravel(), t_eval=ts, rtol=1e-11, atol=1e-12,
+                    method="DOP853")
+    w_ref = np.array([np.linalg.solve(I, y.reshape(3, 3).T @ L - h) for y in sol.y.T])
+    traj = integrate([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, *w0], T, T / n, om_d=omega_d(rotors), p=p)
+    np.testing.assert_allclose(traj[:, 10:13], w_ref, atol=1e-7)
+    # The precession: rolling (p > 0) with M2 spinning clockwise drives the pitch rate q < 0.
+    assert w_ref[10, 1] < -0.01 and traj[10, 11] < -0.01
 
 
 @pytest.mark.parametrize("yaw", [0.0, 1.0, -2.5])
@@ -102,13 +167,14 @@ def test_free_fall_energy_conserved():
                                atol=1e-9)
 
 
-@pytest.mark.parametrize("om_d", [0.0, 2000.0])
-def test_torque_free_rotation_invariants(om_d):
+@pytest.mark.parametrize("rotors", [(0.0,) * 4, (400.0, 1400.0, 300.0, 1300.0)])
+def test_torque_free_rotation_invariants(rotors):
     rng = np.random.default_rng(22)
     w0 = np.array([3.0, -2.0, 5.0])
     s0 = [0, 0, 0, 0, 0, 0, *random_unit_quat(rng), *w0]
     I = np.diag([ASYM.ixx, ASYM.iyy, ASYM.izz])
-    h_rotor = ASYM.rotor_inertia * om_d * E_Z     # rotor angular momentum, body frame
+    om_d = omega_d(rotors)                         # 0 or 2000 rad/s
+    h_rotor = rotor_h(rotors, ASYM)                # rotor angular momentum from the spins
     traj = integrate(s0, 2.0, 0.001, om_d=om_d)
 
     def ke(w):
