@@ -24,11 +24,20 @@ KEYS = ("state", "truth", "ref", "sp", "thrust", "torque", "rotors")
 LOCKSTEP_KEYS = ("state", "ref", "sp", "thrust", "torque", "rotors")
 
 
+def _nothing(*_) -> None:
+    pass
+
+
 class FlightTable:
+    """``on_filed(key, ns)`` is told of each new stamp a key files, ``on_started(ns)`` of
+    each episode start seen (quad_bringup.steps.StepKeeper keeps every step from them)."""
+
     def __init__(self):
         self.lock = threading.Lock()
         self.status = {}
         self.status_seq = 0
+        self.on_filed = _nothing
+        self.on_started = _nothing
         self.clear()
 
     def clear(self) -> None:
@@ -78,6 +87,7 @@ class FlightTable:
             if key == "state" and ns > self.last_stamp:
                 self.last_stamp = ns
             self.newest[key] = max(self.newest[key], ns)
+        self.on_filed(key, ns)
 
     def settled_ns(self) -> int:
         """Every lockstep topic has filed a message at or after this stamp. Each topic's
@@ -138,6 +148,7 @@ class FlightTable:
             return False
         with self.lock:
             self.episode_starts.add(tick[1])
+        self.on_started(tick[1])
         return True
 
     def on_status(self, msg):

@@ -29,6 +29,7 @@ from quad_bringup.flight_table import LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS, Fli
 from quad_core import messages as M
 from quad_core.contract import publishers as contract_publishers
 from quad_bringup import metrics
+from quad_bringup.steps import StepKeeper
 from quad_bringup.metrics import COLUMNS
 from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, REPLAY_REQUEST_TOPIC, QoSProfile,
                                  SourceGuard, guarded_subscription, replay_topic)
@@ -43,20 +44,29 @@ class FlightRecorder(FlightTable):
     """``subscribe=False``: no subscriptions of its own but ``status``; whoever already
     takes the topics raw (the launcher's GraphRecorder) hands each message to
     ``tap(topic)``'s handler, so a recorded flight is delivered to the launcher once, not
-    twice (each delivery costs the 2-core machine two thread wake-ups)."""
+    twice (each delivery costs the 2-core machine two thread wake-ups).
+
+    With its own subscriptions and ``period_ns``, it keeps every step of the lockstep
+    topics in ``keeper`` (quad_bringup.steps.StepKeeper), as the MCAP recorder does."""
 
     # The topics of the table (the plant's clock aside), as quad_core.contract types them.
     TOPICS = tuple((M.message_type(t), t) for t in TABLE_TOPICS)
 
-    def __init__(self, node, prefix: str = "", subscribe: bool = True):
+    def __init__(self, node, prefix: str = "", subscribe: bool = True, period_ns: int = 0):
         super().__init__()
+        from std_msgs.msg import String
         self.node = node
         p = self.prefix = prefix
         self.subs = {}
         # Fully qualified name -> raw handler (the node's namespace and remappings apply).
         self.taps = {node.resolve_topic_name(p + t): self.handler(t) for _, t in self.TOPICS}
-
         self.guards = {}
+        self.keeper = StepKeeper(period_ns, LOCKSTEP_KEYS) if subscribe and period_ns \
+            else None
+        if self.keeper is not None:
+            for key in LOCKSTEP_KEYS:
+                self.keeper.track(key)
+            self.on_filed, self.on_started = self.keeper.file, self.keeper.start
 
         def sub(msg_type, topic, qos):
             # Raw: the serialized bytes, read by quad_core.wire (same values as the message
@@ -72,12 +82,11 @@ class FlightRecorder(FlightTable):
                 name = replay_topic(node.resolve_topic_name(p + topic))
                 self.subs[name], self.guards[name] = guarded_subscription(
                     node, msg_type, name, self.handler(topic), QOS_RECORD, raw=True)
-            from std_msgs.msg import String
-            # In the graph's namespace (a probe outside it records ``prefix``'s graph).
-            self._req = node.create_publisher(String, p + REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
+        # In the graph's namespace (a probe outside it records ``prefix``'s graph); a
+        # tapped recorder asks nothing (its MCAP recorder does).
+        self._req = node.create_publisher(String, p + REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP) \
+            if subscribe else None
         sub(DiagnosticStatus, "status", QOS_LATCHED)
-        self._held = None             # (episode start, last stamp held contiguously)
-        self._asked = 0.0
 
     KEY_TOPIC = {"state": "state", "ref": "reference", "sp": "attitude_setpoint",
                  "thrust": "thrust", "torque": "torque", "rotors": "rotor_speeds"}
@@ -88,51 +97,20 @@ class FlightRecorder(FlightTable):
         missing now."""
         gaps = self.missing(start_ns, end_ns, period_ns)
         for key, stamps in gaps.items():
-            self._ask(key, stamps)
+            self.ask(key, stamps[0], stamps[-1])
         return gaps
 
-    def _ask(self, key: str, stamps: list) -> None:
-        """Request the steps ``stamps[0]..stamps[-1]`` of the table key's topic again
-        (a tapped recorder has no requests of its own: its MCAP recorder asks)."""
-        req = getattr(self, "_req", None)
-        if req is not None:
+    def ask(self, key: str, first_ns: int, last_ns: int) -> None:
+        """Request the steps first..last of the table key's topic again."""
+        if self._req is not None:
             from std_msgs.msg import String
             topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
-            req.publish(String(data=f"{topic} {stamps[0]} {stamps[-1]}"))
+            self._req.publish(String(data=f"{topic} {first_ns} {last_ns}"))
 
-    def held_ns(self, period_ns: int) -> int:
-        """The stamp up to which every lockstep topic holds every step of the latest
-        episode (-1 before its start is known). What the recorder's own subscriptions
-        acknowledge on ``record_ack`` when there is no MCAP recorder."""
-        with self.lock:
-            if not self.episode_starts:
-                return -1
-            start = max(self.episode_starts)
-            if self._held is None or self._held[0] != start:
-                self._held = (start, start - period_ns)
-            ns = self._held[1]
-            while all(ns + period_ns in self.data[k] for k in LOCKSTEP_KEYS):
-                ns += period_ns
-            self._held = (start, ns)
-            return ns
-
-    def repair_behind(self, period_ns: int, every: float = 0.25) -> None:
-        """Ask again (at most every ``every`` s) for the steps each lockstep topic misses
-        between what is held and the newest stamp it has: a reader the publisher matched
-        late, or a step lost or refused."""
-        import time
-        now = time.monotonic()
-        held = self.held_ns(period_ns)
-        if not self.episode_starts or now - self._asked < every \
-                or getattr(self, "_req", None) is None:
-            return
-        self._asked = now
-        with self.lock:
-            newest = dict(self.newest)
-        for key in LOCKSTEP_KEYS:
-            gaps = self.missing(held + period_ns, newest[key], period_ns).get(key)
-            if gaps:
-                self._ask(key, gaps)
+    def may_ask(self, key: str) -> bool:
+        """Whether the key's topic has the graph's own publisher alone again."""
+        g = self.guards.get(self.prefix + self.KEY_TOPIC[key])
+        return g is None or g.publishers in (None, 1)
 
     def refused(self) -> dict:
         """Messages refused on this recorder's own subscriptions: topic -> count."""
@@ -223,22 +201,15 @@ class GraphRecorder:
         self.replays = {replay_topic(t): t for t in self.ours}
         self.guards: dict = {}        # topic -> SourceGuard
         self.malformed: dict = {}     # topic -> messages left out: not a valid message
-        # The step grid of the episode, per stepped topic: stamps held contiguously from
-        # the episode start (contig) and the ones above a gap.
-        self.period_ns = period_ns
-        self.start_ns = None
+        # Every step of the episode, per stepped topic (none without a step grid: real time).
         self.stepped = [t for t in self.ours if not t.endswith("/status")]
-        self.contig: dict = {}
-        self.above: dict = {t: set() for t in self.stepped}
-        self.want_ns = -1             # stamps up to here must be recorded (the end)
-        self.asked: dict = {}         # topic -> wall time of its last replay request
-        self.replay_requests = 0
+        self.keeper = StepKeeper(period_ns, self.stepped,
+                                 optional=[bag.resolve("ground_truth", namespace)]) \
+            if period_ns else None
         self.replayed = 0
         self._req = node.create_publisher(String, REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
         self._req_msg = String()
         self.timer = node.create_timer(period, self.discover)
-        if period_ns:
-            self.repair_timer = node.create_timer(0.1, self.repair)
         self.discover()
 
     def _log(self, text: str) -> None:
@@ -281,6 +252,8 @@ class GraphRecorder:
             self.subs[topic] = self._subscribe(cls, topic, topic, check, request_qos(profiles),
                                                ours)
             if ours and topic in self.stepped:
+                if self.keeper is not None:
+                    self.keeper.track(topic)
                 rt = replay_topic(topic)
                 self.subs[rt] = self._subscribe(cls, rt, topic, check, QOS_RECORD, True,
                                                 replay=True)
@@ -302,7 +275,7 @@ class GraphRecorder:
         decoder, which files it too, or a validator); anything else is left out and
         counted (``refused``, ``malformed``), so a reader of flight.mcap only ever meets
         messages the nodes took. A replay is recorded only for a step still missing."""
-        stepped = topic in self.above
+        stepped = topic in self.stepped
         ch_offset = [None]
 
         def write(data: bytes) -> None:
@@ -316,7 +289,8 @@ class GraphRecorder:
                         return
                     ch_offset[0] = ch.stamp_offset
                 stamp = bag.read_stamp(data, ch_offset[0])
-                if replay and (stamp is None or self._has(topic, stamp)):
+                if replay and (stamp is None or self.keeper is None
+                               or self.keeper.has(topic, stamp)):
                     return
             if check is not None and check(data) is False:
                 self.malformed[topic] = self.malformed.get(topic, 0) + 1
@@ -329,38 +303,20 @@ class GraphRecorder:
                     return           # the disk refused it: not recorded (error)
                 if replay:
                     self.replayed += 1
-                if stamp is not None:
+                if stamp is not None and self.keeper is not None:
                     self._file(topic, stamp, data)
         return write
 
-    # -- the step grid -------------------------------------------------------------------
-    def _has(self, topic: str, stamp: int) -> bool:
-        c = self.contig.get(topic)
-        return (c is not None and stamp <= c) or stamp in self.above[topic]
-
+    # -- every step (StepKeeper) ---------------------------------------------------------
     def _file(self, topic: str, stamp: int, data: bytes) -> None:
-        """Note that ``topic`` holds ``stamp`` (under self.lock)."""
-        if self.start_ns is None and topic.endswith("/episode_time") and self.period_ns:
+        """Note that ``topic`` holds ``stamp`` (under self.lock); the episode's first
+        ``episode_time`` gives the step grid its start."""
+        keeper = self.keeper
+        if keeper.start_ns is None and topic.endswith("/episode_time"):
             got = W.decode_time_reference(data)[1]
             if got is not None:
-                self.start_ns = got[1]
-                for t in self.stepped:
-                    self.contig[t] = self.start_ns - self.period_ns
-                    self._advance(t)
-        c = self.contig.get(topic)
-        if c is None or stamp > c:
-            self.above[topic].add(stamp)
-            if c is not None:
-                self._advance(topic)
-
-    def _advance(self, topic: str) -> None:
-        above, c, step = self.above[topic], self.contig[topic], self.period_ns
-        for s in [s for s in above if s <= c]:
-            above.discard(s)
-        while c + step in above:
-            c += step
-            above.discard(c)
-        self.contig[topic] = c
+                keeper.start(got[1])
+        keeper.file(topic, stamp)
 
     def missing(self) -> list:
         """Lockstep topics not yet subscribed and matched with the graph's own publisher
@@ -387,61 +343,28 @@ class GraphRecorder:
     def ready(self) -> bool:
         return not self.missing()
 
-    def settled_ns(self) -> int:
-        """Every recorded lockstep topic (but status) holds every step up to this stamp
-        (-1 before the episode's grid is known)."""
-        with self.lock:
-            if self.start_ns is None:
-                return -1
-            vals = [self.contig[t] for t in self.stepped
-                    if t in self.bag.channels and not t.endswith("/ground_truth")]
-            return min(vals) if vals else -1
+    def ask(self, topic: str, first_ns: int, last_ns: int) -> None:
+        """Request the steps first..last of ``topic`` again (``replay/<topic>``)."""
+        self._req_msg.data = f"{topic} {first_ns} {last_ns}"
+        self._req.publish(self._req_msg)
 
-    def complete(self, ns: int) -> bool:
-        """True once every recorded lockstep topic holds every step up to ``ns``."""
-        self.want_ns = max(self.want_ns, ns)
-        return self.settled_ns() >= ns
-
-    def repair(self) -> None:
-        """Ask for the steps a topic misses below the newest it holds (or below
-        ``want_ns``), once its only publisher is the graph's own again."""
-        import time
-        if self.start_ns is None or self.bag.closed:
-            return
-        now = time.monotonic()
-        with self.lock:
-            gaps = []
-            for t in self.stepped:
-                if t not in self.bag.channels or (t.endswith("/ground_truth")
-                                                  and self.bag.channels[t].count == 0):
-                    continue
-                top = max(max(self.above[t], default=-1), self.want_ns)
-                lo = self.contig[t] + self.period_ns
-                if top >= lo:
-                    gaps.append((t, lo, top))
-        for t, lo, top in gaps:
-            g = self.guards.get(t)
-            if g is not None and g.publishers not in (None, 1):
-                continue             # still a foreign publisher: ask when it is gone
-            if now - self.asked.get(t, -1e9) < 0.25:
-                continue
-            self.asked[t] = now
-            self.replay_requests += 1
-            self._req_msg.data = f"{t} {lo} {top}"
-            self._req.publish(self._req_msg)
+    def may_ask(self, topic: str) -> bool:
+        """Whether ``topic`` has the graph's own publisher alone again (the recording is
+        still open)."""
+        g = self.guards.get(topic)
+        return not self.bag.closed and (g is None or g.publishers in (None, 1))
 
     def refused(self) -> dict:
         """Lockstep messages left out because their topic had a foreign publisher."""
         return {t: g.refused for t, g in self.guards.items() if g.refused}
 
     def stamp_counts(self) -> dict:
-        """Lockstep topic -> steps it holds from the episode start (contiguously or not)."""
+        """Lockstep topic -> steps it holds from the episode start (contiguously or not);
+        without a step grid, the distinct stamps of each."""
+        if self.keeper is not None and self.keeper.start_ns is not None:
+            return self.keeper.counts()
         with self.lock:
-            if self.start_ns is None or not self.period_ns:
-                return {t: self.bag.channels[t].stamps for t in self.stepped
-                        if t in self.bag.channels and self.bag.channels[t].count}
-            return {t: (self.contig[t] - self.start_ns) // self.period_ns + 1
-                    + len(self.above[t]) for t in self.stepped
+            return {t: self.bag.channels[t].stamps for t in self.stepped
                     if t in self.bag.channels and self.bag.channels[t].count}
 
     @property
@@ -465,7 +388,7 @@ class GraphRecorder:
         info["mcap_skipped_topics"] = dict(self.skipped)
         info["mcap_refused_foreign"] = self.refused()
         info["mcap_refused_malformed"] = dict(self.malformed)
-        info["mcap_replay_requests"] = self.replay_requests
+        info["mcap_replay_requests"] = self.keeper.requests if self.keeper else 0
         info["mcap_replayed_messages"] = self.replayed
         return info
 

@@ -1,0 +1,73 @@
+"""What ``fly`` records, one object whatever the options: the flight table (flight.csv)
+always, every topic into flight.mcap with ``--record``, and in lockstep every step kept
+one way (quad_bringup.steps.StepKeeper) and acknowledged to the plant (RecordAck).
+
+The keeper is fed by whichever subscriptions deliver the lockstep topics to this process:
+the MCAP recorder's (which hand each message to the table too), or the table's own without
+``--record``; that one is also who asks for the missing steps again.
+"""
+from __future__ import annotations
+
+import time
+
+from quad_bringup.recorder import FlightRecorder, GraphRecorder, RecordAck
+
+ACK_PERIOD = 0.02        # s (wall) between the recorder's acknowledgements
+REPAIR_PERIOD = 0.1      # s (wall) between looks for missing steps
+
+
+class Recording:
+    def __init__(self, node, mcap_path, namespace: str, period_ns: int, lockstep: bool,
+                 publishers: dict):
+        """``mcap_path``: flight.mcap, or None (``--no-record``: the table alone)."""
+        step_ns = period_ns if lockstep else 0       # real time: no step grid to keep
+        self.table = FlightRecorder(node, subscribe=mcap_path is None, period_ns=step_ns)
+        self.mcap = GraphRecorder(node, mcap_path, namespace, taps=self.table.tap,
+                                  period_ns=step_ns, publishers=publishers) \
+            if mcap_path is not None else None
+        source = self.mcap if self.mcap is not None else self.table
+        self.keeper, self._source = source.keeper, source
+        if self.keeper is not None:
+            # The plant runs at most its record_window ahead of what is acknowledged here.
+            self.ack = RecordAck(node, self.keeper.settled_ns, every_ns=period_ns)
+            node.create_timer(ACK_PERIOD, self.ack.update)
+            node.create_timer(REPAIR_PERIOD, self.repair)
+
+    def repair(self) -> None:
+        self.keeper.repair(time.monotonic(), self._source.ask, self._source.may_ask)
+
+    def connected(self) -> bool:
+        """The table's subscriptions have their publishers."""
+        return self.table.connected()
+
+    def lagging(self) -> list:
+        """Lockstep topics flight.mcap does not record from their own publisher alone yet
+        (quad_bringup.recorder.GraphRecorder.missing)."""
+        return self.mcap.missing() if self.mcap is not None else []
+
+    def held_ns(self) -> int:
+        """The rows up to here will not change any more: every step kept (lockstep), or
+        every topic past it (real time: quad_bringup.flight_table.FlightTable.settled_ns)."""
+        return self.keeper.settled_ns() if self.keeper is not None else \
+            self.table.settled_ns()
+
+    def complete(self, final_ns: int) -> bool:
+        """Every lockstep topic holds the last step (and, in lockstep, every one before)."""
+        return self.table.complete(final_ns) and (self.keeper is None
+                                                  or self.keeper.complete(final_ns))
+
+    @property
+    def error(self) -> OSError | None:
+        """The disk error that ended flight.mcap, or None (quad_bringup.runfolder)."""
+        return self.mcap.error if self.mcap is not None else None
+
+    def flush(self) -> None:
+        if self.mcap is not None:
+            self.mcap.flush()
+
+    def close(self) -> tuple:
+        """(flight.mcap's figures, steps held per recorded lockstep topic); both empty
+        without flight.mcap."""
+        if self.mcap is None:
+            return {}, {}
+        return self.mcap.close(), self.mcap.stamp_counts()
