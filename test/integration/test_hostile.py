@@ -435,7 +435,9 @@ def test_a_realtime_helix_under_two_cpu_hogs_runs_at_realtime_priority_and_repor
     steps can explain. Whether a 100 Hz loop of four Python processes keeps every deadline
     beside two CPU hogs depends on the machine: that is measured (the figures are printed),
     not asserted; without the priority even the outcome is (named, and the exit code 1)."""
-    from quad_bringup.launcher import DEADLINE_KEYS, FINAL, REALTIME_FIFO, REALTIME_NICE
+    from quad_bringup.supervision import REALTIME_FIFO, REALTIME_NICE
+    from quad_bringup.verdict import DEADLINE_KEYS
+    from quad_core.lockstep import ENDED as FINAL
     with cpu_hogs(2):
         p, run, s = fly(tmp_path, "rt", "--mode", "realtime", "--duration", "40", "--no-plots")
     rt = s["realtime_priority"]

@@ -28,34 +28,23 @@ import sys
 import threading
 import time
 
-import numpy as np
-
-from quad_bringup.metrics import COLUMNS, FAR_OFF_M
 from quad_bringup.runfolder import RunFolder, check_name, disk_problem
 
-from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
-                                node_args, pick_domain_id, release_domain_id, rss_mb,
-                                scheduling_report, stop_all)
+from quad_bringup.graph import (NODES, gains_files, graph_env, graph_nodes, node_args,
+                                pick_domain_id, release_domain_id, stop_all)
+from quad_bringup.supervision import (NODE_DIED, PLANT_SILENT, TIMEOUT,  # noqa: F401
+                                      Patience, Supervisor, cpu, rss)
+from quad_bringup.verdict import (FAR_OFF, RECORD_INCOMPLETE, check_record,  # noqa: F401
+                                  draw_plots, report, write_summary)
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
-from quad_core.dds import DDS_PROFILE_VAR
+from quad_core.dds import DDS_PROFILE_VAR, lease_s
 from quad_core.environment import check_ros_environment
 from quad_core.lockstep import ENDED
 
 FINAL = ENDED            # the plant's outcomes that end a flight (quad_core.lockstep)
 RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder (lockstep)
-REALTIME_NICE = -10      # scheduling priority of the nodes in real-time mode
-REALTIME_FIFO = 10       # SCHED_FIFO priority before that (1..99; kernel IRQ threads run at 50)
-ACK_PERIOD = 0.02        # s (wall) between the recorder's acknowledgements
-RSS_WARMUP_S = 10.0      # s of simulated flight before the "start" memory sample
-TAKE_EVERY_NS = 1_000_000_000     # the flight table is taken from the recorder every 1 s
-
-# What fly decides itself, beside the plant's outcomes (FINAL) and the disk's (DISK_FULL,
-# DISK_ERROR in quad_bringup.runfolder): a node died, the flight took longer than
-# --timeout, the run folder lacks steps, the flight ended far off the reference.
-NODE_DIED, TIMEOUT, RECORD_INCOMPLETE, FAR_OFF = (
-    "node_died", "timeout", "record_incomplete", "far_off")
-DEADLINE_KEYS = ("command_latency_ms_p50", "command_latency_ms_p99", "command_latency_ms_max",
-                 "late_steps", "missed_states", "max_loop_gap_ms", "waiting_steps")
+# fly's own outcomes: quad_bringup.supervision (NODE_DIED, TIMEOUT, PLANT_SILENT) and
+# quad_bringup.verdict (RECORD_INCOMPLETE, FAR_OFF); the disk's: quad_bringup.runfolder.
 
 
 def node_specs(config: str, gains: str | None, overrides: dict, namespace: str,
@@ -164,7 +153,8 @@ def _terminate(signum, frame):
 
 @dataclass
 class Flight:
-    """One ``fly``: what its steps share, from the command line to the console report."""
+    """One ``fly``: what its steps share, from the command line to the console report.
+    The flight loop is quad_bringup.supervision's, the verdict quad_bringup.verdict's."""
     a: argparse.Namespace
     overrides: dict
     specs: list
@@ -172,6 +162,7 @@ class Flight:
     period_ns: int
     domain: int
     say: Callable
+    plant_values: dict
     run: RunFolder | None = None
     env: dict = field(default_factory=dict)
     # ROS
@@ -182,8 +173,7 @@ class Flight:
     # the flight
     procs: list = field(default_factory=list)
     priority: object = None
-    rec: object = None
-    graph_rec: object = None
+    recording: object = None          # quad_bringup.recording.Recording
     t_start: float = 0.0
     t_first: float | None = None
     t_end: float = 0.0
@@ -194,19 +184,11 @@ class Flight:
     rss_start: dict | None = None
     cpu_first: dict = field(default_factory=dict)
     chunks: list = field(default_factory=list)
-    taken_ns: int = 0
-    # supervision of the flight loop
-    reset: object = None
-    reset_at: float | None = None     # when the plant was asked to start (None: not yet)
-    last_print: float = 0.0
-    graph_up: float | None = None     # when the graph was connected (the recording may lag)
-    warned: bool = False
-    last_flush: float = 0.0
     # after the flight
     codes: dict = field(default_factory=dict)
     rss_end: dict = field(default_factory=dict)
     cpu_end: dict = field(default_factory=dict)
-    recording: dict = field(default_factory=dict)
+    mcap_info: dict = field(default_factory=dict)
     stamp_counts: dict = field(default_factory=dict)
     table: object = None
     plant: dict = field(default_factory=dict)
@@ -222,7 +204,7 @@ class Flight:
                    lockstep=plant_values["mode"] == "lockstep",
                    period_ns=int(round(plant_values["control_period"] * 1e9)),
                    domain=a.domain_id if a.domain_id is not None else pick_domain_id(),
-                   say=say)
+                   say=say, plant_values=plant_values)
 
     def _release_domain(self) -> None:
         if self.a.domain_id is None:
@@ -259,7 +241,7 @@ class Flight:
             DDS_PROFILE_VAR) if k in self.env})
         import rclpy  # noqa: F401 (imported once the environment is set)
         from quad_core.node_tools import make_executor  # noqa: F401
-        from quad_bringup.recorder import FlightRecorder  # noqa: F401
+        from quad_bringup.recording import Recording  # noqa: F401
         from quad_bringup.metrics import summarize  # noqa: F401
         from rclpy.signals import SignalHandlerOptions  # noqa: F401
         signal.signal(signal.SIGTERM, _terminate)
@@ -292,8 +274,9 @@ class Flight:
         it too (a bug is kept in ``bug``, raised once the graph is stopped)."""
         try:
             self._start_recording()
-            self._spawn_nodes()
-            self._supervise()
+            sup = Supervisor(self, Patience.of(self.plant_values, lease_s(self.env)))
+            sup.spawn_nodes()
+            sup.run()
         except KeyboardInterrupt:
             self.status, self.message = "aborted", "Ctrl-C"
             self.say("fly: Ctrl-C, stopping the graph")
@@ -302,158 +285,43 @@ class Flight:
                 self.bug, self.status, self.message = e, "aborted", f"launcher error: {e!r}"
             else:                # e.g. the node logs' folder could not be made
                 self.run.fail(e)
-                self.status, self.message = self.run.outcome(self.graph_rec)
+                self.status, self.message = self.run.outcome(self.recording)
         except Exception as e:   # noqa: BLE001 (a bug: the graph is stopped, then it is raised)
             self.bug, self.status, self.message = e, "aborted", f"launcher error: {e!r}"
         self.t_end = time.monotonic()
 
-    def _take(self, before_ns=None) -> None:
-        rows = self.rec.take_rows(before_ns)
+    def take(self, before_ns=None) -> None:
+        """The table's rows before ``before_ns`` (all if None) into flight.csv."""
+        rows = self.recording.table.take_rows(before_ns)
         if len(rows) and self.run.csv.append(rows):
             self.chunks.append(rows)
 
     def _start_recording(self) -> None:
-        # Recording: the MCAP recorder's subscriptions feed the flight table too (one
-        # delivery per message to this process, not two).
-        from quad_bringup.recorder import FlightRecorder, GraphRecorder, RecordAck
-        a, node, period_ns = self.a, self.node, self.period_ns
-        self.rec = rec = FlightRecorder(node, subscribe=not a.record)
+        from quad_bringup.recording import Recording
         from quad_core.contract import publishers
-        self.graph_rec = (GraphRecorder(node, self.run.path / "flight.mcap", a.namespace,
-                                        taps=rec.tap, period_ns=period_ns if self.lockstep else 0,
-                                        publishers=publishers(a.position, a.attitude))
-                          if a.record else None)
-        if self.lockstep:
-            # The plant runs at most RECORD_WINDOW steps ahead of what is recorded.
-            settled = self.graph_rec.settled_ns if self.graph_rec is not None else \
-                (lambda: rec.held_ns(period_ns))
-            ack = RecordAck(node, settled, every_ns=period_ns)
-            node.create_timer(ACK_PERIOD, ack.update)
-        self.ex.add_node(node)
+        a = self.a
+        self.recording = Recording(
+            self.node, self.run.path / "flight.mcap" if a.record else None, a.namespace,
+            self.period_ns, self.lockstep, publishers(a.position, a.attitude))
+        self.ex.add_node(self.node)
         from quad_core.node_tools import spin as spin_until_shutdown
         self.spin = threading.Thread(target=spin_until_shutdown, args=(self.ex, self.ctx),
                                      daemon=True)
         self.spin.start()
-
-    def _spawn_nodes(self) -> None:
-        a = self.a
-        self.say(f"fly: config {a.config}, loops {a.position} + {a.attitude}, "
-                 f"ROS_DOMAIN_ID={self.domain}, run folder {self.run.path}")
-        # Real time: the nodes are the vehicle's loop and run before other work on the
-        # machine (SCHED_FIFO where the system permits it, else nice -10, else as they are;
-        # the nodes block on DDS between steps, so a moderate FIFO priority leaves the
-        # machine its CPUs).
-        for pkg, exe, args in self.specs:
-            self.procs.append(Process(pkg, exe, args, self.env, self.run.path / "logs",
-                                      nice=0 if self.lockstep else REALTIME_NICE,
-                                      realtime_priority=0 if self.lockstep else REALTIME_FIFO))
-        self.priority = None if self.lockstep else scheduling_report(
-            self.procs, REALTIME_FIFO, REALTIME_NICE)
-
-    def _supervise(self) -> None:
-        """The flight loop: start the plant once everything is recorded, hand the rows over
-        as they settle, and stop at the first reason to (``_ended``)."""
-        from std_srvs.srv import Trigger
-        self.reset = self.node.create_client(Trigger, "plant/reset")
-        self.last_flush = self.t_start
-        while True:
-            time.sleep(0.05)
-            now = time.monotonic()
-            st = dict(self.rec.status)
-            self._ask_to_start(now)
-            self._note_progress(now, st)
-            self._take_settled()
-            self._flush(now)
-            if self._ended(now, st):
-                break
-            self._print_progress(now, st)
-
-    def _ask_to_start(self, now: float) -> None:
-        from std_srvs.srv import Trigger
-        if self.reset_at is None and self.rec.connected() and self.reset.service_is_ready():
-            self.graph_up = self.graph_up or now
-            lagging = self.graph_rec.missing() if self.graph_rec is not None else []
-            if lagging and now - self.graph_up > 10.0 and not self.warned:
-                # The flight table comes through the same subscriptions: wait on.
-                self.say(f"fly: still waiting for {', '.join(lagging)} to be recorded (10 s)")
-                self.warned = True
-            if not lagging:
-                self.reset.call_async(Trigger.Request())
-                self.reset_at = now
-        elif self.reset_at is not None and self.t_first is None and now - self.reset_at > 5.0:
-            self.reset_at = None      # the request or its answer got lost: ask again
-
-    def _note_progress(self, now: float, st: dict) -> None:
-        if self.t_first is None and self.rec.last_stamp >= 0:
-            self.t_first = now
-            self.cpu_first = _cpu(self.procs)
-        if self.rss_start is None and _sim_time(st) >= RSS_WARMUP_S:
-            self.rss_start = _rss(self.procs)
-
-    def _take_settled(self) -> None:
-        rec = self.rec
-        if self.graph_rec is not None and self.lockstep:
-            held = self.graph_rec.settled_ns()
-        elif self.lockstep:
-            # No MCAP recorder: the table's own subscriptions ask for what they miss.
-            rec.repair_behind(self.period_ns)
-            held = rec.held_ns(self.period_ns)
-        else:
-            held = rec.settled_ns()
-        settled = min(rec.last_stamp - TAKE_EVERY_NS, held)
-        if settled - self.taken_ns > TAKE_EVERY_NS:
-            # Hand the rows over as the flight goes, into flight.csv (the last second
-            # stays behind, and so does every stamp a topic has not passed yet).
-            self.taken_ns = settled
-            self._take(self.taken_ns)
-
-    def _flush(self, now: float) -> None:
-        if now - self.last_flush > 1.0:
-            if self.graph_rec is not None:
-                self.graph_rec.flush()
-            self.run.check_still_there()
-            self.last_flush = now
-
-    def _ended(self, now: float, st: dict) -> bool:
-        """Whether the flight is over (the disk, the plant, a dead node, the timeout), with
-        ``status`` and ``message`` saying why."""
-        if self.run.error(self.graph_rec) is not None:
-            self.status, self.message = self.run.outcome(self.graph_rec)
-            return True
-        if st.get("outcome") in FINAL:
-            self.status, self.message = st["outcome"], st.get("message", "")
-            return True
-        dead = [p for p in self.procs if not p.alive()]
-        if dead:
-            self.died = died = dead[0]
-            self.status = NODE_DIED
-            self.message = f"{died.name} exited with {died.proc.returncode}"
-            return True
-        if now - self.t_start > self.a.timeout:
-            self.status, self.message = TIMEOUT, f"no end within {self.a.timeout} s"
-            return True
-        return False
-
-    def _print_progress(self, now: float, st: dict) -> None:
-        if now - self.last_print > 5.0 and self.t_first is not None:
-            self.last_print = now
-            sim = _sim_time(st)
-            self.say(f"  t = {sim:7.2f} s simulated, {now - self.t_first:6.1f} s wall, "
-                     f"real-time factor {sim / max(1e-9, now - self.t_first):5.1f}")
 
     def drain_and_stop(self) -> None:
         """Let the recorder drain (unless the disk failed or a bug ended the flight), then
         stop the nodes and rclpy whatever happens."""
         import rclpy
         try:
-            if self.run.error(self.graph_rec) is None and self.rec is not None \
+            if self.recording is not None and self.run.error(self.recording) is None \
                     and self.bug is None:
                 self._drain()
         except KeyboardInterrupt:
             pass
         finally:
-            self.rss_end = _rss(self.procs)
-            self.cpu_end = _cpu(self.procs)
+            self.rss_end = rss(self.procs)
+            self.cpu_end = cpu(self.procs)
             self.codes = stop_all(self.procs)
             # The spin thread ends with the context; no exception may leave it running (the
             # interpreter's exit would destroy the executor under it: "terminate called").
@@ -464,202 +332,36 @@ class Flight:
 
     def _drain(self) -> None:
         # Let the recorder drain its queues up to the final state before stopping the
-        # nodes.
-        rec, graph_rec, lockstep, period_ns = (self.rec, self.graph_rec, self.lockstep,
-                                               self.period_ns)
-        final_ns = int(round(float(rec.status.get("sim_time", "0")) * 1e9))
-        deadline = time.monotonic() + (15.0 if lockstep else 5.0)   # time for replays
-        while not (rec.complete(final_ns)
-                   and (graph_rec is None or graph_rec.complete(final_ns))
-                   and (graph_rec is not None or not lockstep
-                        or rec.held_ns(period_ns) >= final_ns)) \
-                and time.monotonic() < deadline and self.run.error(graph_rec) is None:
-            if graph_rec is None and lockstep:
-                rec.repair_behind(period_ns)
+        # nodes (in lockstep, with time for the replays of what it lacks).
+        rec = self.recording
+        final_ns = int(round(float(rec.table.status.get("sim_time", "0")) * 1e9))
+        deadline = time.monotonic() + (15.0 if self.lockstep else 5.0)
+        while not rec.complete(final_ns) and time.monotonic() < deadline \
+                and self.run.error(rec) is None:
             time.sleep(0.02)
 
     def close_record(self) -> None:
         """Close flight.mcap and flight.csv (the last rows in), give the domain id back; a
         disk error found now overrides the plant's outcome or the timeout."""
-        run, graph_rec = self.run, self.graph_rec
-        self.recording = graph_rec.close() if graph_rec is not None else {}
-        self.stamp_counts = graph_rec.stamp_counts() if graph_rec is not None else {}
+        run, rec = self.run, self.recording
+        if rec is not None:
+            self.mcap_info, self.stamp_counts = rec.close()
         self._release_domain()
-        if self.rec is not None and run.error(graph_rec) is None:
-            self._take()
+        if rec is not None and run.error(rec) is None:
+            self.take()
         run.csv.close()
         run.check_still_there()
-        if run.error(graph_rec) is not None and (self.status in FINAL
-                                                 or self.status == TIMEOUT):
-            self.status, self.message = run.outcome(graph_rec)
+        if run.error(rec) is not None and (self.status in FINAL or self.status == TIMEOUT):
+            self.status, self.message = run.outcome(rec)
 
     def write_summary(self) -> None:
-        """summary.json: the metrics, the record's check and fly's verdict on the flight."""
-        from quad_bringup.metrics import summarize
-        rec = self.rec
-        self.table = np.concatenate(self.chunks) if self.chunks else \
-            np.zeros((0, len(COLUMNS)))
-        self.plant = plant = dict(rec.status) if rec is not None else {}
-        self.summary = summarize(self.table)
-        steps = int(plant.get("steps", 0))
-        self.record = record = check_record(
-            self.table, steps, self.period_ns, self.stamp_counts,
-            self.lockstep and int(plant.get("episode", "0") or 0) > 0)
-        record["foreign_publishers_seen"] = plant.get("foreign_publishers_seen", "")
-        record["refused_by_recorder"] = rec.refused() if rec is not None else {}
-        record["table_conflicts"] = rec.conflicts if rec is not None else 0
-        flight_status = self.status
-        self._judge()
-        self.summary.update(self._summary_fields(flight_status, steps))
-        if not self.lockstep:
-            self.summary["deadlines"] = {k: _num(plant.get(k)) for k in DEADLINE_KEYS}
-            self.summary["failsafe_steps"] = int(plant.get("failsafe_steps", 0))
-            self.summary["realtime_priority"] = self.priority
-        if steps > 0:
-            self.summary["cpu_ms_per_step"] = sum(self.summary["cpu_s"].values()) * 1e3 / steps
-        if self.run.error(self.graph_rec) is not None:
-            record.update(complete=False, problem=self.message,
-                          kept=self.run.kept(self.recording))
-        self.run.write_summary(self.summary)
-        self.status, self.message = self.summary["exit_status"], self.summary["message"]
-
-    def _judge(self) -> None:
-        """A finished flight is not a success when its record lacks steps or it ended far
-        off the reference."""
-        if self.status == "finished" and not self.record["complete"]:
-            self.status = RECORD_INCOMPLETE
-            self.message = self.record["problem"]
-        elif self.status == "finished" and self.summary.get("far_off"):
-            self.status = FAR_OFF
-            self.message = (f"finished {self.summary['final_position_error_m']:.2f} m off the "
-                            f"reference (more than {FAR_OFF_M} m at the end)")
-
-    def _summary_fields(self, flight_status: str, steps: int) -> dict:
-        a, plant, period_ns = self.a, self.plant, self.period_ns
-        wall = (self.t_end - self.t_first) if self.t_first else math.nan
-        sim_time = steps * period_ns * 1e-9          # what the plant flew, from its status
-        return {
-            "config": a.config, "position_loop": a.position, "attitude_loop": a.attitude,
-            "exit_status": self.status, "flight_outcome": flight_status,
-            "message": self.message, "wall_time_s": wall, "sim_time_s": sim_time,
-            "steps": steps, "real_time_factor": sim_time / wall if wall else math.nan,
-            "control_period_s": period_ns * 1e-9,
-            "saturated_steps": int(plant.get("saturated_steps", 0)),
-            "plant_refused_inputs": int(plant.get("refused_inputs", 0)),
-            "plant_refused": plant.get("refused", ""),
-            "resent_ticks": int(plant.get("resent_ticks", 0)),
-            "held_for_foreign_publishers_s": float(plant.get("foreign_held_s", 0.0)),
-            "record": self.record,
-            "node_exit_codes": self.codes, "ros_domain_id": self.domain,
-            "gains_file": a.gains, "overrides": self.overrides, **self.recording,
-            # MiB per process after RSS_WARMUP_S of simulated flight and at the end
-            "rss_mb": {k: {"start": (self.rss_start or {}).get(k, math.nan), "end": v}
-                       for k, v in self.rss_end.items()},
-            # CPU s per process from the first step to the end (2 cores: the graph is
-            # CPU-bound when their sum per step nears twice the wall time per step)
-            "cpu_s": {k: v - self.cpu_first.get(k, math.nan)
-                      for k, v in self.cpu_end.items()}}
+        write_summary(self)
 
     def draw_plots(self) -> None:
-        """The figures (not with --no-plots, a failed disk or fewer than two rows); a disk
-        that refuses them changes the outcome and summary.json says so."""
-        run, run_dir, a = self.run, self.run.path, self.a
-        if run.error(self.graph_rec) is None and not a.no_plots and len(self.table) > 1:
-            from quad_bringup.plots import plot_flight
-            try:
-                plot_flight(self.table, run_dir, f"({a.config}, {a.position} + {a.attitude})")
-            except OSError as e:
-                if disk_problem(e) is None:
-                    raise
-                e.filename = e.filename or str(run_dir / "fig*.png")
-                self._figures_failed(e)
-        run.release()
-
-    def _figures_failed(self, e: OSError) -> None:
-        # A figure cut short is no figure: they are all redrawn by ./quad plot RUN. The
-        # record itself (flight.csv, flight.mcap) is whole.
-        run, run_dir = self.run, self.run.path
-        run.fail(e)
-        for f in run_dir.glob("fig*.png"):
-            try:
-                f.unlink()
-            except OSError:
-                pass
-        status, why = run.outcome(self.graph_rec)
-        message = f"the figures could not be written: {why} (./quad plot {run_dir} " \
-                  f"draws them)"
-        self.summary.update(exit_status=status, message=message)
-        self.record["kept"] = run.kept(self.recording)
-        run.write_summary(self.summary)
-        self.status, self.message = self.summary["exit_status"], self.summary["message"]
+        draw_plots(self)
 
     def report(self) -> int:
-        """The console report; the exit code (a launcher bug is raised here)."""
-        run, say, status, message, record = (self.run, self.say, self.status, self.message,
-                                             self.record)
-        if self.died is not None:
-            say(f"fly: {self.died.name} died; last lines of its log:\n{self.died.log_tail()}")
-        bad_exit = {k: v for k, v in self.codes.items() if v not in (0,)}
-        say(f"fly: {status} {message}")
-        if not record["complete"] or run.error(self.graph_rec) is not None:
-            # One line, whatever --quiet says: what the run folder lacks and what it holds.
-            head = f"THE RECORD IS INCOMPLETE: {record['problem']}" if not record["complete"] \
-                else f"{status}: {message}"
-            kept = f"; kept: {run.kept(self.recording)}" \
-                if run.error(self.graph_rec) is not None else ""
-            kept += f"; {run.summary_problem}" if run.summary_problem else \
-                ("; summary.json written" if kept else "")
-            print(f"fly: {head}{kept}", file=sys.stderr, flush=True)
-        if "max_abs_err_x" in self.summary:
-            say("fly: max |error| after 5 s: x {max_abs_err_x:.4f} m, y {max_abs_err_y:.4f} m, "
-                "z {max_abs_err_z:.4f} m; max tilt {max_tilt_deg:.1f} deg; "
-                "real-time factor {real_time_factor:.1f}".format(**self.summary))
-        if bad_exit:
-            say(f"fly: nodes that did not exit cleanly: {bad_exit}")
-        if self.bug is not None:
-            raise self.bug
-        print(run.path)
-        return 0 if status == "finished" and not bad_exit else 1
-
-
-def _num(v):
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return None
-    return int(f) if f.is_integer() and abs(f) < 2**53 else f
-
-
-def check_record(table, steps: int, period_ns: int, stamp_counts: dict,
-                 lockstep: bool) -> dict:
-    """Does the run folder hold every step the plant flew? In lockstep it must: one row per
-    step (t = 0, dt, ..., steps dt) with no empty cell, and every recorded lockstep topic a
-    message for each step. A real-time flight records what crossed the graph (a late
-    command is not a lost one), so only the rows are counted there."""
-    out = {"rows": int(len(table)), "expected_rows": steps + 1, "complete": True,
-           "problem": ""}
-    if not lockstep:
-        return out
-    problems = []
-    if len(table) != steps + 1:
-        problems.append(f"flight.csv has {len(table)} of {steps + 1} steps")
-    if len(table):
-        k = np.rint(table[:, 0] * 1e9 / period_ns)
-        gaps = int(np.count_nonzero(np.diff(k) != 1))
-        if gaps or k[0] != 0:
-            problems.append(f"{gaps} gaps in the steps of flight.csv")
-        empty = int(np.count_nonzero(np.isnan(table).any(axis=1)))
-        if empty:
-            problems.append(f"{empty} rows with empty cells")
-        out["missing_steps"] = int(steps + 1 - len(np.unique(k)))
-    short = {t: n for t, n in stamp_counts.items() if n < steps + 1}
-    if short:
-        problems.append("flight.mcap lacks steps of " + ", ".join(
-            f"{t} ({n} of {steps + 1})" for t, n in sorted(short.items())))
-    out["mcap_stamps"] = stamp_counts
-    if problems:
-        out.update(complete=False, problem="; ".join(problems))
-    return out
+        return report(self)
 
 
 def preflight(a):
@@ -718,22 +420,6 @@ def rcl_text(v) -> str:
     return repr(v)
 
 
-
-def _sim_time(status: dict) -> float:
-    """Simulated time into the episode, from the plant's status (NaN before the first)."""
-    return float(status.get("sim_time", "nan")) - float(status.get("episode_start", 0.0))
-
-
-def _cpu(procs) -> dict:
-    out = {p.name: p.cpu_s() for p in procs}
-    out["launcher"] = cpu_s()
-    return out
-
-
-def _rss(procs) -> dict:
-    out = {p.name: p.rss_mb() for p in procs}
-    out["launcher"] = rss_mb()
-    return out
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from quad_bringup import bag
 from quad_core import wire as W
 from quad_sim.deadlines import Deadlines
 from quad_bringup.flight_table import FlightTable
-from quad_bringup.launcher import check_record
+from quad_bringup.verdict import check_record
 from quad_bringup.runfolder import make_run_dir
 from quad_bringup.metrics import COLUMNS
 from quad_bringup.preflight import (PreflightError, check_domain_id, check_namespace, coerce,
@@ -116,8 +116,28 @@ def test_check_record_names_every_kind_of_hole():
     assert not r["complete"] and "1 rows with empty cells" in r["problem"]
     r = check_record(full, 100, 10_000_000, {"/state": 101, "/thrust": 97}, True)
     assert not r["complete"] and "/thrust (97 of 101)" in r["problem"]
-    # Real time records what crossed the graph: no step grid to hold it to.
-    assert check_record(full[:50], 100, 10_000_000, counts, False)["complete"]
+    # Nothing flown (no episode): nothing to hold the record to.
+    assert check_record(full[:0], 100, 10_000_000, {}, True, flown=False)["complete"]
+
+
+def test_check_record_of_a_realtime_flight_says_what_it_lost():
+    """Real time steps at a fixed period too: every step t = k dt must have its row; what
+    is lost is counted and its largest hole given in s. Empty cells (a late command) and
+    the MCAP's stamps are not held against it."""
+    full = _table(2000)
+    r = check_record(full, 2000, 10_000_000, {}, False)
+    assert r["complete"] and r["missing_steps"] == 0 and r["largest_hole_s"] == 0.0
+    late = full.copy()
+    late[5, 23] = np.nan
+    assert check_record(late, 2000, 10_000_000, {"/thrust": 3}, False)["complete"]
+    holed = np.delete(full, np.arange(600, 1116), axis=0)     # 516 steps, 5.16 s
+    r = check_record(holed, 2000, 10_000_000, {}, False)
+    assert not r["complete"] and r["missing_steps"] == 516
+    assert r["largest_hole_s"] == pytest.approx(5.16, abs=1e-9)
+    assert "lacks 516 of 2001 steps" in r["problem"] and "5.16 s" in r["problem"]
+    # The last steps lost (the launcher stopped at the end) and the first.
+    r = check_record(full[10:-30], 2000, 10_000_000, {}, False)
+    assert r["missing_steps"] == 40 and r["largest_hole_s"] == pytest.approx(0.30, abs=1e-9)
 
 
 # -- recordings ----------------------------------------------------------------------------

@@ -45,3 +45,19 @@ def use_dds_profile(env: dict) -> dict:
         if path:
             env[DDS_PROFILE_VAR] = path
     return env
+
+
+DEFAULT_LEASE_S = 20.0     # Fast DDS's participant lease where a profile names none
+
+
+def lease_s(env: dict) -> float:
+    """s: how long a participant that says nothing stays known to its peers (the
+    ``leaseDuration`` of the Fast DDS profile ``env`` names; Fast DDS's default without)."""
+    import re
+    path = env.get(DDS_PROFILE_VAR)
+    try:
+        text = Path(path).read_text() if path else ""
+    except OSError:
+        text = ""
+    m = re.search(r"<leaseDuration>\s*<sec>(\d+)</sec>\s*<nanosec>(\d+)</nanosec>", text)
+    return int(m.group(1)) + int(m.group(2)) * 1e-9 if m else DEFAULT_LEASE_S
