@@ -3,8 +3,12 @@ real run folders."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import subprocess
 import sys
+
+from quad_bringup.graph import graph_env
+from quad_core.dds import DDS_PROFILE_VAR
 
 
 def _cmd(tmp_path, name, *args):
@@ -33,3 +37,40 @@ def fly_at_once(tmp_path, names, *args, timeout=600):
         done = subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr)
         out[n] = _result(done, tmp_path, n)
     return out
+
+
+def launch(tmp_path, name, domain, *args, profile=None):
+    """fly as its own process (``python -m quad_bringup.launcher``, so its pid is the
+    launcher's) in ``domain``; ``profile``: a Fast DDS profile instead of the stack's."""
+    env = graph_env(domain)
+    if profile is not None:
+        env[DDS_PROFILE_VAR] = str(profile)
+    return subprocess.Popen(
+        [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
+         name, "--no-plots", "--domain-id", str(domain), *args],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+
+
+def node_pid(exe: bytes, domain: int) -> int | None:
+    """The pid of this project's node ``exe`` (e.g. b"/lib/quad_sim/plant") in ``domain``."""
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / "environ").read_bytes().split(b"\0")
+            cmd = (d / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in env and exe in cmd:
+            return int(d.name)
+    return None
+
+
+def summary(tmp_path, name) -> dict:
+    return json.loads((tmp_path / name / "summary.json").read_text())
+
+
+def under_way(tmp_path, name) -> bool:
+    """flight.csv of the run has its first rows (the flight is flying)."""
+    csv = tmp_path / name / "flight.csv"
+    return csv.exists() and csv.read_text().count("\n") > 1

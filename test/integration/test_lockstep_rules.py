@@ -3,7 +3,6 @@ a tumbling vehicle, an intruder there before the start, a vehicle that drifts of
 docs/design.md (Lockstep) says what each rule is."""
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -11,37 +10,12 @@ import sys
 import time
 from pathlib import Path
 
-from flights import fly
+from flights import fly, launch, node_pid, summary, under_way
 from harness import wait_for
 from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
-from quad_core.dds import DDS_PROFILE_VAR, dds_profile
+from quad_core.dds import dds_profile
 
 TOOLS = Path(__file__).parent / "tools"
-
-
-def _pid_of(exe: bytes, domain: int) -> int | None:
-    """The pid of this project's node ``exe`` (e.g. b"/lib/quad_sim/plant") in ``domain``."""
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            env = (d / "environ").read_bytes().split(b"\0")
-            cmd = (d / "cmdline").read_bytes()
-        except OSError:
-            continue
-        if f"ROS_DOMAIN_ID={domain}".encode() in env and exe in cmd:
-            return int(d.name)
-    return None
-
-
-def _launch(tmp_path, name, domain, *args, profile=None):
-    env = graph_env(domain)
-    if profile is not None:
-        env[DDS_PROFILE_VAR] = str(profile)
-    return subprocess.Popen(
-        [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
-         name, "--no-plots", "--domain-id", str(domain), *args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
 
 def _fly(tmp_path, name, *args, profile=None, stop_plant_for=0.0):
@@ -49,12 +23,10 @@ def _fly(tmp_path, name, *args, profile=None, stop_plant_for=0.0):
     the flight is under way, then continued. Returns (launcher, stderr, summary)."""
     domain = pick_domain_id()
     try:
-        launcher = _launch(tmp_path, name, domain, *args, "--quiet", profile=profile)
+        launcher = launch(tmp_path, name, domain, *args, "--quiet", profile=profile)
         if stop_plant_for:
-            csv = tmp_path / name / "flight.csv"
-            wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
-                     "the flight to be under way")
-            plant = wait_for(lambda: _pid_of(b"/lib/quad_sim/plant", domain), 30, "the plant")
+            wait_for(lambda: under_way(tmp_path, name), 120, "the flight to be under way")
+            plant = wait_for(lambda: node_pid(b"/lib/quad_sim/plant", domain), 30, "the plant")
             os.kill(plant, signal.SIGSTOP)
             try:
                 time.sleep(stop_plant_for)      # the fault itself: the plant stands still
@@ -63,7 +35,7 @@ def _fly(tmp_path, name, *args, profile=None, stop_plant_for=0.0):
         out, err = launcher.communicate(timeout=600)
     finally:
         release_domain_id(domain)
-    return launcher, err, _summary(tmp_path, name)
+    return launcher, err, summary(tmp_path, name)
 
 
 def _long_lease_profile(tmp_path) -> Path:
@@ -77,10 +49,6 @@ def _long_lease_profile(tmp_path) -> Path:
     out = tmp_path / "fastdds_lease20.xml"
     out.write_text(text.replace(old, "<leaseDuration><sec>20</sec>"))
     return out
-
-
-def _summary(tmp_path, name) -> dict:
-    return json.loads((tmp_path / name / "summary.json").read_text())
 
 
 def test_a_plant_stopped_for_longer_than_its_command_timeout_resumes_to_the_same_flight(
@@ -123,7 +91,7 @@ def test_an_intruder_there_before_the_start_is_named_and_the_start_is_held(tmp_p
              "--max-wait", "120"], env=graph_env(domain), stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True)
         try:
-            launcher = _launch(tmp_path, "intruded", domain, "--duration", "5",
+            launcher = launch(tmp_path, "intruded", domain, "--duration", "5",
                                "--set", "plant.startup_timeout=10.0")
             out, err = launcher.communicate(timeout=300)
         finally:
@@ -131,7 +99,7 @@ def test_an_intruder_there_before_the_start_is_named_and_the_start_is_held(tmp_p
             intruder.communicate(timeout=30)
     finally:
         release_domain_id(domain)
-    s = _summary(tmp_path, "intruded")
+    s = summary(tmp_path, "intruded")
     assert launcher.returncode == 1, err[-3000:]
     assert s["exit_status"] == "command_timeout"
     assert "foreign publishers on /state from /intruder" in s["message"], s["message"]

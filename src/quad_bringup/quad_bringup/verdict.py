@@ -10,6 +10,7 @@ import numpy as np
 
 from quad_bringup.metrics import COLUMNS, FAR_OFF_M
 from quad_bringup.runfolder import disk_problem
+from quad_bringup.supervision import PLANT_SILENT
 from quad_core.lockstep import FINISHED
 
 # What fly decides of a finished flight: the run folder lacks steps, or the flight ended
@@ -78,7 +79,7 @@ def write_summary(f) -> None:
     f.table = np.concatenate(f.chunks) if f.chunks else np.zeros((0, len(COLUMNS)))
     f.plant = plant = dict(rec.status) if rec is not None else {}
     f.summary = summarize(f.table)
-    steps = int(plant.get("steps", 0))
+    steps = _steps_flown(f, int(plant.get("steps", 0)))
     f.record = record = check_record(f.table, steps, f.period_ns, f.stamp_counts, f.lockstep,
                                      flown=int(plant.get("episode", "0") or 0) > 0)
     record["foreign_publishers_seen"] = plant.get("foreign_publishers_seen", "")
@@ -97,6 +98,14 @@ def write_summary(f) -> None:
         record.update(complete=False, problem=f.message, kept=f.run.kept(f.mcap_info))
     f.run.write_summary(f.summary)
     f.status, f.message = f.summary["exit_status"], f.summary["message"]
+
+
+def _steps_flown(f, steps: int) -> int:
+    """The plant's step count from its last status; a plant gone silent said it last
+    before the steps recorded since: the last row's step then."""
+    if f.status == PLANT_SILENT and len(f.table):
+        return max(steps, int(round(f.table[-1, 0] * 1e9 / f.period_ns)))
+    return steps
 
 
 def _judge(f) -> None:
