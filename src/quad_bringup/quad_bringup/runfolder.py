@@ -293,10 +293,12 @@ class RunFolder:
         if self._error is None:
             self._error = e
 
-    def error(self, graph_rec=None) -> OSError | None:
-        """The first disk error of the run folder's writers (None: none so far)."""
+    def error(self, recording=None) -> OSError | None:
+        """The first disk error of the run folder's writers: flight.csv's, or the
+        ``recording``'s (quad_bringup.recording.Recording: flight.mcap's) (None: none so
+        far)."""
         if self._error is None:
-            for e in (self.csv.error, getattr(graph_rec, "error", None)):
+            for e in (self.csv.error, recording.error if recording is not None else None):
                 if e is not None:
                     self._error = e
                     break
@@ -317,9 +319,9 @@ class RunFolder:
             self._error = FileNotFoundError(errno.ENOENT, "the run folder was deleted",
                                             str(self.path))
 
-    def outcome(self, graph_rec=None) -> tuple:
+    def outcome(self, recording=None) -> tuple:
         """(exit status, message) of the first disk error."""
-        e = self.error(graph_rec)
+        e = self.error(recording)
         if self.gone:
             return DISK_ERROR, f"the run folder was deleted ({self.path})"
         status = DISK_FULL if e.errno in FULL_ERRNOS else DISK_ERROR
