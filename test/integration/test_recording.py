@@ -303,12 +303,17 @@ class FakeNode:
 
     def __init__(self, topics, qos):
         self.topics, self.qos, self.warnings, self.subscribed = topics, qos, [], {}
+        self.callbacks, self.published = {}, []
+
+    def count_publishers(self, topic):
+        return 1
 
     def create_timer(self, period, cb):
         return SimpleNamespace(cancel=lambda: None)
 
     def create_publisher(self, msg_type, topic, qos):
-        return SimpleNamespace(publish=lambda msg: None, topic_name=topic)
+        return SimpleNamespace(publish=lambda msg: self.published.append((topic, msg.data)),
+                               topic_name=topic)
 
     def get_topic_names_and_types(self):
         return list(self.topics.items())
@@ -321,7 +326,8 @@ class FakeNode:
 
     def create_subscription(self, msg_type, topic, cb, qos, raw=False, event_callbacks=None):
         self.subscribed[topic] = (msg_type, qos, raw)
-        return SimpleNamespace(get_publisher_count=lambda: 1)
+        self.callbacks[topic] = cb
+        return SimpleNamespace(get_publisher_count=lambda: 1, topic_name=topic)
 
 
 def test_topic_type_failures_are_logged_not_fatal(tmp_path):
@@ -344,3 +350,37 @@ def test_topic_type_failures_are_logged_not_fatal(tmp_path):
     _, summary, _ = read_all(tmp_path / "f.mcap")
     schemas = {c.topic: summary.schemas.get(c.schema_id) for c in summary.channels.values()}
     assert schemas["/chatter"].data and schemas["/late"].data == b""
+
+
+def test_the_mcap_recorder_keeps_every_step_and_asks_for_the_holes(tmp_path):
+    """GraphRecorder fed serialized messages directly (no DDS): the episode's start from
+    episode_time, every step held per topic (StepKeeper), a hole asked for on
+    record_replay, the replay filling it, a replay of a step held already left out."""
+    from quad_core import wire as W
+    from quad_core.node_tools import QOS_LOCKSTEP
+    from quad_core.types import VehicleState
+    from quad_bringup.recorder import GraphRecorder
+    step, t0 = 10_000_000, 50_000_000
+    node = FakeNode({"/state": ["nav_msgs/msg/Odometry"],
+                     "/episode_time": ["sensor_msgs/msg/TimeReference"]}, QOS_LOCKSTEP)
+    rec = GraphRecorder(node, tmp_path / "f.mcap", period_ns=step)
+    state, ep = node.callbacks["/state"], node.callbacks["/episode_time"]
+    replay = node.callbacks["/replay/state"]
+    for k in (0, 1, 3, 4):
+        state(W.encode_state(t0 + k * step, VehicleState()))
+    assert rec.keeper.settled_ns() == -1                    # the start is not known yet
+    ep(W.encode_time_reference(t0, t0, "plant"))
+    assert rec.keeper.settled_ns() == t0                    # /episode_time: t0 alone
+    assert rec.keeper.contig["/state"] == t0 + step         # /state: a hole at step 2
+    assert not rec.keeper.complete(t0 + 4 * step)
+    rec.keeper.repair(1.0, rec.ask, rec.may_ask)
+    assert ("record_replay", f"/state {t0 + 2 * step} {t0 + 4 * step}") in node.published
+    assert ("record_replay", f"/episode_time {t0 + step} {t0 + 4 * step}") in node.published
+    replay(W.encode_state(t0 + 2 * step, VehicleState()))
+    replay(W.encode_state(t0 + 3 * step, VehicleState()))   # held already: not recorded
+    for k in range(1, 5):
+        ep(W.encode_time_reference(t0 + k * step, t0, "plant"))
+    assert rec.keeper.complete(t0 + 4 * step)
+    assert rec.stamp_counts() == {"/state": 5, "/episode_time": 5}
+    info = rec.close()
+    assert info["mcap_replayed_messages"] == 1 and info["mcap_replay_requests"] == 2
