@@ -32,16 +32,13 @@ from quad_bringup.runfolder import RunFolder, check_name, disk_problem
 
 from quad_bringup.graph import (NODES, gains_files, graph_env, graph_nodes, node_args,
                                 pick_domain_id, release_domain_id, stop_all)
-from quad_bringup.supervision import (NODE_DIED, PLANT_SILENT, TIMEOUT,  # noqa: F401
-                                      Patience, Supervisor, cpu, rss)
-from quad_bringup.verdict import (FAR_OFF, RECORD_INCOMPLETE, check_record,  # noqa: F401
-                                  draw_plots, report, write_summary)
+from quad_bringup.supervision import TIMEOUT, Patience, Supervisor, cpu, rss
+from quad_bringup.verdict import draw_plots, report, write_summary
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
 from quad_core.dds import DDS_PROFILE_VAR, lease_s
 from quad_core.environment import check_ros_environment
 from quad_core.lockstep import ENDED
 
-FINAL = ENDED            # the plant's outcomes that end a flight (quad_core.lockstep)
 RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder (lockstep)
 # fly's own outcomes: quad_bringup.supervision (NODE_DIED, TIMEOUT, PLANT_SILENT) and
 # quad_bringup.verdict (RECORD_INCOMPLETE, FAR_OFF); the disk's: quad_bringup.runfolder.
@@ -351,7 +348,7 @@ class Flight:
             self.take()
         run.csv.close()
         run.check_still_there()
-        if run.error(rec) is not None and (self.status in FINAL or self.status == TIMEOUT):
+        if run.error(rec) is not None and (self.status in ENDED or self.status == TIMEOUT):
             self.status, self.message = run.outcome(rec)
 
     def write_summary(self) -> None:
