@@ -12,8 +12,10 @@ does: transient local when every publisher is (so latched topics are captured), 
 when every publisher is.
 
 Both take a lockstep topic only from the graph's own publisher (node_tools.SourceGuard)
-and only as a valid message, and ask for the steps they miss again (record_replay,
-node_tools.ReplayCache). RecordAck tells the plant how far the record is complete.
+and only as a valid message. Whichever of them subscribes to the lockstep topics keeps every
+step the one way (quad_bringup.steps.StepKeeper) and asks for the steps it misses again
+(record_replay, node_tools.ReplayCache); quad_bringup.recording.Recording puts them
+together for ``fly``. RecordAck tells the plant how far the record is complete.
 """
 from __future__ import annotations
 
@@ -174,9 +176,10 @@ class GraphRecorder:
     graph's own publisher and only when it is a valid message (anything else is left out
     and counted), and every step of the episode must reach the file. The steps a topic
     misses (refused while a foreign publisher was on it, or lost) are asked for again on
-    ``record_replay`` and come back from the publisher's ReplayCache on
-    ``replay/<topic>``; ``settled_ns`` (what the plant's ``record_window`` waits for) is the
-    stamp up to which every topic holds every step."""
+    ``record_replay`` (``ask``) and come back from the publisher's ReplayCache on
+    ``replay/<topic>``; ``keeper`` (quad_bringup.steps.StepKeeper, with a step grid) keeps
+    every step and says up to which stamp every topic holds every one (what the plant's
+    ``record_window`` waits for). quad_bringup.recording.Recording drives both."""
 
     def __init__(self, node, path, namespace: str = "", period: float = 0.1, taps=None,
                  period_ns: int = 0, publishers: dict | None = None):
