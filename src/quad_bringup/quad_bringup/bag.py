@@ -34,7 +34,7 @@ from pathlib import Path
 
 from quad_bringup import flight_table
 from quad_bringup.runfolder import WholeWrites
-from quad_core.contract import STEPPED, TOPICS
+from quad_core.contract import GUARDED, LOCKSTEP, TOPICS
 
 PROFILE = "ros2"
 SCHEMA_ENCODING = "ros2msg"
@@ -44,9 +44,12 @@ SEPARATOR = "=" * 80
 # Topics whose stamps are on the plant's (simulated) clock, relative to the graph's namespace
 # ("clock" too: /clock without a namespace, <ns>/clock in one, see graph.node_args).
 SIM_TIME_TOPICS = tuple(t.name for t in TOPICS if t.sim_time)
-# What the plant and the controllers publish at every step: the recorder must hold these
-# before the first tick (the launcher waits for them).
-LOCKSTEP_TOPICS = STEPPED + ("status",)
+# What the graph publishes at every step, and the plant's status: the recorder must hold
+# these before the first tick (the launcher waits for them). quad_core.contract.Topic.lockstep.
+LOCKSTEP_TOPICS = LOCKSTEP
+# The lockstep topics and the others the recorder takes only from the graph's own publisher
+# and only when valid (ground_truth). quad_core.contract.Topic.guarded.
+GUARDED_TOPICS = GUARDED
 
 PRIMITIVES = frozenset(("bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16",
                         "uint16", "int32", "uint32", "int64", "uint64", "string", "wstring"))

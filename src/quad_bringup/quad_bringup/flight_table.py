@@ -11,17 +11,21 @@ import threading
 
 import numpy as np
 
+from quad_core import contract as C
 from quad_core import wire as W
 from quad_core.contract import check_attitude
 from quad_bringup.metrics import COLUMNS
 from quad_core.rotation import quat_to_euler
 
-# The topics (last name component) the table is made of.
-TOPICS = ("state", "ground_truth", "reference", "attitude_setpoint", "thrust", "torque",
-          "rotor_speeds", "episode_time")
-KEYS = ("state", "truth", "ref", "sp", "thrust", "torque", "rotors")
+# The contract's name for the topic the table reads the episode starts from (Topic.table);
+# every other table name is a column group of the rows, filed by stamp.
+EPISODE = "episode"
+# The topics (last name component) the table is made of, and their table names.
+TOPICS = tuple(C.TABLE)
+KEY_TOPIC = {key: topic for topic, key in C.TABLE.items() if key != EPISODE}
+KEYS = tuple(KEY_TOPIC)
 # Every lockstep topic has a message for the last step of a flight.
-LOCKSTEP_KEYS = ("state", "ref", "sp", "thrust", "torque", "rotors")
+LOCKSTEP_KEYS = tuple(k for k, t in KEY_TOPIC.items() if C.BY_NAME[t].stepped)
 
 
 class FlightTable:
@@ -46,10 +50,10 @@ class FlightTable:
         if topic == "status":
             return self.on_status
         return {"state": lambda b: self.on_state(b, "state"),
-                "ground_truth": lambda b: self.on_state(b, "truth"),
-                "reference": self.on_reference, "attitude_setpoint": self.on_setpoint,
+                "truth": lambda b: self.on_state(b, "truth"),
+                "ref": self.on_reference, "sp": self.on_setpoint,
                 "thrust": self.on_thrust, "torque": self.on_torque,
-                "rotor_speeds": self.on_rotors, "episode_time": self.on_episode}[topic]
+                "rotors": self.on_rotors, EPISODE: self.on_episode}[C.TABLE[topic]]
 
     def complete(self, ns: int) -> bool:
         """True once every lockstep topic's message stamped ``ns`` has arrived (the last

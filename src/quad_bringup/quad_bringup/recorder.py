@@ -25,7 +25,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from quad_bringup import bag
 from quad_core import wire as W
-from quad_bringup.flight_table import LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS, FlightTable
+from quad_bringup.flight_table import (KEY_TOPIC, LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS,
+                                       FlightTable)
 from quad_core import messages as M
 from quad_core.contract import publishers as contract_publishers
 from quad_bringup import metrics
@@ -79,8 +80,7 @@ class FlightRecorder(FlightTable):
         self._held = None             # (episode start, last stamp held contiguously)
         self._asked = 0.0
 
-    KEY_TOPIC = {"state": "state", "ref": "reference", "sp": "attitude_setpoint",
-                 "thrust": "thrust", "torque": "torque", "rotors": "rotor_speeds"}
+    KEY_TOPIC = KEY_TOPIC
 
     def repair(self, start_ns: int, end_ns: int, period_ns: int) -> dict:
         """Ask the publishers to send again the steps start..end that are missing (a
@@ -219,7 +219,7 @@ class GraphRecorder:
         self.skipped: dict = {}      # topic -> why it is not recorded
         self.lockstep = [bag.resolve(t, namespace) for t in bag.LOCKSTEP_TOPICS]
         # The graph's own topics: one publisher each, validated before they are recorded.
-        self.ours = set(self.lockstep) | {bag.resolve("ground_truth", namespace)}
+        self.ours = {bag.resolve(t, namespace) for t in bag.GUARDED_TOPICS}
         self.replays = {replay_topic(t): t for t in self.ours}
         self.guards: dict = {}        # topic -> SourceGuard
         self.malformed: dict = {}     # topic -> messages left out: not a valid message

@@ -32,6 +32,11 @@ MAX_ROTOR_SPEED = 1.0e5  # rad/s
 
 @dataclass(frozen=True)
 class Topic:
+    """One topic of the graph. The lists the nodes work from (the plant's foreign-publisher
+    watch, the recorder's lockstep set and subscriptions, the flight table's decoders, the
+    MCAP's simulated-time topics) are derived from these fields; see the derivations below
+    :data:`TOPICS`."""
+
     name: str            # relative name
     type: str            # ROS 2 interface, e.g. "nav_msgs/msg/Odometry"
     publisher: str       # the graph's node that publishes it (its only publisher)
@@ -39,6 +44,36 @@ class Topic:
     stepped: bool = False   # one message per control step, stamped with the step
     sim_time: bool = True   # its header is stamped on the plant's clock
     doc: str = ""
+    # The name its publisher creates it under when not ``name``: "/clock", ROS's clock
+    # topic (remapped to <ns>/clock in a namespace, quad_bringup.graph.node_args).
+    node_name: str = ""
+    # In the record's lockstep set (quad_bringup.bag.LOCKSTEP_TOPICS): the launcher starts
+    # the episode only once the recorder has it from the graph's own publisher alone, and
+    # the recorder guards and validates it. None: as ``stepped``.
+    lockstep: bool | None = None
+    # Taken by the recorder only from the graph's own publisher and only when valid, with
+    # its lost steps asked for again (record_replay). None: as ``lockstep``.
+    guarded: bool | None = None
+    # The plant's foreign-publisher watch holds the flight while it has a second
+    # publisher. None: as ``stepped``.
+    watched: bool | None = None
+    # The flight table's name for its values (quad_bringup.flight_table decodes it);
+    # "" if the table does not read it.
+    table: str = ""
+
+    def __post_init__(self):
+        # Frozen: the defaults that follow other fields are filled in here.
+        if self.lockstep is None:
+            object.__setattr__(self, "lockstep", self.stepped)
+        if self.guarded is None:
+            object.__setattr__(self, "guarded", self.lockstep)
+        if self.watched is None:
+            object.__setattr__(self, "watched", self.stepped)
+
+    @property
+    def published_as(self) -> str:
+        """The name the publishing node uses (``/clock`` for the clock)."""
+        return self.node_name or self.name
 
 
 # Node names of the graph (Figure 2 of the study). The two loops are roles: any position
@@ -105,35 +140,38 @@ def publishers(position: str = DEFAULT_LOOPS[POSITION_LOOP],
     nodes = {PLANT: PLANT, REFERENCE: REFERENCE, RECORDER: RECORDER,
              POSITION_LOOP: loop(POSITION_LOOP, position).node,
              ATTITUDE_LOOP: loop(ATTITUDE_LOOP, attitude).node}
-    return {t.name: nodes[t.publisher] for t in TOPICS}
+    # A participant's publisher is its own node's name.
+    return {t.name: nodes.get(t.publisher, t.publisher) for t in TOPICS}
 
 
-TOPICS = (
-    Topic("clock", "rosgraph_msgs/msg/Clock", PLANT, stepped=True,
+# The graph's own topics.
+GRAPH_TOPICS = (
+    Topic("clock", "rosgraph_msgs/msg/Clock", PLANT, stepped=True, node_name="/clock",
           doc="simulated time; the plant owns it"),
-    Topic("episode_time", "sensor_msgs/msg/TimeReference", PLANT, stepped=True,
+    Topic("episode_time", "sensor_msgs/msg/TimeReference", PLANT, stepped=True, table="episode",
           doc="header.stamp = sim time t of the step; time_ref = the episode's start; the "
               "trajectory runs on t - time_ref"),
-    Topic("state", "nav_msgs/msg/Odometry", PLANT, WORLD_FRAME, stepped=True,
+    Topic("state", "nav_msgs/msg/Odometry", PLANT, WORLD_FRAME, stepped=True, table="state",
           doc="pose in world (ENU), orientation quaternion (x, y, z, w); twist in "
               "child_frame_id base_link (FLU): linear = body-frame velocity, angular = "
               "(p, q, r)"),
     Topic("rotor_speeds", "sensor_msgs/msg/JointState", PLANT, BODY_FRAME, stepped=True,
+          table="rotors",
           doc="name m1..m4, velocity[i] = Omega_i (rad/s), effort[i] = rotor thrust (N)"),
     Topic("reference", "trajectory_msgs/msg/MultiDOFJointTrajectory", REFERENCE, WORLD_FRAME,
-          stepped=True,
+          stepped=True, table="ref",
           doc="one point: transform translation = position (m), rotation = yaw; "
               "velocities[0] linear = velocity (m/s), angular.z = yaw rate; "
               "accelerations[0] linear = acceleration (m/s^2)"),
     Topic("attitude_setpoint", "geometry_msgs/msg/QuaternionStamped", POSITION_LOOP,
-          WORLD_FRAME, stepped=True, doc="desired attitude (phi_d, theta_d, psi_d)"),
+          WORLD_FRAME, stepped=True, table="sp", doc="desired attitude (phi_d, theta_d, psi_d)"),
     Topic("thrust", "geometry_msgs/msg/WrenchStamped", POSITION_LOOP, BODY_FRAME, stepped=True,
-          doc="force.z = U1 (N)"),
+          table="thrust", doc="force.z = U1 (N)"),
     Topic("torque", "geometry_msgs/msg/WrenchStamped", ATTITUDE_LOOP, BODY_FRAME, stepped=True,
-          doc="torque = (U2, U3, U4) (N m)"),
-    Topic("status", "diagnostic_msgs/msg/DiagnosticStatus", PLANT, sim_time=False,
+          table="torque", doc="torque = (U2, U3, U4) (N m)"),
+    Topic("status", "diagnostic_msgs/msg/DiagnosticStatus", PLANT, sim_time=False, lockstep=True,
           doc="latched: the episode's outcome and the plant's figures"),
-    Topic("ground_truth", "nav_msgs/msg/Odometry", PLANT, WORLD_FRAME,
+    Topic("ground_truth", "nav_msgs/msg/Odometry", PLANT, WORLD_FRAME, guarded=True, table="truth",
           doc="as state, without sensor noise (published only when noise is on)"),
     Topic("reference_path", "nav_msgs/msg/Path", REFERENCE, WORLD_FRAME,
           doc="latched: the whole reference trajectory, for viewers"),
@@ -147,9 +185,75 @@ TOPICS = (
           doc="'<topic> <first ns> <last ns>': the publisher of <topic> sends those steps "
               "again on replay/<topic>"),
 )
+
+
+# -- lockstep participants declared outside quad_core -----------------------------------
+# A package adds a participant to the graph with an entry point of this group in its
+# setup.py: entry_points={"quad_core.participants": ["<name> = <module>:<attribute>"]},
+# the attribute a Topic or a sequence of Topics (docs/design.md, Adding a participant).
+PARTICIPANTS_GROUP = "quad_core.participants"
+
+
+class ParticipantError(ValueError):
+    """A participant's declaration does not fit the contract (the message names it)."""
+
+
+def participant_topics(entry_points, graph_topics=GRAPH_TOPICS) -> tuple:
+    """The topics the ``entry_points`` (importlib.metadata.EntryPoint, or anything with
+    ``name``, ``value`` and ``load()``) declare, in the order of their names;
+    ParticipantError when one does not load or its topics clash with the graph's."""
+    taken = {t.name: "the graph" for t in graph_topics}
+    out = []
+    for ep in sorted(entry_points, key=lambda e: e.name):
+        where = f"participant {ep.name!r} ({PARTICIPANTS_GROUP}: {ep.value})"
+        try:
+            declared = ep.load()
+        except Exception as e:       # noqa: BLE001 (whatever its import raises)
+            raise ParticipantError(f"{where} does not load: {e!r}") from e
+        topics = (declared,) if isinstance(declared, Topic) else tuple(declared)
+        for t in topics:
+            if not isinstance(t, Topic):
+                raise ParticipantError(f"{where}: {t!r} is not a quad_core.contract.Topic")
+            if not t.name or t.name.startswith("/") or not t.publisher:
+                raise ParticipantError(f"{where}: topic {t.name!r} needs a relative name "
+                                       f"and a publisher")
+            if t.name in taken:
+                raise ParticipantError(f"{where}: topic {t.name!r} is already declared by "
+                                       f"{taken[t.name]}")
+            if t.table:
+                raise ParticipantError(f"{where}: topic {t.name!r}: the flight table's "
+                                       f"columns are the graph's own (table must be \"\")")
+            taken[t.name] = where
+            out.append(t)
+    return tuple(out)
+
+
+def installed_participants() -> tuple:
+    """The topics of every installed participant (entry points of PARTICIPANTS_GROUP)."""
+    from importlib.metadata import entry_points
+    return participant_topics(entry_points(group=PARTICIPANTS_GROUP))
+
+
+# Every topic: the graph's, then the installed participants'. The only list of topics;
+# every other one is derived from it here or by the module that uses it.
+TOPICS = GRAPH_TOPICS + installed_participants()
+
+
+def names(topics, field: str) -> tuple:
+    """The names of the ``topics`` whose ``field`` is true, in their order."""
+    return tuple(t.name for t in topics if getattr(t, field))
+
+
 BY_NAME = {t.name: t for t in TOPICS}
 # One message per control step, in the order the graph's cycle sends them.
-STEPPED = tuple(t.name for t in TOPICS if t.stepped)
+STEPPED = names(TOPICS, "stepped")
+# The record's lockstep set, and every topic the recorder guards (Topic.lockstep, .guarded).
+LOCKSTEP = names(TOPICS, "lockstep")
+GUARDED = names(TOPICS, "guarded")
+# The plant's foreign-publisher watch, under the names the publishers use (Topic.watched).
+WATCHED = tuple(t.published_as for t in TOPICS if t.watched)
+# Topic -> the flight table's name for it (Topic.table).
+TABLE = {t.name: t.table for t in TOPICS if t.table}
 
 
 def omega_d(omega) -> float:

@@ -57,6 +57,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from quad_core import contract as C
 from quad_core import lockstep as L
 from quad_core import messages as M
 from quad_sim import viz
@@ -163,9 +164,9 @@ def build_plant(v: dict) -> Plant:
 
 WATCH_PERIOD = 0.02    # s (wall), the lockstep watchdog
 FOREIGN_CHECK_PERIOD = 0.1   # s (wall), graph queries for foreign publishers
-# The lockstep topics the plant watches for publishers other than the graph's own.
-WATCHED = ("thrust", "torque", "state", "reference", "attitude_setpoint", "rotor_speeds",
-           "episode_time", "/clock")
+# The lockstep topics the plant watches for publishers other than the graph's own
+# (quad_core.contract.Topic.watched: the stepped topics and any participant's).
+WATCHED = C.WATCHED
 
 
 class PlantViz:
