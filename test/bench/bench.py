@@ -295,23 +295,18 @@ def bench_conversions(n=20000) -> dict:
 def bench_messages(duration, tmp) -> dict:
     """Messages per control step on each topic of one flight (raw probe: no decoding)."""
     from diagnostic_msgs.msg import DiagnosticStatus
-    from geometry_msgs.msg import QuaternionStamped, WrenchStamped
     from harness import Graph, wait_for
-    from nav_msgs.msg import Odometry
+    from quad_bringup import bag
+    from quad_core import messages as M
+    from quad_core.contract import STEPPED
     from quad_core.node_tools import QOS_LATCHED, QOS_PUB
-    from rosgraph_msgs.msg import Clock
-    from sensor_msgs.msg import JointState, TimeReference
-    from trajectory_msgs.msg import MultiDOFJointTrajectory
     g = Graph(tmp / "messages")
     try:
         status = {}
         g.node.create_subscription(DiagnosticStatus, "status", lambda m: status.update(
             {kv.key: kv.value for kv in m.values}), QOS_LATCHED)
         g.start_stack(plant={"duration": duration, "autostart": "false"})
-        topics = {"/clock": Clock, "/episode_time": TimeReference, "/state": Odometry,
-                  "/rotor_speeds": JointState, "/reference": MultiDOFJointTrajectory,
-                  "/attitude_setpoint": QuaternionStamped, "/thrust": WrenchStamped,
-                  "/torque": WrenchStamped}
+        topics = {bag.resolve(t): M.message_type(t) for t in STEPPED}
         counts = dict.fromkeys(topics, 0)
         subs = []
         for t, ty in topics.items():

@@ -21,6 +21,7 @@ from rcl_interfaces.srv import DescribeParameters, SetParameters
 
 from harness import wait_for
 from quad_bringup import bag
+from quad_core.contract import STEPPED
 from quad_bringup.recorder import read_csv, write_csv
 from flights import fly
 from harness import double_param
@@ -31,8 +32,7 @@ PATH_LENGTH = 12          # < the 31 poses of a 3 s flight at viz_period 0.1: th
 GRAPH_TOPICS = {"/clock", "/episode_time", "/state", "/ground_truth", "/rotor_speeds",
                 "/reference", "/reference_path", "/attitude_setpoint", "/thrust", "/torque",
                 "/status", "/diagnostics", "/path", "/markers", "/rosout", "/parameter_events"}
-LOCKSTEP = ("/clock", "/episode_time", "/state", "/rotor_speeds", "/reference",
-            "/attitude_setpoint", "/thrust", "/torque")
+LOCKSTEP = tuple(bag.resolve(t) for t in STEPPED)
 
 
 def read_all(path):

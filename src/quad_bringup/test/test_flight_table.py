@@ -128,3 +128,18 @@ def test_status_is_read_from_the_message_object():
     st = DiagnosticStatus(message="finished", values=[KeyValue(key="steps", value="20001")])
     ft.handler("status")(st)
     assert ft.status == {"steps": "20001", "message": "finished"} and ft.status_seq == 1
+
+
+def test_the_tables_topics_and_the_records_sets_are_derived_from_the_contract():
+    from quad_bringup import bag
+    from quad_bringup import flight_table as F
+    from quad_core import contract as C
+    assert set(TOPICS) == {"state", "ground_truth", "reference", "attitude_setpoint", "thrust",
+                           "torque", "rotor_speeds", "episode_time"}
+    assert F.KEY_TOPIC == {"state": "state", "truth": "ground_truth", "ref": "reference",
+                           "sp": "attitude_setpoint", "thrust": "thrust", "torque": "torque",
+                           "rotors": "rotor_speeds"}
+    assert set(F.LOCKSTEP_KEYS) == set(F.KEYS) - {"truth"}      # ground_truth: not stepped
+    assert all(callable(FlightTable().handler(t)) for t in TOPICS)
+    assert bag.LOCKSTEP_TOPICS == C.STEPPED + ("status",)
+    assert bag.GUARDED_TOPICS == bag.LOCKSTEP_TOPICS + ("ground_truth",)
