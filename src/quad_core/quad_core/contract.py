@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import sys
 
 from quad_core.rotation import quat_to_euler, quat_to_matrix
 from quad_core.types import Reference, VehicleState
@@ -234,9 +235,19 @@ def installed_participants() -> tuple:
     return participant_topics(entry_points(group=PARTICIPANTS_GROUP))
 
 
+def _participants_or_exit() -> tuple:
+    """installed_participants(); a declaration that does not fit ends the process with its
+    one-line reason (exit 2) instead of a traceback from whichever import came first."""
+    try:
+        return installed_participants()
+    except ParticipantError as e:
+        print(f"quad_core.contract: {e}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
 # Every topic: the graph's, then the installed participants'. The only list of topics;
 # every other one is derived from it here or by the module that uses it.
-TOPICS = GRAPH_TOPICS + installed_participants()
+TOPICS = GRAPH_TOPICS + _participants_or_exit()
 
 
 def names(topics, field: str) -> tuple:

@@ -91,25 +91,31 @@ def test_two_participants_may_not_declare_the_same_topic(declared):
         C.participant_topics([declared("a", "ONE"), declared("b", "ONE")])
 
 
-def test_an_installed_entry_point_adds_its_topics_to_every_derived_list(tmp_path):
-    """A dist-info folder with entry_points.txt on PYTHONPATH, as pip installs a package
-    (or colcon a setup.py with entry_points): a fresh interpreter's contract has its topic
-    in every list, published by its own node."""
+def _installed(tmp_path, attr: str, code: str) -> subprocess.CompletedProcess:
+    """``code`` run by a fresh interpreter with a participant installed as pip (or colcon,
+    from a setup.py with entry_points) installs one: a dist-info folder with
+    entry_points.txt on PYTHONPATH, naming ``declared_topics:<attr>``."""
     (tmp_path / "declared_topics.py").write_text(DECLARATION.format(name="relayed",
                                                                     node="relay"))
     info = tmp_path / "declared_participant-0.1.dist-info"
-    info.mkdir()
+    info.mkdir(exist_ok=True)
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: declared-participant\n"
                                    "Version: 0.1\n")
     (info / "entry_points.txt").write_text(f"[{C.PARTICIPANTS_GROUP}]\n"
-                                           "relay = declared_topics:ONE\n")
+                                           f"relay = declared_topics:{attr}\n")
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(tmp_path), env.get("PYTHONPATH"))
                                         if p)
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=60, check=False)
+
+
+def test_an_installed_entry_point_adds_its_topics_to_every_derived_list(tmp_path):
+    """A fresh interpreter's contract has the installed participant's topic in every
+    list, published by its own node."""
     code = ("import json; from quad_core import contract as C; print(json.dumps("
             "[C.STEPPED, C.LOCKSTEP, C.GUARDED, C.WATCHED, C.publishers()]))")
-    p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                       text=True, timeout=60, check=False)
+    p = _installed(tmp_path, "ONE", code)
     assert p.returncode == 0, p.stderr
     stepped, lockstep, guarded, watched, publishers = json.loads(p.stdout)
     assert stepped == [*C.STEPPED, "relayed"]
@@ -117,3 +123,10 @@ def test_an_installed_entry_point_adds_its_topics_to_every_derived_list(tmp_path
     assert guarded == [*C.GUARDED, "relayed"]
     assert watched == [*C.WATCHED, "relayed"]
     assert publishers == {**C.publishers(), "relayed": "relay"}
+
+
+def test_an_installed_declaration_that_does_not_fit_ends_the_import_in_one_line(tmp_path):
+    p = _installed(tmp_path, "CLASH", "import quad_core.contract")
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert "participant 'relay'" in p.stderr and "'state' is already declared" in p.stderr
