@@ -3,8 +3,9 @@
 quad_core.participants (``tools/relay_participant``, put on PYTHONPATH for the graph's
 processes), and nothing of the plant, the recorder or the launcher names it. The graph
 then treats it as its own: the launcher waits for it before the first tick, flight.mcap
-holds every step of it and the record check counts them, and the plant's foreign-publisher
-watch holds the flight while a second node publishes on it. The flight itself is the
+holds every step of it (the steps the relay loses come back through its replays, while
+the plant's record window holds the flight) and the record check counts them, and the
+plant's foreign-publisher watch holds the flight while a second node publishes on it. The flight itself is the
 graph's flight without the relay, byte for byte."""
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ TOOLS = Path(__file__).parent / "tools"
 PARTICIPANT = TOOLS / "relay_participant"
 RELAYED = "/reference_relayed"
 DURATION = 20.0
+LOST = 30             # steps the relay loses at the start
 
 
 def _participant_env(env: dict) -> dict:
@@ -101,8 +103,10 @@ def test_a_relay_declared_by_an_entry_point_is_waited_for_recorded_and_watched(t
                  f"the launcher to wait for {RELAYED}")
         assert not (tmp_path / "relayed" / "flight.csv").exists() or \
             (tmp_path / "relayed" / "flight.csv").read_text().count("\n") <= 1
-        relay = subprocess.Popen([sys.executable, str(TOOLS / "relay.py")], env=env,
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        # It loses its first steps: the recorder gets them through the relay's replays.
+        relay = subprocess.Popen([sys.executable, str(TOOLS / "relay.py"), "--lose-first",
+                                  str(LOST)], env=env, stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT, text=True)
         csv = tmp_path / "relayed" / "flight.csv"
         wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
                  "the flight to be under way")
@@ -126,6 +130,7 @@ def test_a_relay_declared_by_an_entry_point_is_waited_for_recorded_and_watched(t
     # reference it relays.
     assert s["record"]["mcap_stamps"][RELAYED] == steps + 1, s["record"]
     assert _relayed_is_reference(run / "flight.mcap") == steps + 1
+    assert s["mcap_replayed_messages"] >= LOST
     # Watched: the plant held the flight while the probe published on it, and the
     # recorder left the probe's messages out.
     assert f"{RELAYED}:" in s["record"]["foreign_publishers_seen"]
