@@ -55,7 +55,8 @@ def _statuses(graph) -> list:
 
 def _intrude(graph, statuses) -> None:
     """A second publisher on the relay's topic (the probe), sending a plausible reference
-    until the plant says it holds the flight for it; then it leaves."""
+    until the plant says it holds the flight for it, naming it, and the recorder has been
+    sent some of its messages; then it leaves."""
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     from quad_core.types import Reference
     pub = graph.node.create_publisher(MultiDOFJointTrajectory, RELAYED.lstrip("/"),
@@ -63,9 +64,14 @@ def _intrude(graph, statuses) -> None:
     fake = W.encode_reference(1, 0, Reference(1.0, (0.0, 0.0, 1.0), (0.0,) * 3, (0.0,) * 3,
                                               0.0, 0.0))
 
+    delivered = [0]
+
     def held():
         pub.publish(fake)
-        return any(f"foreign publishers on {RELAYED}" in m for m in statuses)
+        if pub.get_subscription_count() > 0:         # the recorder's reader matched
+            delivered[0] += 1
+        return delivered[0] >= 3 and any(
+            f"foreign publishers on {RELAYED} from" in m and "/probe" in m for m in statuses)
     try:
         wait_for(held, 60, f"the plant to hold the flight for a second publisher on {RELAYED}")
     finally:
