@@ -53,27 +53,32 @@ def _statuses(graph) -> list:
     return seen
 
 
-def _intrude(graph, statuses) -> None:
-    """A second publisher on the relay's topic (the probe), sending a plausible reference
-    until the plant says it holds the flight for it, naming it, and the recorder has been
-    sent some of its messages; then it leaves."""
+def _intrude(graph, statuses, launcher_out: Path) -> None:
+    """A second publisher on the relay's topic (the probe): once the plant holds the flight
+    for it, naming it, and the recorder says it refuses the topic's messages, it sends a few
+    plausible references (which the recorder must leave out), then it leaves. (Sent before
+    the recorder has seen it, a message can be taken: the first message of a publisher
+    created on a participant already discovered races the recorder's SourceGuard under
+    load; not what this test is about.)"""
     from trajectory_msgs.msg import MultiDOFJointTrajectory
     from quad_core.types import Reference
     pub = graph.node.create_publisher(MultiDOFJointTrajectory, RELAYED.lstrip("/"),
                                       QOS_LOCKSTEP_PUB)
-    fake = W.encode_reference(1, 0, Reference(1.0, (0.0, 0.0, 1.0), (0.0,) * 3, (0.0,) * 3,
-                                              0.0, 0.0))
+    sent = [0]
 
-    delivered = [0]
-
-    def held():
-        pub.publish(fake)
+    def send():
         if pub.get_subscription_count() > 0:         # the recorder's reader matched
-            delivered[0] += 1
-        return delivered[0] >= 3 and any(
-            f"foreign publishers on {RELAYED} from" in m and "/probe" in m for m in statuses)
+            pub.publish(W.encode_reference(1, sent[0] * 10_000_000, Reference(
+                1.0, (0.0, 0.0, 1.0), (0.0,) * 3, (0.0,) * 3, 0.0, 0.0)))
+            sent[0] += 1
+        return sent[0] >= 3
     try:
-        wait_for(held, 60, f"the plant to hold the flight for a second publisher on {RELAYED}")
+        wait_for(lambda: any(f"foreign publishers on {RELAYED} from" in m and "/probe" in m
+                             for m in statuses), 60,
+                 f"the plant to hold the flight for a second publisher on {RELAYED}")
+        wait_for(lambda: f"{RELAYED}: 2 publishers" in launcher_out.read_text(), 60,
+                 f"the recorder to refuse {RELAYED}'s messages")
+        wait_for(send, 60, f"the probe's messages on {RELAYED} to be sent")
     finally:
         graph.node.destroy_publisher(pub)
 
@@ -116,7 +121,7 @@ def test_a_relay_declared_by_an_entry_point_is_waited_for_recorded_and_watched(t
         csv = tmp_path / "relayed" / "flight.csv"
         wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
                  "the flight to be under way")
-        _intrude(graph, statuses)
+        _intrude(graph, statuses, out)
         code = launcher.wait(timeout=300)
     finally:
         if launcher.poll() is None:
