@@ -80,8 +80,6 @@ class FlightRecorder(FlightTable):
         self._held = None             # (episode start, last stamp held contiguously)
         self._asked = 0.0
 
-    KEY_TOPIC = KEY_TOPIC
-
     def repair(self, start_ns: int, end_ns: int, period_ns: int) -> dict:
         """Ask the publishers to send again the steps start..end that are missing (a
         message refused while a topic had a second publisher, or lost); returns what is
@@ -97,7 +95,7 @@ class FlightRecorder(FlightTable):
         req = getattr(self, "_req", None)
         if req is not None:
             from std_msgs.msg import String
-            topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
+            topic = self.node.resolve_topic_name(self.prefix + KEY_TOPIC[key])
             req.publish(String(data=f"{topic} {stamps[0]} {stamps[-1]}"))
 
     def held_ns(self, period_ns: int) -> int:
