@@ -27,7 +27,8 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from quad_bringup import bag
 from quad_core import wire as W
-from quad_bringup.flight_table import LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS, FlightTable
+from quad_bringup.flight_table import (KEY_TOPIC, LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS,
+                                       FlightTable)
 from quad_core import messages as M
 from quad_core.contract import publishers as contract_publishers
 from quad_bringup import metrics
@@ -90,9 +91,6 @@ class FlightRecorder(FlightTable):
             if subscribe else None
         sub(DiagnosticStatus, "status", QOS_LATCHED)
 
-    KEY_TOPIC = {"state": "state", "ref": "reference", "sp": "attitude_setpoint",
-                 "thrust": "thrust", "torque": "torque", "rotors": "rotor_speeds"}
-
     def repair(self, start_ns: int, end_ns: int, period_ns: int) -> dict:
         """Ask the publishers to send again the steps start..end that are missing (a
         message refused while a topic had a second publisher, or lost); returns what is
@@ -106,12 +104,12 @@ class FlightRecorder(FlightTable):
         """Request the steps first..last of the table key's topic again."""
         if self._req is not None:
             from std_msgs.msg import String
-            topic = self.node.resolve_topic_name(self.prefix + self.KEY_TOPIC[key])
+            topic = self.node.resolve_topic_name(self.prefix + KEY_TOPIC[key])
             self._req.publish(String(data=f"{topic} {first_ns} {last_ns}"))
 
     def may_ask(self, key: str) -> bool:
         """Whether the key's topic has the graph's own publisher alone again."""
-        g = self.guards.get(self.prefix + self.KEY_TOPIC[key])
+        g = self.guards.get(self.prefix + KEY_TOPIC[key])
         return g is None or g.publishers in (None, 1)
 
     def refused(self) -> dict:
@@ -200,7 +198,7 @@ class GraphRecorder:
         self.skipped: dict = {}      # topic -> why it is not recorded
         self.lockstep = [bag.resolve(t, namespace) for t in bag.LOCKSTEP_TOPICS]
         # The graph's own topics: one publisher each, validated before they are recorded.
-        self.ours = set(self.lockstep) | {bag.resolve("ground_truth", namespace)}
+        self.ours = {bag.resolve(t, namespace) for t in bag.GUARDED_TOPICS}
         self.replays = {replay_topic(t): t for t in self.ours}
         self.guards: dict = {}        # topic -> SourceGuard
         self.malformed: dict = {}     # topic -> messages left out: not a valid message
