@@ -298,7 +298,7 @@ def bench_messages(duration, tmp) -> dict:
     from geometry_msgs.msg import QuaternionStamped, WrenchStamped
     from harness import Graph, wait_for
     from nav_msgs.msg import Odometry
-    from quad_core.node_tools import QOS_LATCHED, QOS_PUB
+    from quad_core.qos import QOS_LATCHED, QOS_PUB
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState, TimeReference
     from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -335,7 +335,7 @@ def bench_messages(duration, tmp) -> dict:
 def bench_scale(duration, counts, tmp) -> dict:
     from diagnostic_msgs.msg import DiagnosticStatus
     from harness import Graph, wait_for
-    from quad_core.node_tools import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED
     from std_srvs.srv import Trigger
     out = {}
     for n in counts:

@@ -102,7 +102,8 @@ class Graph:
         recorder does: the lockstep topics are volatile, so a reader the publisher matched
         a few steps late gets nothing of those steps otherwise."""
         from std_msgs.msg import String
-        from quad_core.node_tools import QOS_LOCKSTEP, REPLAY_REQUEST_TOPIC, replay_topic
+        from quad_core.qos import QOS_LOCKSTEP
+        from quad_core.replay import REPLAY_REQUEST_TOPIC, replay_topic
         name = self.node.resolve_topic_name(topic)
         self.node.create_subscription(msg_type, replay_topic(name), box.append, QOS_LOCKSTEP)
         req = self.node.create_publisher(String, REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)

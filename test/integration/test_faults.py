@@ -12,7 +12,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from harness import wait_for
 from quad_core import messages as M
-from quad_core.node_tools import QOS_LOCKSTEP, QOS_PUB
+from quad_core.qos import QOS_LOCKSTEP, QOS_PUB
 from quad_core.types import Reference, VehicleState
 
 
@@ -87,7 +87,7 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
 
 def test_plant_refuses_non_finite_commands_and_holds_the_last_good_one(graph):
     from diagnostic_msgs.msg import DiagnosticStatus
-    from quad_core.node_tools import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED
     status = []
     graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
     states = []
@@ -132,7 +132,7 @@ def test_plant_refuses_non_finite_commands_and_holds_the_last_good_one(graph):
 
 def test_realtime_failsafe_takes_over_and_a_restarted_controller_recovers(graph):
     from diagnostic_msgs.msg import DiagnosticStatus
-    from quad_core.node_tools import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED
     import signal
     status, states = [], []
     graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
@@ -177,7 +177,7 @@ def test_realtime_reset_mid_flight_starts_a_level_episode(graph):
     (flown on the old episode's last commands, the vehicle would tilt to 88 deg)."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from std_srvs.srv import Trigger
-    from quad_core.node_tools import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED
     status, states = [], []
     graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
     graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
@@ -200,7 +200,7 @@ def test_realtime_flood_on_the_command_topics_levels_the_vehicle_then_control_re
     control resumes once the flood stops."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from quad_core import wire as W
-    from quad_core.node_tools import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED
     status, states = [], []
     graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
     graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)

@@ -17,7 +17,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from harness import double_param, wait_for
 from quad_core import messages as M
-from quad_core.node_tools import QOS_LATCHED
+from quad_core.qos import QOS_LATCHED
 
 
 # An observer that must see every message: as deep as the recorder's (the graph does not wait
@@ -229,7 +229,7 @@ def test_with_use_sim_time_a_node_stamps_its_diagnostics_on_the_plants_clock(gra
     clock's ~1.8e9 s. Here a refusal makes the position loop report: a second publisher
     on its ``reference`` input."""
     from diagnostic_msgs.msg import DiagnosticArray
-    from quad_core.node_tools import QOS_LOCKSTEP_PUB
+    from quad_core.qos import QOS_LOCKSTEP_PUB
     from quad_core.types import Reference
     diags, clocks = [], []
     graph.node.create_subscription(DiagnosticArray, "/diagnostics", diags.append, 50)

@@ -14,7 +14,7 @@ import subprocess
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from harness import Graph, wait_for
-from quad_core.node_tools import QOS_LATCHED
+from quad_core.qos import QOS_LATCHED
 
 
 def test_ros2_launch_flies_the_helix(tmp_path):

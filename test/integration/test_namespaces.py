@@ -14,7 +14,7 @@ from quad_sim.vehicle import PAPER
 from quad_trajectory.trajectories import Helix
 from stack_config import tuned_gains, tuned_mpc
 from quad_bringup.metrics import COLUMNS
-from quad_core.node_tools import QOS_LATCHED
+from quad_core.qos import QOS_LATCHED
 from quad_bringup.recorder import FlightRecorder
 
 C = {c: i for i, c in enumerate(COLUMNS)}

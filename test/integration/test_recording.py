@@ -331,7 +331,7 @@ class FakeNode:
 
 
 def test_topic_type_failures_are_logged_not_fatal(tmp_path):
-    from quad_core.node_tools import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED
     from quad_bringup.recorder import GraphRecorder
     node = FakeNode({"/odd": ["no_such_msgs/msg/Thing"], "/two": ["std_msgs/msg/String",
                                                                   "std_msgs/msg/Int32"],
@@ -357,7 +357,7 @@ def test_the_mcap_recorder_keeps_every_step_and_asks_for_the_holes(tmp_path):
     episode_time, every step held per topic (StepKeeper), a hole asked for on
     record_replay, the replay filling it, a replay of a step held already left out."""
     from quad_core import wire as W
-    from quad_core.node_tools import QOS_LOCKSTEP
+    from quad_core.qos import QOS_LOCKSTEP
     from quad_core.types import VehicleState
     from quad_bringup.recorder import GraphRecorder
     step, t0 = 10_000_000, 50_000_000

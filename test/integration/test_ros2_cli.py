@@ -148,7 +148,7 @@ def test_echo_once_of_a_lockstep_topic_is_the_current_message_without_warnings(s
     of a history (and no 'A message was lost' for samples it was never meant to get)."""
     from nav_msgs.msg import Odometry
     from quad_core import wire as W
-    from quad_core.node_tools import QOS_LOCKSTEP
+    from quad_core.qos import QOS_LOCKSTEP
     newest = []
     sub = stack.node.create_subscription(
         Odometry, "state", lambda b: newest.append(W.decode_state(b)[0]), QOS_LOCKSTEP,

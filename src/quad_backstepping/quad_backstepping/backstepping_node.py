@@ -18,7 +18,7 @@ from quad_backstepping.backstepping import (OBSERVER_BANDWIDTH, OBSERVER_BANDWID
                                             PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
 from quad_core.loop_nodes import loop_main
-from quad_core.node_tools import Gain, Param
+from quad_core.params import Gain, Param
 
 GAIN_DOC = {1: "z position", 2: "z velocity", 3: "x position", 4: "x velocity",
             5: "y position", 6: "y velocity"}

@@ -11,11 +11,12 @@ bytes, never decoded) and a QoS adapted to the publishers' offers, as ``ros2 bag
 does: transient local when every publisher is (so latched topics are captured), reliable
 when every publisher is.
 
-Both take a lockstep topic only from the graph's own publisher (node_tools.SourceGuard)
-and only as a valid message. Whichever of them subscribes to the lockstep topics keeps every
-step the one way (quad_bringup.steps.StepKeeper) and asks for the steps it misses again
-(record_replay, node_tools.ReplayCache); quad_bringup.recording.Recording puts them
-together for ``fly``. RecordAck tells the plant how far the record is complete.
+Both take a lockstep topic only from the graph's own publisher
+(quad_core.source_guard.SourceGuard) and only as a valid message. Whichever of them
+subscribes to the lockstep topics keeps every step the one way (quad_bringup.steps.StepKeeper)
+and asks for the steps it misses again (record_replay, quad_core.replay.ReplayCache);
+quad_bringup.recording.Recording puts them together for ``fly``. RecordAck tells the plant
+how far the record is complete.
 """
 from __future__ import annotations
 
@@ -33,9 +34,10 @@ from quad_core.contract import publishers as contract_publishers
 from quad_bringup import metrics
 from quad_bringup.steps import StepKeeper
 from quad_bringup.metrics import COLUMNS
-from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, REPLAY_REQUEST_TOPIC, QoSProfile,
-                                 SourceGuard, guarded_subscription, replay_topic)
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+from quad_core.qos import QOS_LATCHED, QOS_LOCKSTEP
+from quad_core.replay import REPLAY_REQUEST_TOPIC, replay_topic
+from quad_core.source_guard import SourceGuard, guarded_subscription
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 # Deep reliable volatile queues (for the graph's topics and their replays alike): the
 # recorder is off the lockstep path and may lag behind it.
@@ -73,7 +75,7 @@ class FlightRecorder(FlightTable):
         def sub(msg_type, topic, qos):
             # Raw: the serialized bytes, read by quad_core.wire (same values as the message
             # objects; at 10x real time those cost the recorder more than a core). Only
-            # the graph's own publisher of each topic is taken (node_tools.SourceGuard).
+            # the graph's own publisher of each topic is taken (quad_core.source_guard.SourceGuard).
             raw = topic != "status"
             self.subs[p + topic], self.guards[p + topic] = guarded_subscription(
                 node, msg_type, p + topic, self.handler(topic), qos, raw=raw)
@@ -417,7 +419,7 @@ class RecordAck:
 
     def __init__(self, node, settled, every_ns: int):
         from builtin_interfaces.msg import Time
-        from quad_core.node_tools import QOS_LOCKSTEP
+        from quad_core.qos import QOS_LOCKSTEP
         self._msg = Time()
         self._pub = node.create_publisher(Time, "record_ack", QOS_LOCKSTEP)
         self.settled = settled

@@ -5,7 +5,7 @@ or the flight table's own without ``--record``) file each message's stamp here. 
 knows, per stepped topic, the stamps held contiguously from the episode's start and the
 ones above a hole; from that it says up to which stamp every topic holds every step (what
 ``record_ack`` acknowledges and the plant's ``record_window`` waits for) and which steps to
-ask for again on ``record_replay`` (node_tools.ReplayCache answers on ``replay/<topic>``).
+ask for again on ``record_replay`` (quad_core.replay.ReplayCache answers on ``replay/<topic>``).
 It reads no clock of its own: the time of a repair is given.
 """
 from __future__ import annotations

@@ -20,13 +20,8 @@ from quad_bringup.metrics import COLUMNS
 from quad_bringup.preflight import (PreflightError, check_domain_id, check_namespace, coerce,
                                 read_params_file)
 from quad_bringup.recover import mcap_readable, recover_mcap
+from quad_core.params import Param
 from quad_core.types import Reference, VehicleState
-
-def Param(name, default, description, low=None, high=None):
-    """What coerce reads of node_tools.Param (which imports rclpy)."""
-    from types import SimpleNamespace
-    return SimpleNamespace(name=name, default=default, description=description, low=low,
-                           high=high)
 
 
 K1 = Param("k1", 15.0, "gain", 0.0, 1000.0)

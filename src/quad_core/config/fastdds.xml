@@ -29,7 +29,7 @@
             <!-- A process that died without saying goodbye (kill -9) is dropped from
                  discovery after 3 s (20 s by default). Until then its writers still count
                  as publishers of their topics, and the nodes refuse a topic with two
-                 (node_tools.SourceGuard), so a restarted node is taken 3 s after its
+                 (quad_core.source_guard), so a restarted node is taken 3 s after its
                  predecessor died. Announcements every 0.5 s keep live ones alive. -->
             <leaseDuration><sec>3</sec><nanosec>0</nanosec></leaseDuration>
             <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>

@@ -12,7 +12,7 @@ validates them and returns the law; these classes do the rest the same way for e
 
 Both answer ``~/reset`` (std_srvs/Trigger: clear the law's memory -- integrators, rate
 estimates, warm starts -- for reproducible episodes), count refused input in
-/diagnostics, and keep their answers for recorders' replays (quad_core.node_tools).
+/diagnostics, and keep their answers for recorders' replays (quad_core.replay).
 A parameter change rebuilds the law after ``build`` accepted the whole new set.
 """
 from __future__ import annotations
@@ -26,8 +26,11 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_core import wire as W
 from quad_core.contract import LOOPS, POSITION_LOOP, omega_d
-from quad_core.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Refusals, ReplayCache,
-                                  declare)
+from quad_core.declare import declare
+from quad_core.lockstep_inputs import LockstepInputs
+from quad_core.qos import QOS_LOCKSTEP_PUB
+from quad_core.refusals import Refusals
+from quad_core.replay import ReplayCache
 
 
 class _LoopNode(Node):

@@ -40,7 +40,9 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
-from quad_core.node_tools import QOS_LATCHED, Param, declare
+from quad_core.declare import declare
+from quad_core.params import Param
+from quad_core.qos import QOS_LATCHED
 from quad_ga_tuner import options as opt
 from quad_ga_tuner.ga import GaConfig, SteadyStateGA
 from quad_ga_tuner.space import GeneSpace

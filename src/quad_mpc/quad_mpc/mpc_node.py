@@ -15,7 +15,7 @@ as for every attitude loop, reconfiguring its MPC in place on a parameter change
 from __future__ import annotations
 
 from quad_core.loop_nodes import AttitudeLoopNode
-from quad_core.node_tools import Gain, Param
+from quad_core.params import Gain, Param
 from quad_mpc.mpc import LpvMpc, MpcConfig
 
 D = MpcConfig()

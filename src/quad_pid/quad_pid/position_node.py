@@ -13,7 +13,7 @@ from dataclasses import fields
 import math
 
 from quad_core.loop_nodes import loop_main
-from quad_core.node_tools import Gain, Param
+from quad_core.params import Gain, Param
 from quad_pid.pid import PidPositionController, PidPositionGains
 
 D = PidPositionGains()

@@ -12,7 +12,7 @@ the rate feed-forward).
 from __future__ import annotations
 
 from quad_core.loop_nodes import loop_main
-from quad_core.node_tools import Gain, Param
+from quad_core.params import Gain, Param
 from quad_se3.geometric import SE3AttitudeController, SE3AttitudeGains
 
 D = SE3AttitudeGains()

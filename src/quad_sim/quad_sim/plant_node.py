@@ -12,11 +12,12 @@ discovery races at start); after ``command_timeout`` s the episode ends with sta
 
 The record is part of the lockstep: with ``record_window`` > 0 the plant never runs more
 than that many steps ahead of the recorder's acknowledgement on ``record_ack``, and every
-lockstep message it publishes is kept (node_tools.ReplayCache) so that a recorder can ask
-for a step it missed. Only the graph's own publishers drive a flight: a topic with a second
-publisher is refused by every node (node_tools.SourceGuard); while the plant sees one on any
-lockstep topic, and ``foreign_grace`` s after, it does not step (and does not time out),
-then sends the step again so that every node gets it from the graph's own publishers.
+lockstep message it publishes is kept (quad_core.replay.ReplayCache) so that a recorder
+can ask for a step it missed. Only the graph's own publishers drive a flight: a topic with a
+second publisher is refused by every node (quad_core.source_guard.SourceGuard); while the
+plant sees one on any lockstep topic, and ``foreign_grace`` s after, it does not step (and
+does not time out), then sends the step again so that every node gets it from the graph's
+own publishers.
 Every rule of this protocol is quad_core.lockstep's (ROS-free, tested without DDS); this
 node carries out its decisions.
 
@@ -62,8 +63,12 @@ from quad_core import messages as M
 from quad_sim import viz
 from quad_core import wire as W
 from quad_sim.failsafe import Failsafe
-from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, STEADY,
-                                 Param, Refusals, ReplayCache, declare, guarded_subscription)
+from quad_core.declare import declare
+from quad_core.params import Param
+from quad_core.qos import QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, STEADY
+from quad_core.refusals import Refusals
+from quad_core.replay import ReplayCache
+from quad_core.source_guard import guarded_subscription
 from quad_sim.plant import Disturbances, Outcome, Plant
 from quad_sim.realtime import RealtimeInputs
 from quad_sim.vehicle import PRESETS
@@ -233,7 +238,7 @@ class PlantViz:
 
 class Outbox:
     """The plant's lockstep messages, each kept for a recorder's replay requests
-    (node_tools.ReplayCache): the tick (/clock, episode_time) and the state of a step.
+    (quad_core.replay.ReplayCache): the tick (/clock, episode_time) and the state of a step.
     Lockstep traffic as serialized bytes (quad_core.wire): same messages on the wire, no
     message objects built per step."""
 
@@ -372,7 +377,7 @@ class PlantNode(Node):
 
     def _make_subscriptions(self) -> None:
         # Commands as serialized bytes (quad_core.wire); only the controllers' own
-        # publishers are taken (node_tools.SourceGuard).
+        # publishers are taken (quad_core.source_guard.SourceGuard).
         guarded_subscription(self, WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP,
                              self.refusals, raw=True)
         guarded_subscription(self, WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP,

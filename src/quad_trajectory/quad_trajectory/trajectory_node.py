@@ -19,8 +19,12 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from quad_core import messages as M
 from quad_core import wire as W
 from quad_core.contract import WORLD_FRAME
-from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, Param, Refusals,
-                                  ReplayCache, declare, guarded_subscription)
+from quad_core.declare import declare
+from quad_core.params import Param
+from quad_core.qos import QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
+from quad_core.refusals import Refusals
+from quad_core.replay import ReplayCache
+from quad_core.source_guard import guarded_subscription
 from quad_trajectory.trajectories import KINDS, make_trajectory
 
 PARAMS = [

@@ -16,7 +16,7 @@ from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_core import wire as W
-from quad_core.node_tools import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
+from quad_core.qos import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
 from quad_core.types import Reference, VehicleState
 
 
