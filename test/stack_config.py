@@ -20,7 +20,7 @@ def tuned_gains() -> tuple:
 
 
 def tuned_mpc():
-    from quad_mpc.mpc import MpcConfig
+    from quad_mpc.config import MpcConfig
     p = params("quad_mpc")
     return MpcConfig(ts=p["ts"], horizon=p["horizon"], control_horizon=p["control_horizon"],
                      q=tuple(p["q"]), p=tuple(p["p"]), r=tuple(p["r"]),

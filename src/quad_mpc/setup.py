@@ -24,5 +24,9 @@ setup(
         'console_scripts': [
             'controller = quad_mpc:controller',
         ],
+        # The loops this package adds to the graph (quad_core.contract.registered_loops).
+        'quad_core.loops': [
+            'mpc = quad_mpc.loops:MPC',
+        ],
     },
 )

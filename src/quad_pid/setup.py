@@ -25,5 +25,10 @@ setup(
             'position = quad_pid:position',
             'attitude = quad_pid:attitude',
         ],
+        # The loops this package adds to the graph (quad_core.contract.registered_loops).
+        'quad_core.loops': [
+            'pid_position = quad_pid.loops:POSITION',
+            'pid_attitude = quad_pid.loops:ATTITUDE',
+        ],
     },
 )

@@ -25,5 +25,10 @@ setup(
             'position = quad_se3:position',
             'attitude = quad_se3:attitude',
         ],
+        # The loops this package adds to the graph (quad_core.contract.registered_loops).
+        'quad_core.loops': [
+            'se3_position = quad_se3.loops:POSITION',
+            'se3_attitude = quad_se3.loops:ATTITUDE',
+        ],
     },
 )

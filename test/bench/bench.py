@@ -40,7 +40,8 @@ sys.path.insert(0, str(HERE.parent / "integration"))
 
 from quad_backstepping.backstepping import BacksteppingController  # noqa: E402
 from quad_sim.inprocess import fly as fly_inprocess  # noqa: E402
-from quad_mpc.mpc import LpvMpc, MpcConfig  # noqa: E402
+from quad_mpc.config import MpcConfig  # noqa: E402
+from quad_mpc.mpc import LpvMpc  # noqa: E402
 from quad_sim.plant import Plant  # noqa: E402
 from quad_sim.vehicle import PAPER  # noqa: E402
 from quad_trajectory.trajectories import Helix  # noqa: E402

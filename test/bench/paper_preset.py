@@ -11,7 +11,8 @@ import numpy as np
 
 from quad_backstepping.backstepping import PAPER_GAINS, BacksteppingController
 from quad_sim.inprocess import fly
-from quad_mpc.mpc import LpvMpc, MpcConfig
+from quad_mpc.config import MpcConfig
+from quad_mpc.mpc import LpvMpc
 from quad_sim.plant import Plant
 from quad_sim.vehicle import PAPER
 from quad_trajectory.trajectories import Helix

@@ -1,11 +1,9 @@
 """Every position loop with every attitude loop over DDS (``./quad fly --position P
 --attitude A``): each pair's lockstep flight is the flight of the same laws composed in one
-process (quad_sim.inprocess.fly, with the laws the node modules' own ``build`` makes of the
-configs' values), the record is whole and the nodes are the pair's; and each new law holds
+process (quad_sim.inprocess.fly, with the laws each registered loop's own ``build`` makes of
+the configs' values), the record is whole and the nodes are the pair's; and each new law holds
 a hover from an offset."""
 from __future__ import annotations
-
-import importlib
 
 import numpy as np
 import pytest
@@ -26,9 +24,7 @@ def in_process(position: str, attitude: str, duration: float, sets: dict) -> np.
     """Positions (n, 3) of the pair flown in one process with the graph's parameters."""
     def law(role, name):
         lp = loop(role, name)
-        mod = importlib.import_module(lp.module)
-        make = getattr(mod, "make_law", mod.build)      # the MPC's build gives its config
-        return make(merged_values(lp.node, "tuned", overrides=sets.get(lp.node, {})))
+        return lp.law(merged_values(lp.node, "tuned", overrides=sets.get(lp.node, {})))
     pos, att = law(POSITION_LOOP, position), law(ATTITUDE_LOOP, attitude)
     plant_v = merged_values("plant", "tuned", overrides={"duration": str(duration),
                                                          **sets.get("plant", {})})

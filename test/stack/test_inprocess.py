@@ -6,7 +6,8 @@ import pytest
 
 from quad_backstepping.backstepping import BacksteppingController
 from quad_sim.inprocess import fly
-from quad_mpc.mpc import LpvMpc, MpcConfig
+from quad_mpc.config import MpcConfig
+from quad_mpc.mpc import LpvMpc
 from quad_sim.plant import Outcome, Plant
 from quad_sim.vehicle import PAPER
 from quad_trajectory.trajectories import make_trajectory

@@ -114,7 +114,6 @@ def test_every_key_outside_rosdep_is_in_the_repository_rosdep_source():
 
 # The reference and every loop of the graph (quad_core.contract.LOOPS).
 CONTROLLERS = ("quad_trajectory", *sorted({lp.package for lp in LOOPS}))
-CONTROLLER_MODULES = ("quad_trajectory.trajectory_node", *(lp.module for lp in LOOPS))
 
 
 def closure(pkg: str) -> set:
@@ -140,8 +139,13 @@ def test_controllers_depend_on_the_contract_alone(pkg):
 
 
 def test_controller_nodes_load_no_plotting_or_recording_library():
+    """What a controller node loads: the reference's node module, the loops' node class and
+    every registered loop with the law it builds."""
     code = ("import sys\n"
-            f"import {', '.join(CONTROLLER_MODULES)}\n"
+            "import quad_trajectory.trajectory_node, quad_core.loop_nodes\n"
+            "from quad_core.contract import LOOPS\n"
+            "from quad_core.params import declared\n"
+            "laws = [lp.law({p.name: p.default for p in declared(lp.params)}) for lp in LOOPS]\n"
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
             "('matplotlib', 'mcap', 'mcap_ros2', 'quad_sim', 'quad_bringup', 'quad_ros2cli'))\n"
             "print(' '.join(bad))\n")

@@ -1,6 +1,7 @@
 """The LPV-MPC attitude loop closed around the simulated plant (no position loop)."""
 from quad_core.contract import omega_d
-from quad_mpc.mpc import LpvMpc, MpcConfig
+from quad_mpc.config import MpcConfig
+from quad_mpc.mpc import LpvMpc
 from quad_sim.plant import Plant
 from quad_sim.vehicle import PAPER
 

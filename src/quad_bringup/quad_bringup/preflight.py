@@ -16,13 +16,14 @@ import yaml
 
 from quad_bringup.graph import config_file
 
-from quad_core.contract import LOOPS, PLANT, REFERENCE
+from quad_core.contract import PLANT, REFERENCE, loop_of_node
+from quad_core.params import declared
 
-# node name -> (package, module with PARAMS and the validation, validation's name)
+# The plant and the reference: node name -> (package, module with PARAMS and the
+# validation, validation's name). A loop's come from its registration (quad_core.contract).
 NODE_PARAMS = {
     PLANT: ("quad_sim", "quad_sim.plant_node", "build_plant"),
     REFERENCE: ("quad_trajectory", "quad_trajectory.trajectory_node", "build"),
-    **{lp.node: (lp.package, lp.module, "build") for lp in LOOPS},
 }
 
 
@@ -31,7 +32,10 @@ class PreflightError(ValueError):
 
 
 def node_params(node: str):
-    """(PARAMS, validate, package) of a node of the graph."""
+    """(declared parameters, validate, package) of a node of the graph."""
+    lp = loop_of_node(node)
+    if lp is not None:
+        return declared(lp.params), lp.law, lp.package
     package, mod_name, fn = NODE_PARAMS[node]
     mod = importlib.import_module(mod_name)
     return mod.PARAMS, getattr(mod, fn), package

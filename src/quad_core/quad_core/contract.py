@@ -13,8 +13,11 @@ too: /clock without a namespace).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
+from typing import Callable
 
+from quad_core.params import from_values
 from quad_core.rotation import quat_to_euler, quat_to_matrix
 from quad_core.types import Reference, VehicleState
 
@@ -41,67 +44,110 @@ class Topic:
     doc: str = ""
 
 
-# Node names of the graph (Figure 2 of the study). The two loops are roles: any position
-# loop of LOOPS publishes the position loop's topics, any attitude loop the attitude loop's.
+# Node names of the graph (Figure 2 of the study). The two loops are roles: any registered
+# position loop (LOOPS) publishes the position loop's topics, any attitude loop the
+# attitude loop's.
 PLANT, REFERENCE, POSITION_LOOP, ATTITUDE_LOOP = "plant", "reference", "position", "attitude"
 RECORDER = "flight_recorder"      # the launcher's node (./quad fly), or a tuner worker
 
 
 @dataclass(frozen=True)
 class Loop:
-    """One control law that can fill a role of the graph: its package, executable, node
-    name and the module that holds its declared parameters (PARAMS), their validation
-    (build) and the gains the GA may tune (TUNING)."""
+    """One control law that can fill a role of the graph, as its package registers it (an
+    entry point of group LOOP_GROUP that names this object): its package, executable and
+    node name, its parameters (``params``: a dataclass of quad_core.params fields), the law
+    they make (``build(params) -> law``) and the gains the GA may tune (``tuning``)."""
 
     role: str          # POSITION_LOOP or ATTITUDE_LOOP
     name: str          # what ./quad fly --position / --attitude takes
     package: str
     executable: str
-    node: str
-    module: str
+    node: str          # also the name of its entry point
+    params: type
+    build: Callable
+    tuning: tuple = ()     # quad_core.params.Gain
     study: bool = False    # one of the study's two loops (it has a paper preset)
     baseline: str = ""     # the config whose gains the GA scores first ("": the graph's)
+    advice: Callable | None = None   # params -> a warning to log on a change ("": none)
+
+    def law(self, values):
+        """The law of parameter values ``{name: value}`` (ValueError with the reason when
+        the law refuses them)."""
+        return self.build(from_values(self.params, values))
 
 
-LOOPS = (
-    Loop(POSITION_LOOP, "backstepping", "quad_backstepping", "controller", "backstepping",
-         "quad_backstepping.backstepping_node", study=True, baseline="paper"),  # Table 1
-    Loop(POSITION_LOOP, "se3", "quad_se3", "position", "se3_position",
-         "quad_se3.position_node"),
-    Loop(POSITION_LOOP, "pid", "quad_pid", "position", "pid_position",
-         "quad_pid.position_node"),
-    Loop(ATTITUDE_LOOP, "mpc", "quad_mpc", "controller", "mpc", "quad_mpc.mpc_node",
-         study=True),
-    Loop(ATTITUDE_LOOP, "se3", "quad_se3", "attitude", "se3_attitude",
-         "quad_se3.attitude_node"),
-    Loop(ATTITUDE_LOOP, "pid", "quad_pid", "attitude", "pid_attitude",
-         "quad_pid.attitude_node"),
-)
-DEFAULT_LOOPS = {POSITION_LOOP: "backstepping", ATTITUDE_LOOP: "mpc"}   # the study's pair
+LOOP_GROUP = "quad_core.loops"   # setuptools entry points: <node> = <module>:<Loop object>
+
+
+@functools.cache
+def registered_loops() -> tuple:
+    """Every Loop the installed packages register (entry points of LOOP_GROUP), the
+    study's first, then by role and name."""
+    from importlib.metadata import entry_points
+    loops, problems = [], []
+    for ep in entry_points(group=LOOP_GROUP):
+        lp = ep.load()
+        if not isinstance(lp, Loop) or lp.node != ep.name or \
+                lp.role not in (POSITION_LOOP, ATTITUDE_LOOP):
+            problems.append(f"{ep.name} = {ep.value} is not a Loop of node {ep.name!r} "
+                            f"and role {POSITION_LOOP} or {ATTITUDE_LOOP}")
+            continue
+        loops.append(lp)
+    for key, what in ((lambda lp: lp.node, "node"), (lambda lp: (lp.role, lp.name), "loop")):
+        seen = [key(lp) for lp in loops]
+        problems += [f"two loops register {what} {k}" for k in set(seen) if seen.count(k) > 1]
+    if problems:
+        raise RuntimeError(f"{LOOP_GROUP} entry points: " + "; ".join(sorted(problems)))
+    return tuple(sorted(loops, key=lambda lp: (lp.role, not lp.study, lp.name)))
+
+
+def _default_loops() -> dict:
+    """role -> the name of the study's loop of that role (the one flown by default)."""
+    out = {}
+    for role in (POSITION_LOOP, ATTITUDE_LOOP):
+        study = [lp.name for lp in registered_loops() if lp.role == role and lp.study]
+        if len(study) != 1:
+            raise RuntimeError(
+                f"{len(study)} {role} loops of the study are registered ({LOOP_GROUP} entry "
+                f"points), not one: is the workspace built and sourced (./quad setup)?")
+        out[role] = study[0]
+    return out
+
+
+def __getattr__(name: str):
+    """LOOPS (every registered Loop) and DEFAULT_LOOPS (role -> the study's loop), read from
+    the entry points when first asked for."""
+    if name == "LOOPS":
+        return registered_loops()
+    if name == "DEFAULT_LOOPS":
+        return _default_loops()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def loop_names(role: str) -> list:
     """The names ``--position`` (role POSITION_LOOP) or ``--attitude`` takes."""
-    return [lp.name for lp in LOOPS if lp.role == role]
+    return [lp.name for lp in registered_loops() if lp.role == role]
 
 
 def loop_of_node(node: str) -> Loop | None:
     """The loop a node of the graph runs, or None (the plant, the reference)."""
-    return next((lp for lp in LOOPS if lp.node == node), None)
+    return next((lp for lp in registered_loops() if lp.node == node), None)
 
 
 def loop(role: str, name: str) -> Loop:
     """The loop ``name`` of ``role``; ValueError naming the choices otherwise."""
-    for lp in LOOPS:
+    for lp in registered_loops():
         if lp.role == role and lp.name == name:
             return lp
     names = ", ".join(loop_names(role))
     raise ValueError(f"no {role} loop {name!r} (one of {names})")
 
 
-def publishers(position: str = DEFAULT_LOOPS[POSITION_LOOP],
-               attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> dict:
-    """Topic name -> the node that publishes it in a graph flying this pair of loops."""
+def publishers(position: str | None = None, attitude: str | None = None) -> dict:
+    """Topic name -> the node that publishes it in a graph flying this pair of loops (by
+    default the study's)."""
+    position = position or _default_loops()[POSITION_LOOP]
+    attitude = attitude or _default_loops()[ATTITUDE_LOOP]
     nodes = {PLANT: PLANT, REFERENCE: REFERENCE, RECORDER: RECORDER,
              POSITION_LOOP: loop(POSITION_LOOP, position).node,
              ATTITUDE_LOOP: loop(ATTITUDE_LOOP, attitude).node}

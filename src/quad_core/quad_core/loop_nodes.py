@@ -1,7 +1,8 @@
 """The two controller roles of the graph as nodes: a position loop and an attitude loop.
 
-A law package gives its declared parameters (``PARAMS``), a ``build(values)`` that
-validates them and returns the law; these classes do the rest the same way for every law:
+A law package registers a quad_core.contract.Loop: its parameters dataclass (whose fields
+are the declared parameters) and a ``build(params)`` that checks them and returns the law;
+these classes do the rest the same way for every law:
 
 - position loop: ``state`` (nav_msgs/Odometry) + ``reference``
   (trajectory_msgs/MultiDOFJointTrajectory), paired by identical stamps ->
@@ -13,7 +14,8 @@ validates them and returns the law; these classes do the rest the same way for e
 Both answer ``~/reset`` (std_srvs/Trigger: clear the law's memory -- integrators, rate
 estimates, warm starts -- for reproducible episodes), count refused input in
 /diagnostics, and keep their answers for recorders' replays (quad_core.replay).
-A parameter change rebuilds the law after ``build`` accepted the whole new set.
+A parameter change rebuilds the law after ``build`` accepted the whole new set (and logs
+the loop's ``advice`` on the new set, if it has any).
 """
 from __future__ import annotations
 
@@ -25,26 +27,31 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_core import wire as W
-from quad_core.contract import LOOPS, POSITION_LOOP, omega_d
+from quad_core.contract import POSITION_LOOP, Loop, omega_d
 from quad_core.declare import declare
 from quad_core.lockstep_inputs import LockstepInputs
+from quad_core.params import declared, from_values
 from quad_core.qos import QOS_LOCKSTEP_PUB
 from quad_core.refusals import Refusals
 from quad_core.replay import ReplayCache
 
 
 class _LoopNode(Node):
-    def __init__(self, name: str, params, build):
-        super().__init__(name)
+    def __init__(self, lp: Loop):
+        super().__init__(lp.node)
+        self.loop = lp
         self.refusals = Refusals(self)
         self.law = None
-        self._build = build
-        declare(self, params, build, self._apply)
+        declare(self, declared(lp.params), lp.law, self._apply)
         self.replay = ReplayCache(self)
         self.create_service(Trigger, "~/reset", self._on_reset)
 
     def _apply(self, values: dict) -> None:
-        self.law = self._build(values)
+        params = from_values(self.loop.params, values)
+        self.law = self.loop.build(params)
+        advice = self.loop.advice(params) if self.loop.advice is not None else ""
+        if advice:
+            self.get_logger().warning(advice)
 
     def _on_reset(self, request, response):
         reset = getattr(self.law, "reset", None)
@@ -57,11 +64,11 @@ class _LoopNode(Node):
 
 
 class PositionLoopNode(_LoopNode):
-    """``build(values)`` returns a law with ``update(VehicleState, Reference) ->
+    """The loop's ``build`` returns a law with ``update(VehicleState, Reference) ->
     AttitudeCommand`` (and optionally ``reset()``)."""
 
-    def __init__(self, name: str, params, build):
-        super().__init__(name, params, build)
+    def __init__(self, lp: Loop):
+        super().__init__(lp)
         self.pub_att = self.replay.add(self.create_publisher(
             QuaternionStamped, "attitude_setpoint", QOS_LOCKSTEP_PUB))
         self.pub_thrust = self.replay.add(self.create_publisher(WrenchStamped, "thrust",
@@ -79,15 +86,15 @@ class PositionLoopNode(_LoopNode):
 
 
 class AttitudeLoopNode(_LoopNode):
-    """``build(values)`` returns a law with ``torque(t, state, setpoint, omega_d) -> (U2,
+    """The loop's ``build`` returns a law with ``torque(t, state, setpoint, omega_d) -> (U2,
     U3, U4)``: t the step's time (s), state the VehicleState, setpoint the desired (roll,
     pitch, yaw), omega_d the residual rotor speed of eq. (11). A law whose counter
     ``failures`` grows (a solver that fell back) has it counted in /diagnostics as a fault,
     with its ``failure_reason``, not as refused input."""
 
-    def __init__(self, name: str, params, build):
-        super().__init__(name, params, build)
+    def __init__(self, lp: Loop):
         self._failures = 0
+        super().__init__(lp)
         self.pub = self.replay.add(self.create_publisher(WrenchStamped, "torque",
                                                          QOS_LOCKSTEP_PUB))
         self.inputs = LockstepInputs(self, self.refusals, [
@@ -95,6 +102,10 @@ class AttitudeLoopNode(_LoopNode):
             ("setpoint", QuaternionStamped, "attitude_setpoint", W.decode_attitude),
             ("rotors", JointState, "rotor_speeds", W.decode_rotors),
         ], self._on_inputs, self.replay)
+
+    def _apply(self, values: dict) -> None:
+        super()._apply(values)
+        self._failures = 0              # a new law counts its failures from 0
 
     def _on_inputs(self, stamp: int, m: dict) -> None:
         tau = self.law.torque(stamp * 1e-9, m["state"], m["setpoint"], omega_d(m["rotors"]))
@@ -105,16 +116,12 @@ class AttitudeLoopNode(_LoopNode):
         self.inputs.publish((self.pub, W.encode_wrench(stamp, torque=tuple(tau))))
 
 
-def loop_main(module: str, params, build):
-    """The ``main`` (console script) of a loop's node module ``module``: its node, named
-    and given its role as quad_core.contract.LOOPS says, with ``params`` and ``build``."""
-    import sys
+def loop_main(lp: Loop):
+    """The ``main`` (console script) of loop ``lp``'s node: the role's node class, named
+    as ``lp`` says."""
     from quad_core.node_tools import run
-    if module == "__main__":                        # python -m pkg.module
-        module = sys.modules["__main__"].__spec__.name
-    lp = next(lp for lp in LOOPS if lp.module == module)
     cls = PositionLoopNode if lp.role == POSITION_LOOP else AttitudeLoopNode
 
     def main(args=None):
-        raise SystemExit(run(lambda: cls(lp.node, params, build), args))
+        raise SystemExit(run(lambda: cls(lp), args))
     return main

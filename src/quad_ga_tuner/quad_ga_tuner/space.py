@@ -1,15 +1,14 @@
-"""What a GA gene vector means: the tunable gains (``TUNING``) of the loops being tuned,
+"""What a GA gene vector means: the tunable gains (``tuning``) of the loops being tuned,
 each a declared parameter of a loop node, and how a vector becomes parameter values.
 
-A loop's module (quad_core.contract.LOOPS) declares ``TUNING``: quad_core.node_tools.Gain
+A loop's registration (quad_core.contract.Loop) declares ``tuning``: quad_core.params.Gain
 entries, each a double parameter, or elements of a double-array parameter set to one value
 (the rest of the array keeps the value the graph's config gives it), with the range the GA
-searches. It imports the loops' node modules (and so rclpy) for their TUNING and configs.
+searches. The loops' configs are read as preflight reads them (quad_bringup.preflight).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import importlib
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +37,7 @@ class GeneSpace:
         genes, base = [], {}
         for role in TUNED[tune]:
             lp = loop(role, names[role])
-            for g in importlib.import_module(lp.module).TUNING:
+            for g in lp.tuning:
                 genes.append((lp.node, g))
             if config is not None:
                 from quad_bringup.preflight import merged_values
@@ -82,7 +81,7 @@ class GeneSpace:
 
     def baseline(self) -> np.ndarray:
         """The vector the GA scores first: each loop's gains in its ``baseline`` config
-        (quad_core.contract.LOOPS: the study's Table 1 for the backstepping loop), else in
+        (quad_core.contract.Loop.baseline: the study's Table 1 for the backstepping loop), else in
         the graph's config."""
         from quad_bringup.preflight import merged_values
         values = {node: merged_values(node, loop_of_node(node).baseline or self.config)

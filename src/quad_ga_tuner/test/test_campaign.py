@@ -137,12 +137,11 @@ def test_a_gene_vector_is_the_loops_declared_gains():
     assert v["backstepping"] == {f"k{i}": float(i) for i in range(1, 7)}
     assert v["mpc"] == {"q": [7e4, 7e4, 8e4], "q_rate": [90.0, 90.0, 100.0]}
     # the declared search ranges lie inside the parameters' declared ranges
-    import importlib
     from quad_core.contract import LOOPS
+    from quad_core.params import declared
     for lp in LOOPS:
-        mod = importlib.import_module(lp.module)
-        params = {p.name: p for p in mod.PARAMS}
-        for g in mod.TUNING:
+        params = {p.name: p for p in declared(lp.params)}
+        for g in lp.tuning:
             p = params[g.param]
             assert 0.0 <= g.low < g.high, (lp.name, g)
             if p.low is not None:

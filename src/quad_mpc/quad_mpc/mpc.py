@@ -42,7 +42,6 @@ The problem against eqs. (35)-(40) as printed: docs/model.md §8.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 
 import numpy as np
 import osqp
@@ -50,77 +49,10 @@ from scipy import sparse
 from scipy.linalg.lapack import dposv
 
 from quad_mpc import lpv
+from quad_mpc.config import MpcConfig
 from quad_core.rotation import wrap_angle
 
 NX, NU = lpv.NX, lpv.NU
-
-
-@dataclass
-class MpcConfig:
-    """Design parameters. Defaults are Table 1 (Ts 0.1 s, Np 6, Nu 5, P = Q = 5 I, R = 10 I)."""
-
-    ts: float = 0.1                          # s, prediction sample time
-    horizon: int = 6                         # Np
-    control_horizon: int = 5                 # Nu <= Np
-    q: tuple = (5.0, 5.0, 5.0)               # stage weights on roll, pitch, yaw errors
-    p: tuple = (5.0, 5.0, 5.0)               # terminal weights
-    r: tuple = (10.0, 10.0, 10.0)            # input weights on U2, U3, U4
-    q_rate: tuple = (0.0, 0.0, 0.0)          # weights on the Euler rates (not in the paper)
-    u_max: tuple = (1.0, 1.0, 0.1)           # N m, |U2|, |U3|, |U4| bounds
-    angle_max: float = math.radians(45.0)    # rad, soft bound on |roll|, |pitch|
-    slack_weight: float = 1.0e4
-    discretization: str = "euler"            # "euler" (paper) or "zoh"
-    ixx: float = 0.022
-    iyy: float = 0.022
-    izz: float = 0.0439
-    rotor_inertia: float = 1.38e-5
-    eps: float = 1.0e-5                      # OSQP eps_abs = eps_rel
-    max_iter: int = 4000
-    condensed: bool = True                   # answer from the condensed QP when no
-                                             # angle bound is active (see above)
-
-    def validate(self) -> None:
-        """Raise ValueError with the reason for the first inconsistent value."""
-        def finite(name, v):
-            if not (isinstance(v, (int, float)) and math.isfinite(v)):
-                raise ValueError(f"{name} must be a finite number, got {v!r}")
-        for name in ("ts", "angle_max", "slack_weight", "ixx", "iyy", "izz", "eps"):
-            v = getattr(self, name)
-            finite(name, v)
-            if v <= 0.0:
-                raise ValueError(f"{name} must be positive, got {v}")
-        finite("rotor_inertia", self.rotor_inertia)
-        if self.rotor_inertia < 0.0:
-            raise ValueError("rotor_inertia must be >= 0")
-        if not (isinstance(self.horizon, int) and self.horizon >= 1):
-            raise ValueError(f"horizon (Np) must be an integer >= 1, got {self.horizon!r}")
-        if not (isinstance(self.control_horizon, int) and 1 <= self.control_horizon):
-            raise ValueError(f"control_horizon (Nu) must be an integer >= 1, "
-                             f"got {self.control_horizon!r}")
-        if self.control_horizon > self.horizon:
-            raise ValueError(f"control_horizon Nu={self.control_horizon} must not exceed "
-                             f"horizon Np={self.horizon}")
-        for name, positive in (("q", False), ("p", False), ("q_rate", False), ("r", True),
-                               ("u_max", True)):
-            v = getattr(self, name)
-            if len(v) != 3:
-                raise ValueError(f"{name} needs 3 values, got {len(v)}")
-            for x in v:
-                finite(name, x)
-                if x < 0.0 or (positive and x == 0.0):
-                    raise ValueError(
-                        f"{name} must be {'positive' if positive else 'non-negative'} "
-                        f"(a weight matrix must be positive {'' if positive else 'semi-'}"
-                        f"definite), got {tuple(v)}")
-        if sum(self.q) + sum(self.p) == 0.0:
-            raise ValueError("q and p are all zero: the MPC would not track anything")
-        if self.discretization not in ("euler", "zoh"):
-            raise ValueError(f"discretization must be 'euler' or 'zoh', "
-                             f"got {self.discretization!r}")
-        if not (isinstance(self.max_iter, int) and self.max_iter >= 10):
-            raise ValueError("max_iter must be an integer >= 10")
-        if type(self.condensed) is not bool:   # a ValueError, as for every other field
-            raise ValueError(f"condensed must be true or false, got {self.condensed!r}")
 
 
 @dataclass

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from quad_mpc import lpv
-from quad_mpc.mpc import LpvMpc, MpcConfig
+from quad_mpc.config import MpcConfig
+from quad_mpc.mpc import LpvMpc
 
 IXX, IYY, IZZ, JR = 0.02, 0.031, 0.045, 1.38e-5      # Ixx != Iyy: a3 != 0
 EPS = np.finfo(float).eps

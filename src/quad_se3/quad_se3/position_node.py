@@ -9,36 +9,10 @@ the limits are declared parameters; a set that the law refuses is refused with t
 """
 from __future__ import annotations
 
-import math
-
 from quad_core.loop_nodes import loop_main
-from quad_core.params import Gain, Param
-from quad_se3.geometric import SE3PositionController, SE3PositionGains
+from quad_se3.loops import POSITION
 
-D = SE3PositionGains()
-AXES = "xyz"
-PARAMS = [Param(f"kx_{a}", float(D.kx[i]), f"1/s^2, position gain on the {a} error "
-                "(per kg of mass), > 0", 0.0, 1e4) for i, a in enumerate(AXES)] + [
-    Param(f"kv_{a}", float(D.kv[i]), f"1/s, velocity gain on the {a} error (per kg of "
-          "mass), > 0", 0.0, 1e4) for i, a in enumerate(AXES)] + [
-    Param("mass", 1.8, "kg, vehicle mass the controller assumes", 0.01, 1000.0),
-    Param("gravity", 9.81, "m/s^2", 0.1, 100.0),
-    Param("max_tilt_deg", 35.0, "deg, tilt limit of the commanded attitude", 1.0, 89.0),
-    Param("max_thrust", 33.9, "N, thrust limit (0.9 of the rotors' maximum)", 0.01, 1e4),
-]
-TUNING = tuple(Gain(f"kx_{a}", 0.5, 60.0, a) for a in AXES) + \
-    tuple(Gain(f"kv_{a}", 0.5, 30.0, a) for a in AXES)
-
-
-def build(v: dict) -> SE3PositionController:
-    gains = SE3PositionGains(kx=tuple(v[f"kx_{a}"] for a in AXES),
-                             kv=tuple(v[f"kv_{a}"] for a in AXES))
-    return SE3PositionController(v["mass"], v["gravity"], gains,
-                                 max_tilt=math.radians(v["max_tilt_deg"]),
-                                 max_thrust=v["max_thrust"])
-
-
-main = loop_main(__name__, PARAMS, build)
+main = loop_main(POSITION)
 
 
 if __name__ == "__main__":
