@@ -81,12 +81,17 @@ LOOP_GROUP = "quad_core.loops"   # setuptools entry points: <node> = <module>:<L
 
 @functools.cache
 def registered_loops() -> tuple:
-    """Every Loop the installed packages register (entry points of LOOP_GROUP), the
-    study's first, then by role and name."""
+    """Every Loop the installed packages register (entry points of LOOP_GROUP), by role,
+    the study's first, then by name. RuntimeError naming every wrong registration."""
     from importlib.metadata import entry_points
     loops, problems = [], []
     for ep in entry_points(group=LOOP_GROUP):
-        lp = ep.load()
+        try:
+            lp = ep.load()
+        except Exception as e:   # noqa: BLE001 (a broken package: say which, and why)
+            problems.append(f"{ep.name} = {ep.value} cannot be loaded: "
+                            f"{type(e).__name__}: {e}")
+            continue
         if not isinstance(lp, Loop) or lp.node != ep.name or \
                 lp.role not in (POSITION_LOOP, ATTITUDE_LOOP):
             problems.append(f"{ep.name} = {ep.value} is not a Loop of node {ep.name!r} "

@@ -60,6 +60,12 @@ def entry_point(name, obj):
     return SimpleNamespace(name=name, value=f"pkg_{name}.loops:LOOP", load=lambda: obj)
 
 
+def broken(name):
+    def load():
+        raise ImportError("No module named 'osqp'")
+    return SimpleNamespace(name=name, value=f"pkg_{name}.loops:LOOP", load=load)
+
+
 @pytest.fixture
 def registry(monkeypatch):
     """Stand-in entry points of group quad_core.loops: ``registry(*loops)``."""
@@ -102,6 +108,7 @@ def test_a_loop_builds_its_law_from_the_declared_values(registry):
 
 @pytest.mark.parametrize("eps, why", [
     ([entry_point("bs", "not a loop")], "is not a Loop"),
+    ([broken("bs")], "bs = pkg_bs.loops:LOOP cannot be loaded: ImportError: No module named"),
     ([entry_point("other", STUDY[0])], "is not a Loop of node 'other'"),
     ([entry_point("bs", STUDY[0]), entry_point("bs", STUDY[0])], "two loops register node bs"),
     ([entry_point("bs", STUDY[0]),
