@@ -93,8 +93,7 @@ class AttitudeLoopNode(_LoopNode):
     with its ``failure_reason``, not as refused input."""
 
     def __init__(self, lp: Loop):
-        self._failures = 0
-        super().__init__(lp)
+        super().__init__(lp)            # its _apply sets _failures
         self.pub = self.replay.add(self.create_publisher(WrenchStamped, "torque",
                                                          QOS_LOCKSTEP_PUB))
         self.inputs = LockstepInputs(self, self.refusals, [
