@@ -40,7 +40,8 @@ sys.path.insert(0, str(HERE.parent / "integration"))
 
 from quad_backstepping.backstepping import BacksteppingController  # noqa: E402
 from quad_sim.inprocess import fly as fly_inprocess  # noqa: E402
-from quad_mpc.mpc import LpvMpc, MpcConfig  # noqa: E402
+from quad_mpc.config import MpcConfig  # noqa: E402
+from quad_mpc.mpc import LpvMpc  # noqa: E402
 from quad_sim.plant import Plant  # noqa: E402
 from quad_sim.vehicle import PAPER  # noqa: E402
 from quad_trajectory.trajectories import Helix  # noqa: E402
@@ -299,7 +300,7 @@ def bench_messages(duration, tmp) -> dict:
     from quad_bringup import bag
     from quad_core import messages as M
     from quad_core.contract import STEPPED
-    from quad_core.node_tools import QOS_LATCHED, QOS_PUB
+    from quad_core.qos import QOS_LATCHED, QOS_PUB
     g = Graph(tmp / "messages")
     try:
         status = {}
@@ -330,7 +331,7 @@ def bench_messages(duration, tmp) -> dict:
 def bench_scale(duration, counts, tmp) -> dict:
     from diagnostic_msgs.msg import DiagnosticStatus
     from harness import Graph, wait_for
-    from quad_core.node_tools import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED
     from std_srvs.srv import Trigger
     out = {}
     for n in counts:
