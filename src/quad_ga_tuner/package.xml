@@ -15,6 +15,8 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-yaml</test_depend>
 

@@ -27,23 +27,33 @@ def tuner(*args, timeout=600) -> subprocess.CompletedProcess:
         release_domain_id(domain)
 
 
-def test_worker_scores_episodes_and_survives_failures(tmp_path):
-    w = Worker(0, episode_duration=2.0, episode_timeout=60.0, log_dir=tmp_path)
+def test_an_episode_task_scores_on_its_process_graph_and_survives_failures(tmp_path):
+    """quad_ga_tuner.episode_task.run, the engine's task, called here as a worker process
+    would: one graph for all the process's episodes, reset between them; a node killed
+    mid-episode fails that candidate and the next episode gets a new graph."""
+    from quad_ga_tuner import episode_task as T
+    from quad_ga_tuner.space import GeneSpace
+    space = GeneSpace.of("backstepping", "mpc", "position", "tuned")
+
+    def job(gains):
+        return T.Job("backstepping", "mpc", duration=2.0, timeout=60.0,
+                     gains=tuple(gains), space=space, log_dir=str(tmp_path))
     try:
-        good = w.evaluate(PAPER_GAINS)
+        good = T.run(job(PAPER_GAINS))
         assert good["status"] == "finished", good
         assert 0.0 < good["total"] < 1000.0
-        again = w.evaluate(PAPER_GAINS)        # reset plant + MPC: the same episode again
-        assert again["total"] == good["total"]
+        w = T._GRAPH.worker
+        again = T.run(job(PAPER_GAINS))        # reset plant + MPC: the same episode again
+        assert again["total"] == good["total"] and T._GRAPH.worker is w
 
-        refused = w.evaluate([-1.0, 5, 5, 5, 5, 5])
+        refused = T.run(job([-1.0, 5, 5, 5, 5, 5]))
         assert refused["status"] == "failed" and "refused" in refused["reason"]
-        assert "k1" in refused["reason"]
+        assert "k1" in refused["reason"] and T._GRAPH.worker is w
 
         # Kill the backstepping node in the middle of an episode.
         import threading
         box = {}
-        th = threading.Thread(target=lambda: box.update(r=w.evaluate(PAPER_GAINS)))
+        th = threading.Thread(target=lambda: box.update(r=T.run(job(PAPER_GAINS))))
         th.start()
         bs = next(p for p in w.procs if p.name.startswith("quad_backstepping"))
         wait_for(lambda: len(w.rec.data["state"]) >= 20, 30, "an episode under way")
@@ -51,12 +61,12 @@ def test_worker_scores_episodes_and_survives_failures(tmp_path):
         th.join(120)
         died = box["r"]
         assert died["status"] == "failed" and "died" in died["reason"], died
-        assert w.restarts == 1
-        back = w.evaluate(PAPER_GAINS)          # the worker restarted its graph
+        assert T._GRAPH.worker is None and not any(p.alive() for p in w.procs)
+        back = T.run(job(PAPER_GAINS))          # a new graph for the next episode
         assert back["status"] == "finished", back["reason"]
         assert back["total"] == good["total"]
     finally:
-        w.close()
+        T.close_graph()
 
 
 def run_tuner(out):
@@ -144,10 +154,9 @@ def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
         assert 0.0 < first["total"] < 1000.0
         assert w.evaluate(PAPER_GAINS)["total"] == first["total"]
         assert w.evaluate([-1.0, 5, 5, 5, 5, 5])["status"] == "failed"
-        assert not w.lost                               # a refusal is no broken graph
         status, table = w.run_episode()
         assert int(status["steps"]) == 200 and len(table) == 201
-        assert w.procs == [] and w.restarts == 0       # it never started or restarted nodes
+        assert w.procs == []                            # it never started nodes
     finally:
         w.close()
     assert set(graph.stop().values()) == {0}

@@ -28,7 +28,8 @@ ROS = {"rclpy", "std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "traject
 PYTHON = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
           "matplotlib": "python3-matplotlib", "pytest": "python3-pytest",
           "osqp": "python3-osqp-pip", "mcap": "python3-mcap-pip",
-          "mcap_ros2": "python3-mcap-ros2-support-pip"}
+          "mcap_ros2": "python3-mcap-ros2-support-pip", "dask": "python3-dask-pip",
+          "distributed": "python3-distributed-pip"}
 ROSDEP_SOURCE = SRC / "quad_bringup" / "rosdep" / "quad.yaml"
 
 

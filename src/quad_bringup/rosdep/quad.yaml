@@ -24,3 +24,18 @@ python3-mcap-ros2-support-pip:
   ubuntu:
     pip:
       packages: [mcap-ros2-support]
+python3-dask-pip:
+  debian:
+    pip:
+      packages: [dask]
+  ubuntu:
+    pip:
+      packages: [dask]
+# distributed: the engine of compare and tune (quad_ga_tuner.engine); bokeh: its dashboard
+python3-distributed-pip:
+  debian:
+    pip:
+      packages: [distributed, bokeh]
+  ubuntu:
+    pip:
+      packages: [distributed, bokeh]

@@ -20,7 +20,6 @@ timing.json (wall times, retries, lost workers) and the tuning runs.
 """
 from __future__ import annotations
 
-from collections import deque
 import datetime as dt
 import math
 from pathlib import Path
@@ -51,6 +50,9 @@ def options(argv=None):
     ap.add_argument("--workers", type=int, default=2,
                     help=f"graphs spawned here, 0..{opt.MAX_WORKERS} [%(default)s]")
     ap.add_argument("--attach", default="", help="ROS_DOMAIN_IDs of running worker graphs")
+    ap.add_argument("--scheduler", default="",
+                    help="tcp://HOST:PORT of a Dask scheduler whose workers fly the episodes "
+                         "(docs/cluster.md); default: a local cluster of --workers")
     ap.add_argument("--tune-episodes", type=int, default=0,
                     help="GA budget per pair before the campaign; 0: the configs' gains")
     ap.add_argument("--tune-duration", type=float, default=10.0,
@@ -77,11 +79,10 @@ def options(argv=None):
         if a.tune_episodes < 0 or a.retries < 0:
             raise ValueError("--tune-episodes and --retries must be >= 0")
         a.attach_list = opt.attach_list(a.attach, "--attach")
-        if a.workers == 0 and not a.attach_list:
+        opt.scheduler(a.scheduler, a.attach_list, "--scheduler")
+        if a.workers == 0 and not a.attach_list and not a.scheduler:
             raise ValueError("need --workers >= 1 or --attach")
-        opt.workers(a.workers, a.attach_list, "--workers")
-        if a.tune_episodes and a.workers == 0:
-            raise ValueError("--tune-episodes tunes on spawned workers: need --workers >= 1")
+        opt.workers(a.workers, a.attach_list or a.scheduler, "--workers")
         if a.name is not None:
             check_name(a.name)
         opt.output_dir(a.output_dir, "--output-dir")
@@ -90,18 +91,20 @@ def options(argv=None):
     return a
 
 
-def tune_pairs(a, out: Path, say, stop) -> dict:
+def tune_pairs(a, out: Path, say, stop, engine, remote: list) -> dict:
     """pair -> {node: {parameter: value}}: the GA's best gains of both loops of each pair
     (the same budget, fitness, seed and episode for all)."""
     from quad_ga_tuner.tuner_node import DEFAULTS, tune
     gains = {}
     for pos, att in a.pair_list:
+        attach = ",".join(str(d) for d, p in remote if p == (pos, att))
         o = dict(DEFAULTS, position=pos, attitude=att, tune="both", mode="joint",
-                 episodes=a.tune_episodes, workers=a.workers, seed=a.tune_seed,
+                 episodes=a.tune_episodes, workers=a.workers, attach=attach,
+                 scheduler=a.scheduler, seed=a.tune_seed,
                  episode_duration=a.tune_duration, episode_timeout=a.episode_timeout,
                  config=a.config, output_dir=str(out / "tune" / f"{pos}+{att}"))
         say(f"compare: tuning {pos}+{att} ({a.tune_episodes} episodes)")
-        code, best = tune(o, lambda status: None, stop)
+        code, best = tune(o, lambda status: None, stop, engine)
         if code != 0:
             raise RuntimeError(f"tuning {pos}+{att} ended with exit code {code}")
         gains[f"{pos}+{att}"] = best
@@ -115,103 +118,48 @@ def attached_pairs(a) -> list:
     return [(d, graph_pair(d, timeout=opt.ATTACH_PROBE_S)) for d in a.attach_list]
 
 
-def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop,
-               remote: list) -> tuple:
-    """Fly ``episodes`` on ``a.workers`` spawned graphs and the ``remote`` ones
-    ((domain, pair) of :func:`attached_pairs`); (results: key -> metrics, kept tables,
-    timing)."""
-    from quad_ga_tuner.episodes import EpisodeError, Worker
-    results, tables, lost, retried = {}, {}, [], 0
-    per_worker: dict = {}
-    lock = threading.Lock()
-    by_pair: dict = {}
+def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, remote: list,
+               engine) -> tuple:
+    """Fly ``episodes`` on the engine (quad_ga_tuner.engine): its workers' own graphs and
+    the ``remote`` ones ((domain, pair) of :func:`attached_pairs`); (results: key ->
+    metrics, kept tables, timing). The results are put together in the matrix's order."""
+    from quad_ga_tuner.engine import Job, Progress
+    attached = dict(remote)
+    jobs = []
     for ep in episodes:
-        by_pair.setdefault((ep.position, ep.attitude), []).append(ep)
-    for (pos, att), eps in by_pair.items():
-        if stop():
-            break
-        pair = f"{pos}+{att}"
-        common = dict(episode_duration=a.duration, episode_timeout=a.episode_timeout,
-                      position=pos, attitude=att)
-        workers = [Worker(i, a.config, log_dir=log_dir / pair, **common)
-                   for i in range(a.workers)]
-        workers += [Worker(len(workers) + j, a.config, domain=d, spawn=False, **common)
-                    for j, (d, p) in enumerate(remote) if p == (pos, att)]
-        if not workers:
-            say(f"compare: no worker graph flies {pair}; its episodes are not flown")
-        queue = deque(eps)
-        tries: dict = {}
-        say(f"compare: {pair}: {len(eps)} episodes on {len(workers)} graph(s)")
+        params = C.episode_params(ep, a.duration)
+        params.update(gains.get(ep.pair, {}))
+        keep = ep.condition == a.condition_list[0] and ep.seed == a.first_seed
+        jobs.append(Job(ep.position, ep.attitude, a.config, a.duration, a.episode_timeout,
+                        params, window=C.error_window(ep.trajectory), keep_table=keep,
+                        log_dir=str(log_dir / ep.pair) if log_dir else None,
+                        attach=engine.attach, tag=ep.key()))
+    progress = Progress(len(jobs))
+    say(f"compare: {len(jobs)} episodes on {engine.n_workers()} engine worker(s)")
 
-        flying = 0               # episodes in flight: one may yet come back to the queue
-
-        def serve(w):
-            nonlocal flying
-            while not stop() and not w.lost:
-                with lock:
-                    ep = queue.popleft() if queue else None
-                    if ep is None and not flying:
-                        return
-                    flying += ep is not None
-                if ep is None:
-                    time.sleep(0.05)
-                    continue
-                try:
-                    fly_one(w, ep)
-                finally:
-                    with lock:
-                        flying -= 1
-
-        def fly_one(w, ep):
-            nonlocal retried
-            params = C.episode_params(ep, a.duration)
-            params.update(gains.get(pair, {}))
-            try:
-                st, table = w.run_episode(None, params)
-            except EpisodeError as e:
-                # A broken graph (restarted if it is ours, lost if attached) costs only
-                # this episode: it is flown again. A refusal would be refused again.
-                with lock:
-                    tries[ep] = tries.get(ep, 0) + 1
-                    if e.broken and tries[ep] <= a.retries:
-                        queue.append(ep)
-                        retried += 1
-                    else:
-                        results[ep.key()] = {"outcome": "not_flown", "reason": str(e)}
-                    if w.lost:
-                        lost.append({"domain": w.domain, "episode": ep.key(),
-                                     "reason": str(e)})
-                say(f"compare: {ep.key()} not flown on worker {w.index} "
-                    f"(domain {w.domain}): {e}")
-                return
-            m = C.episode_metrics(table, st, C.error_window(ep.trajectory))
-            with lock:
-                results[ep.key()] = m
-                key = f"{pair} domain {w.domain}" if not w.spawn else f"{pair} local"
-                per_worker[key] = per_worker.get(key, 0) + 1
-                if ep.condition == a.condition_list[0] and ep.seed == a.first_seed:
-                    tables[(ep.pair, ep.trajectory)] = table    # for paths.png
-                n = len(results)
-            err = m.get("max_error")
-            err = f"{1e3 * err:8.2f} mm" if isinstance(err, float) and math.isfinite(err) \
-                else "       — mm"
-            say(f"  {n:4d}/{len(episodes)}  {ep.key():40s} {m['outcome']:10s} "
-                f"max error {err}  (domain {w.domain})")
-        threads = [threading.Thread(target=serve, args=(w,), daemon=True) for w in workers]
-        try:
-            for th in threads:
-                th.start()
-            for th in threads:
-                while th.is_alive():
-                    th.join(0.2)
-        finally:
-            for w in workers:
-                w.close()
-        for ep in queue:                    # left over: no worker could fly them
-            results.setdefault(ep.key(), {"outcome": "not_flown",
-                                          "reason": "no worker graph left for this pair"})
-    return results, tables, {"lost_workers": lost, "retried_episodes": retried,
-                             "episodes_per_worker": per_worker}
+    def done(i, m):
+        err = m.get("max_error")
+        err = f"{1e3 * err:8.2f} mm" if isinstance(err, float) and math.isfinite(err) \
+            else "       — mm"
+        say(f"  {progress.add()}  {jobs[i].tag:40s} {m['outcome']:10s} max error {err}  "
+            f"({m.get('worker', m.get('reason', ''))})")
+    out = engine.map(jobs, done, lambda j: engine.where((j.position, j.attitude), attached),
+                     stop)
+    results, tables, per_worker = {}, {}, {}
+    for ep, job, m in zip(episodes, jobs, out):
+        if m is None:
+            continue                            # interrupted before it was flown
+        m = dict(m)
+        where = m.pop("worker", None)
+        m.pop("wall_s", None)
+        table = m.pop("table", None)
+        if table is not None:
+            tables[(ep.pair, ep.trajectory)] = table        # for paths.png
+        if where is not None:
+            per_worker[where] = per_worker.get(where, 0) + 1
+        results[ep.key()] = m
+    return results, tables, {"episodes_per_worker": per_worker,
+                             "lost_attached_graphs": engine.lost_attached()}
 
 
 def run(a, say, stop) -> int:
@@ -235,12 +183,18 @@ def run(a, say, stop) -> int:
         return 2
     say(f"compare: run folder {out}")
     t0 = time.monotonic()
-    gains = tune_pairs(a, out, say, stop) if a.tune_episodes else {}
-    t_tuned = time.monotonic()
-    episodes = C.matrix(a.pair_list, a.trajectory_list, a.condition_list, a.seeds,
-                        a.first_seed)
-    results, tables, timing = fly_matrix(a, episodes, gains, out / "logs", say, stop,
-                                         remote)
+    from quad_ga_tuner.engine import Engine
+    engine = Engine(a.workers, a.scheduler or None, a.attach_list, a.retries, say)
+    try:
+        gains = tune_pairs(a, out, say, stop, engine, remote) if a.tune_episodes else {}
+        t_tuned = time.monotonic()
+        episodes = C.matrix(a.pair_list, a.trajectory_list, a.condition_list, a.seeds,
+                            a.first_seed)
+        results, tables, timing = fly_matrix(a, episodes, gains,
+                                             out / "logs" if engine.local else None, say,
+                                             stop, remote, engine)
+    finally:
+        engine.close()
     wall = time.monotonic() - t0
     rows = C.aggregate(results)
     meta = {"pairs": [f"{p}+{t}" for p, t in a.pair_list], "trajectories": a.trajectory_list,

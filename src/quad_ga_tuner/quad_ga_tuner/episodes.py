@@ -8,7 +8,8 @@ One episode: set the gains on the tuned loop nodes with ``set_parameters_atomica
 initial state, new episode on a monotonic clock), wait for the plant's status to name the
 episode's outcome, and score what the worker's recorder saw. Any failure -- refused gains,
 a node that died, an episode that did not end within ``episode_timeout`` -- is a failed
-candidate with its reason; the worker then restarts its graph and goes on.
+candidate with its reason; ``broken`` says whether the graph failed (then whoever runs the
+worker drops it: quad_ga_tuner.episode_task).
 
 A worker can also attach to a graph somebody else started (another machine, since DDS
 carries it): ``Worker(domain=N, spawn=False)``.
@@ -26,7 +27,7 @@ from rcl_interfaces.srv import SetParametersAtomically
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
-from quad_ga_tuner.fitness import FitnessSpec, score
+from quad_ga_tuner.fitness import FitnessSpec, failed, score
 from quad_ga_tuner.space import GeneSpace
 from quad_bringup.graph import (graph_env, graph_nodes, pick_domain_id, release_domain_id,
                                 start_graph, stop_all)
@@ -110,11 +111,9 @@ class Worker:
         self.nodes = graph_nodes(position, attitude)
         self._space = space
         self.pair = (position, attitude)
-        self.lost = False
         self.own_domain = domain is None
         self.domain = pick_domain_id() if domain is None else domain
         self.procs: list = []
-        self.restarts = 0
         self.episodes = 0
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=self.domain,
@@ -149,13 +148,6 @@ class Worker:
         logs = self.log_dir / f"worker{self.index}" if self.log_dir else None
         self.procs = start_graph(self.nodes, self.config, graph_env(self.domain), logs,
                                  {**self.node_params, "plant": plant})
-
-    def restart_graph(self) -> None:
-        if not self.spawn:
-            return
-        stop_all(self.procs, timeout=5.0)
-        self.restarts += 1
-        self._start_graph()
 
     def dead(self) -> list:
         return [p.name for p in self.procs if not p.alive()]
@@ -194,9 +186,7 @@ class Worker:
         try:
             res = self._episode(gains)
         except EpisodeError as e:
-            pen = self.spec.fail_penalty * 2.0
-            res = {"x": pen, "y": pen, "z": pen, "total": 3 * pen, "status": "failed",
-                   "reason": str(e)}
+            res = {**failed(str(e), self.spec), "broken": e.broken}
         res["wall_s"] = time.monotonic() - t0
         res["worker"] = self.index
         self.episodes += 1
@@ -225,19 +215,7 @@ class Worker:
         """Fly one episode of ``episode_duration`` s with ``gains`` (a vector of ``space``;
         None: as the graph is) and ``params`` (node -> {parameter: value}, e.g. the plant's
         seed or the reference's trajectory): (the plant's final status, the flight table).
-        EpisodeError when it could not be flown; when the graph is broken, a graph of this
-        worker's own is restarted and an attached one marked ``lost``."""
-        try:
-            return self._run_episode(gains, params)
-        except EpisodeError as e:
-            if e.broken:
-                if self.spawn:
-                    self.restart_graph()
-                else:
-                    self.lost = True
-            raise
-
-    def _run_episode(self, gains, params) -> tuple:
+        EpisodeError when it could not be flown (``broken``: the graph failed)."""
         self._wait(self.rec.connected, 60.0, "graph connected")
         if gains is not None:
             try:

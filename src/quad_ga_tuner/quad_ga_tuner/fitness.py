@@ -33,6 +33,13 @@ class FitnessSpec:
     saturation_weight: float = 1.0
 
 
+def failed(reason: str, spec: FitnessSpec | None = None) -> dict:
+    """The fitness of an episode that could not be flown: the worst score, on every axis."""
+    pen = (spec or FitnessSpec()).fail_penalty * 2.0
+    return {"x": pen, "y": pen, "z": pen, "total": 3 * pen, "status": "failed",
+            "reason": reason}
+
+
 def score(table: np.ndarray, outcome: str, duration: float, saturated_steps: int = 0,
           spec: FitnessSpec | None = None) -> dict:
     """Per-axis and total fitness of one episode; ``status`` says why it was penalised."""

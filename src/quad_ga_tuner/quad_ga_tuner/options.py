@@ -81,6 +81,22 @@ def workers(n, attach: list, what: str = "workers") -> int:
     return n
 
 
+def scheduler(address, attach: list, what: str = "scheduler") -> str:
+    """"" (a local cluster) or tcp://HOST:PORT of a Dask scheduler; attached graphs are
+    driven from this machine's local cluster, so not with a scheduler elsewhere."""
+    a = str(address or "").strip()
+    if not a:
+        return ""
+    host, colon, port = a.removeprefix("tcp://").rpartition(":")
+    if not a.startswith("tcp://") or not colon or not host or not port.isdigit() \
+            or not 0 < int(port) < 65536:
+        raise OptionError(f"{what} {a!r}: write tcp://HOST:PORT (e.g. tcp://10.0.0.1:8786)")
+    if attach:
+        raise OptionError(f"{what}: attach drives graphs from this machine's local "
+                          f"workers; not with {what}")
+    return a
+
+
 def episode_timeout(value, what: str = "episode_timeout") -> float:
     return _in_range(value, EPISODE_TIMEOUT, what)
 

@@ -28,7 +28,6 @@ on the way is dropped and its candidate flown again on another.
 from __future__ import annotations
 
 import argparse
-from concurrent.futures import ThreadPoolExecutor
 import csv
 from pathlib import Path
 import sys
@@ -53,6 +52,10 @@ PARAMS = (
     Param("workers", 2, "parallel graphs spawned here", 0, opt.MAX_WORKERS, read_only=True),
     Param("attach", "", "comma-separated ROS_DOMAIN_IDs of graphs already running",
           read_only=True),
+    Param("scheduler", "", "tcp://HOST:PORT of a Dask scheduler whose workers fly the "
+          "episodes (docs/cluster.md); empty: a local cluster of `workers`", read_only=True),
+    Param("batch", 2, "candidates per GA generation, flown in parallel (the result depends "
+          "on it, not on the number of workers)", 1, 10_000, read_only=True),
     Param("population", 12, "GA population per sub-GA", 4, 10_000, read_only=True),
     Param("seed", 1, "seed of the GA (same seed -> same gains)", 0, 2**31 - 1,
           read_only=True),
@@ -113,7 +116,9 @@ def validate(o: dict) -> None:
             not (0.0 < o["gain_low"] < o["gain_high"]):
         raise ValueError("need 0 < gain_low < gain_high (gains must stay positive), or "
                          "both 0 for the gains' declared ranges")
-    opt.workers(o["workers"], opt.attach_list(o["attach"]))
+    attach = opt.attach_list(o["attach"])
+    opt.scheduler(o["scheduler"], attach)
+    opt.workers(o["workers"], attach or o["scheduler"])
     opt.episode_duration(o["episode_duration"])
     opt.episode_timeout(o["episode_timeout"])
     opt.output_dir(o["output_dir"])
@@ -122,6 +127,9 @@ def validate(o: dict) -> None:
 
 def space_of(o: dict, config: str | None = None) -> GeneSpace:
     return GeneSpace.of(o["position"], o["attitude"], o["tune"], config)
+
+
+RETRIES = 2                  # times the engine flies again an episode whose graph broke
 
 
 class Tuner:
@@ -210,164 +218,162 @@ def plot_history(path: Path, rows: list, base: float) -> None:
     plt.close(fig)
 
 
-def make_workers(o: dict, space: GeneSpace, log_dir: Path | None, plant_params=None,
-                 node_params=None) -> list:
-    """``workers`` graphs spawned here, then one per domain of ``attach``."""
-    from quad_ga_tuner.episodes import Worker
-    common = dict(episode_duration=o["episode_duration"], episode_timeout=o["episode_timeout"],
-                  position=o["position"], attitude=o["attitude"], space=space,
-                  plant_params=plant_params, node_params=node_params)
-    workers = []
-    for i in range(o["workers"]):
-        workers.append(Worker(i, o["config"], log_dir=log_dir, **common))
-    for d in opt.attach_list(o["attach"]):
-        workers.append(Worker(len(workers), o["config"], domain=d, spawn=False, **common))
-    return workers
-
-
-def check_attached(o: dict) -> None:
-    """Every ``attach`` domain has a worker graph of the tuned pair (LookupError: none
-    within ATTACH_PROBE_S s; ValueError: another pair)."""
+def check_attached(o: dict) -> dict:
+    """domain -> pair of every ``attach`` domain, each a worker graph of the tuned pair
+    (LookupError: none within ATTACH_PROBE_S s; ValueError: another pair)."""
     from quad_ga_tuner.episodes import graph_pair
+    out = {}
     for d in opt.attach_list(o["attach"]):
         pair = graph_pair(d, timeout=opt.ATTACH_PROBE_S)
         if pair != (o["position"], o["attitude"]):
             raise ValueError(f"the worker graph in domain {d} flies {pair[0]}+{pair[1]}, "
                              f"not the tuned pair {o['position']}+{o['attitude']}")
+        out[d] = pair
+    return out
 
 
-class NoWorkerLeft(RuntimeError):
-    """Every worker graph was lost: no episode can be flown."""
+def _jobs(o: dict, space: GeneSpace, batch: list, log_dir, attach: dict) -> list:
+    from quad_ga_tuner.engine import Job
+    from quad_ga_tuner.fitness import FitnessSpec
+    return [Job(o["position"], o["attitude"], o["config"], o["episode_duration"],
+                o["episode_timeout"], gains=tuple(float(v) for v in g), space=space,
+                spec=FitnessSpec(), log_dir=log_dir, attach=attach) for g in batch]
 
 
-def _evaluate(pool, workers: list, batch: list) -> list:
-    """Score ``batch`` on the live workers: [(genes, result)] of the episodes flown. An
-    episode whose attached graph was lost under it was not flown: it is left out (the
-    caller flies its genes again) and the graph is dropped."""
-    live = [w for w in workers if not w.lost]
-    if not live:
-        raise NoWorkerLeft("every worker graph is lost")
-    pairs = list(zip(live, batch))
-    results = list(pool.map(lambda wg: wg[0].evaluate(wg[1]), pairs))
-    return [(g, r, w.lost) for (w, g), r in zip(pairs, results)]
+def _flown(r: dict | None) -> dict:
+    """A tuning episode the engine could not fly (retries spent) scores as failed."""
+    if r is None or r.get("outcome") != "not_flown":
+        return r
+    from quad_ga_tuner.fitness import failed
+    return {**failed(r["reason"]), "worker": "", "wall_s": 0.0}
 
 
-def tune(o: dict, report, stop) -> tuple:
-    """Run the GA; ``report(status dict)`` after every batch; ``stop()`` true ends it early
-    (exit code 130). Returns (exit code, node -> {parameter: value} of the best gains, or
-    None). An ``attach`` domain without a worker graph of the pair, or an output folder
-    that cannot be made, is exit code 2 before anything is written."""
-    from quad_bringup.runfolder import disk_problem, make_run_dir, write_json
+def _run_ga(o, engine, space, log_dir, say, report, stop, out: Path, attached: dict):
+    """The baseline, then generations of ``batch`` candidates; (tuner, rows, baseline
+    genes, baseline result, t of the first generation) or None when interrupted."""
+    from quad_ga_tuner.engine import Progress
+    pair = (o["position"], o["attitude"])
+
+    def fly(batch):
+        return engine.map(_jobs(o, space, batch, log_dir, engine.attach),
+                          workers=lambda j: engine.where(pair, attached), stop=stop)
+    names = space.names()
+    base_g = space.baseline()
+    base = _flown(fly([base_g])[0])
+    if base is None:
+        return None
+    say(f"tuner: baseline gains {[round(float(v), 4) for v in base_g]}: fitness "
+        f"{base['total']:.4g} ({base['status']})")
+    report({"state": "running", "episode": 0, "episodes": o["episodes"],
+            "baseline_fitness": base["total"], "output": str(out)})
+    tuner = Tuner(o, space)
+    tuner.tell(base_g, base)           # the baseline joins the population
+    rows: list = []
+    progress = Progress(o["episodes"])
+    t_ga = time.monotonic()
+    while len(rows) < o["episodes"]:
+        if stop():
+            return None
+        batch = tuner.next_batch(min(o["batch"], o["episodes"] - len(rows)))
+        results = fly(batch)
+        if any(r is None for r in results):
+            return None
+        for g, r in zip(batch, map(_flown, results)):
+            tuner.tell(g, r)
+            best_g, best_f = tuner.best()
+            rows.append({"episode": len(rows) + 1,
+                         **{k: float(v) for k, v in zip(names, g)},
+                         "total": r["total"], "x": r["x"], "y": r["y"], "z": r["z"],
+                         "status": r["status"], "reason": r.get("reason", ""),
+                         "worker": r["worker"], "wall_s": r["wall_s"],
+                         "best_total": best_f, "median_total": tuner.median()})
+        line = progress.add(len(batch))
+        say(f"  episode {len(rows):4d}/{o['episodes']}  best {best_f:9.4g}  "
+            f"median {tuner.median():9.4g}  ({line})")
+        report({"state": "running", "episode": len(rows), "episodes": o["episodes"],
+                "best_fitness": best_f, "median_fitness": tuner.median(),
+                "baseline_fitness": base["total"], "episodes_per_minute": progress.rate(),
+                "best_gains": [round(float(v), 6) for v in best_g], "output": str(out)})
+    return tuner, rows, base_g, base, t_ga
+
+
+def _write(o, out: Path, space, tuner, rows, base_g, base, t0, t_ga, lost) -> tuple:
+    names = space.names()
+    wall = time.monotonic() - t0
+    best_g, best_f = tuner.best()
+    space.write(out / "gains.yaml", best_g)
+    with open(out / "history.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    plot_history(out / "convergence.png", rows, base["total"])
+    from quad_bringup.runfolder import write_json
+    write_json(out / "summary.json", {
+        "episodes": len(rows), "wall_time_s": wall,
+        "episodes_per_minute": len(rows) / ((time.monotonic() - t_ga) / 60.0),
+        "gains": names, "best_gains": [float(v) for v in best_g], "best_fitness": best_f,
+        "baseline_gains": [float(v) for v in base_g], "baseline_fitness": base["total"],
+        "baseline_status": base["status"],
+        "failed_episodes": sum(r["status"] != "finished" for r in rows),
+        "lost_workers": lost, "options": o})
+    return best_g, best_f, wall
+
+
+def tune(o: dict, report, stop, engine=None) -> tuple:
+    """Run the GA on ``engine`` (quad_ga_tuner.engine; default: a local cluster of
+    ``workers`` processes, or ``scheduler``'s); ``report(status dict)`` after every
+    generation; ``stop()`` true ends it early (exit code 130). Returns (exit code,
+    node -> {parameter: value} of the best gains, or None). An ``attach`` domain without
+    a worker graph of the pair, or an output folder that cannot be made, is exit code 2
+    before anything is written."""
+    from quad_bringup.runfolder import disk_problem, make_run_dir
+    from quad_ga_tuner.engine import Engine
     say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
+    refused = {"state": "refused", "episode": 0, "episodes": o["episodes"]}
     try:
-        check_attached(o)
+        attached = check_attached(o)
     except (LookupError, ValueError) as e:
         say(f"tuner: {e}")
-        report({"state": "refused", "episode": 0, "episodes": o["episodes"]})
+        report(refused)
         return 2, None
     try:
         out = make_run_dir(o["output_dir"], None, "tune")
     except OSError as e:
         say(f"tuner: cannot make the run folder under {o['output_dir']}: "
             f"{disk_problem(e) or e}")
-        report({"state": "refused", "episode": 0, "episodes": o["episodes"]})
+        report(refused)
         return 2, None
     space = space_of(o, o["config"])
-    names = space.names()
-    workers = []
-    pool = None
+    own = engine is None
+    t0 = time.monotonic()
+    if own:
+        engine = Engine(o["workers"], o["scheduler"] or None,
+                        opt.attach_list(o["attach"]), RETRIES, say)
     try:
-        workers = make_workers(o, space, out / "logs")
-        say(f"tuner: {len(workers)} worker graph(s), domains "
-            f"{[w.domain for w in workers]}, {o['position']} + {o['attitude']}, tuning "
-            f"{', '.join(names)}; output {out}")
-        pool = ThreadPoolExecutor(len(workers))
-        t0 = time.monotonic()
-        base_g = space.baseline()
-        base = None
-        while base is None:
-            (_, r, lost), = _evaluate(pool, workers, [base_g])
-            base = None if lost else r
-        say(f"tuner: baseline gains {[round(float(v), 4) for v in base_g]}: fitness "
-            f"{base['total']:.4g} ({base['status']})")
-        report({"state": "running", "episode": 0, "episodes": o["episodes"],
-                "baseline_fitness": base["total"], "output": str(out)})
-        tuner = Tuner(o, space)
-        tuner.tell(base_g, base)           # the baseline joins the population
-        rows = []
-        again: list = []                   # genes whose graph was lost under them
-        n = 0
-        t_ga = time.monotonic()
-        while n < o["episodes"]:
-            if stop():
-                say("tuner: interrupted")
-                report({"state": "interrupted", "episode": n, "episodes": o["episodes"]})
-                return 130, None
-            k = min(sum(not w.lost for w in workers), o["episodes"] - n)
-            batch, again = again[:k], again[k:]
-            if k > len(batch):
-                batch += tuner.next_batch(k - len(batch))
-            for g, r, lost in _evaluate(pool, workers, batch):
-                if lost:
-                    say(f"tuner: worker {r['worker']} lost ({r.get('reason', '')}); "
-                        f"its episode is flown again")
-                    again.append(g)
-                    continue
-                n += 1
-                tuner.tell(g, r)
-                best_g, best_f = tuner.best()
-                rows.append({"episode": n, **{k: float(v) for k, v in zip(names, g)},
-                             "total": r["total"], "x": r["x"], "y": r["y"], "z": r["z"],
-                             "status": r["status"], "reason": r.get("reason", ""),
-                             "worker": r["worker"], "wall_s": r["wall_s"],
-                             "best_total": best_f, "median_total": tuner.median()})
-            if not rows:
-                continue
-            rate = n / max(1e-9, (time.monotonic() - t_ga) / 60.0)
-            say(f"  episode {n:4d}/{o['episodes']}  best {best_f:9.4g}  "
-                f"median {tuner.median():9.4g}  {rate:5.1f} episodes/min")
-            report({"state": "running", "episode": n, "episodes": o["episodes"],
-                    "best_fitness": best_f, "median_fitness": tuner.median(),
-                    "baseline_fitness": base["total"], "episodes_per_minute": rate,
-                    "best_gains": [round(float(v), 6) for v in best_g], "output": str(out)})
-        wall = time.monotonic() - t0
-        best_g, best_f = tuner.best()
-        space.write(out / "gains.yaml", best_g)
-        with open(out / "history.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        plot_history(out / "convergence.png", rows, base["total"])
-        summary = {"episodes": n, "wall_time_s": wall,
-                   "episodes_per_minute": n / ((time.monotonic() - t_ga) / 60.0),
-                   "gains": names, "best_gains": [float(v) for v in best_g],
-                   "best_fitness": best_f, "baseline_gains": [float(v) for v in base_g],
-                   "baseline_fitness": base["total"], "baseline_status": base["status"],
-                   "failed_episodes": sum(r["status"] != "finished" for r in rows),
-                   "worker_restarts": sum(w.restarts for w in workers),
-                   "lost_workers": [w.domain for w in workers if w.lost],
-                   "options": o}
-        write_json(out / "summary.json", summary)
-        say(f"tuner: best gains {[round(float(v), 3) for v in best_g]}  fitness {best_f:.4g} "
-            f"(baseline {base['total']:.4g}); {n} episodes in {wall:.0f} s")
-        report({"state": "finished", "episode": n, "episodes": o["episodes"],
-                "best_fitness": best_f, "median_fitness": tuner.median(),
-                "baseline_fitness": base["total"],
-                "best_gains": [round(float(v), 6) for v in best_g],
-                "output": str(out / "gains.yaml")})
-        print(out / "gains.yaml", flush=True)
-        return 0, space.values(best_g)
-    except NoWorkerLeft as e:
-        lost = "; ".join(f"domain {w.domain}" for w in workers if w.lost)
-        say(f"tuner: {e} ({lost}); no gains written")
-        report({"state": "failed", "episode": 0, "episodes": o["episodes"],
-                "output": str(out)})
-        return 1, None
+        log_dir = str(out / "logs") if engine.local else None
+        say(f"tuner: {engine.n_workers()} engine worker(s), attached domains "
+            f"{list(engine.attach.values())}, {o['position']} + {o['attitude']}, tuning "
+            f"{', '.join(space.names())}; output {out}")
+        ran = _run_ga(o, engine, space, log_dir, say, report, stop, out, attached)
+        if ran is None:
+            say("tuner: interrupted")
+            report({"state": "interrupted", "episode": 0, "episodes": o["episodes"]})
+            return 130, None
+        tuner, rows, base_g, base, t_ga = ran
+        best_g, best_f, wall = _write(o, out, space, *ran[:4], t0, t_ga,
+                                      engine.lost_attached())
     finally:
-        if pool is not None:
-            pool.shutdown(wait=True)
-        for w in workers:
-            w.close()
+        if own:
+            engine.close()
+    say(f"tuner: best gains {[round(float(v), 3) for v in best_g]}  fitness {best_f:.4g} "
+        f"(baseline {base['total']:.4g}); {len(rows)} episodes in {wall:.0f} s")
+    report({"state": "finished", "episode": len(rows), "episodes": o["episodes"],
+            "best_fitness": best_f, "median_fitness": tuner.median(),
+            "baseline_fitness": base["total"],
+            "best_gains": [round(float(v), 6) for v in best_g],
+            "output": str(out / "gains.yaml")})
+    print(out / "gains.yaml", flush=True)
+    return 0, space.values(best_g)
 
 
 class TunerNode(Node):

@@ -1,0 +1,137 @@
+"""The engine that schedules episodes: Dask distributed (docs/cluster.md).
+
+``Engine(workers=N)`` starts a local cluster of N worker processes (one thread each: one
+graph, one episode at a time) on this machine; ``Engine(scheduler="tcp://HOST:PORT")``
+sends the same episodes to a running scheduler and its workers (``dask scheduler``,
+``dask worker``). Either way an episode is a task (quad_ga_tuner.episode_task.run); the
+engine queues them, retries the ones that raised (a graph that broke: ``retries`` times)
+and re-runs the ones of a worker that was lost (Dask's own worker-loss handling). Results
+come back in the order of the jobs, whichever worker flew which, so what is made of them
+does not depend on the number of workers.
+"""
+from __future__ import annotations
+
+import time
+
+from quad_ga_tuner.episode_task import Job, close_graph, run
+
+NOT_FLOWN = "not_flown"
+
+
+def fmt_duration(s: float) -> str:
+    s = max(0, int(round(s)))
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+class Progress:
+    """Episodes done / total, episodes per minute, ETA: one line, the way engines say it."""
+
+    def __init__(self, total: int):
+        self.total = total
+        self.done = 0
+        self.t0 = time.monotonic()
+
+    def add(self, n: int = 1) -> str:
+        self.done += n
+        return self.line()
+
+    def rate(self) -> float:
+        return self.done / max(1e-9, (time.monotonic() - self.t0) / 60.0)
+
+    def line(self) -> str:
+        r = self.rate()
+        eta = (self.total - self.done) / r * 60.0 if r > 0 else float("inf")
+        eta_s = fmt_duration(eta) if eta != float("inf") else "?"
+        return (f"{self.done}/{self.total} episodes  {r:5.1f} episodes/min  "
+                f"ETA {eta_s}")
+
+
+class Engine:
+    """A Dask client on a local cluster (``scheduler`` None) or on ``scheduler``.
+    ``attach``: ROS domains of graphs started elsewhere; each gets a local worker process
+    of its own that flies it over DDS (local cluster only)."""
+
+    def __init__(self, workers: int = 1, scheduler: str | None = None, attach=(),
+                 retries: int = 2, say=print):
+        import dask
+        from distributed import Client, LocalCluster
+        dask.config.set({"distributed.scheduler.allowed-failures": max(3, retries + 1)})
+        self.retries = retries
+        self.cluster = None
+        self.spawned = list(range(workers))
+        self.attach = {workers + j: d for j, d in enumerate(attach)}
+        if scheduler is None:
+            self.cluster = LocalCluster(n_workers=workers + len(self.attach),
+                                        threads_per_worker=1, processes=True,
+                                        dashboard_address=":0", silence_logs=40)
+            self.client = Client(self.cluster)
+        else:
+            self.client = Client(scheduler, timeout=30)
+        self.local = scheduler is None
+        say(f"engine: dask scheduler {self.client.scheduler.address}, "
+            f"{self.n_workers()} worker(s); dashboard {self.client.dashboard_link}")
+
+    def n_workers(self) -> int:
+        return len(self.client.scheduler_info().get("workers", {}))
+
+    def names(self) -> set:
+        return {w["name"] for w in self.client.scheduler_info()["workers"].values()}
+
+    def where(self, pair: tuple, attached_pairs: dict) -> list | None:
+        """The engine workers that may fly ``pair``: the spawning ones and the attached
+        graphs of that pair; None (any) when nothing is attached."""
+        if not self.attach:
+            return None
+        return self.spawned + [n for n, d in self.attach.items()
+                               if attached_pairs.get(d) == pair]
+
+    def map(self, jobs: list, on_done=None, workers=None, stop=lambda: False) -> list:
+        """Run ``jobs`` (Job), return their results in the jobs' order. A job that could
+        not be flown (retries spent, or its workers lost) is {"outcome": "not_flown",
+        "reason": ...}. ``on_done(index, result)`` as each one ends; ``workers(job)``: the
+        engine worker names that may run it (None: any). ``stop()`` true: the jobs not
+        yet begun are cancelled and stay None."""
+        out: list = [None] * len(jobs)
+        pending = {}
+        for i, j in enumerate(jobs):
+            allowed = workers(j) if workers else None
+            if allowed == []:
+                out[i] = {"outcome": NOT_FLOWN, "reason": f"no engine worker flies "
+                                                          f"{j.position}+{j.attitude}"}
+                continue
+            where = {} if allowed is None else {"workers": allowed}
+            pending[i] = self.client.submit(run, j, pure=False, retries=self.retries,
+                                            **where)
+        while pending:
+            if stop():
+                self.client.cancel(list(pending.values()))
+                break
+            done = [i for i, f in pending.items() if f.done()]
+            if not done:
+                time.sleep(0.1)
+            for i in done:
+                f = pending.pop(i)
+                try:
+                    out[i] = f.result()
+                except Exception as e:    # noqa: BLE001 (the engine's verdict, as a record)
+                    out[i] = {"outcome": NOT_FLOWN, "reason": f"{type(e).__name__}: {e}"}
+                if on_done is not None:
+                    on_done(i, out[i])
+        return out
+
+    def lost_attached(self) -> list:
+        """Domains of attached graphs whose engine worker is gone."""
+        names = self.names()
+        return [d for n, d in self.attach.items() if n not in names]
+
+    def close(self) -> None:
+        try:
+            self.client.run(close_graph)
+        except Exception:                 # noqa: BLE001 (workers gone: nothing to close)
+            pass
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+__all__ = ["Engine", "Job", "Progress", "NOT_FLOWN", "fmt_duration"]
