@@ -194,9 +194,9 @@ def test_tune_and_compare_fly_on_one_attached_worker_graph(tmp_path):
 
 
 def test_a_tuner_drops_an_attached_graph_it_lost_and_flies_its_candidate_again(tmp_path):
-    """kill -9 of the attached worker_graph (its nodes follow it) once the tuning runs: the
-    tuner goes on on its own graph; the lost graph's candidate is flown again, never
-    scored as a penalty."""
+    """kill -9 of the attached worker_graph (its nodes follow it) once the tuning runs: its
+    engine worker closes, the tuner goes on on its own graph; the lost graph's candidate is
+    flown again (the engine's retry), never scored as a penalty."""
     import csv
     domain = pick_domain_id()
     g = subprocess.Popen([exe("worker_graph"), "--domain-id", str(domain)],
@@ -226,14 +226,14 @@ def test_a_tuner_drops_an_attached_graph_it_lost_and_flies_its_candidate_again(t
         release_domain_id(me)
     err = "".join(lines)
     assert t.returncode == 0, err[-3000:]
-    assert "worker 1 lost" in err and "flown again" in err, err[-3000:]
     run_dir = Path(out.strip()).parent
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["lost_workers"] == [domain] and summary["episodes"] == 6
     with open(run_dir / "history.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6 and [r["episode"] for r in rows] == [str(i) for i in range(1, 7)]
-    assert all(r["status"] != "failed" for r in rows if r["worker"] == "1"), rows
+    assert all(r["status"] != "failed" for r in rows), rows
+    assert any(r["worker"].endswith(f"domain {domain} (attached)") for r in rows), rows
 
 
 @pytest.mark.parametrize("name, args", [
@@ -261,9 +261,10 @@ def flown(lines: list) -> int:
     return max(counts, default=0)
 
 
-def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_path):
-    """kill -9 of a worker's MPC node: the tuner restarts that graph from its pool thread;
-    then kill -9 of the tuner: every node of the run, the restarted ones too, exits."""
+def test_a_killed_tuner_takes_the_new_graph_of_its_engine_worker_with_it(tmp_path):
+    """kill -9 of a worker's MPC node: the engine worker starts a new graph for its next
+    episode; then kill -9 of the tuner: every node of the run, the new ones too, exits
+    (the engine's worker process ends with the tuner, its nodes with it)."""
     out = tmp_path / "out"
     domain = pick_domain_id()
     p = subprocess.Popen([exe("tuner"), "--episodes", "1000", "--workers", "1",
@@ -282,7 +283,7 @@ def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_pat
         os.kill(mpc[0], signal.SIGKILL)
         restarted = wait_for(lambda: (lambda now: len(now) == 4 and not now & first
                                       and now)(set(nodes_logging_under(out))), 120,
-                             "the tuner to restart the graph")
+                             "a new graph")
         assert any("/lib/quad_mpc/" in cmdline(x) for x in restarted)
         # Up and flying, not just forked: an episode begun after the restart has ended.
         at_restart = flown(lines)

@@ -3,10 +3,12 @@ namespaces joined by a veth, discovery over that link only), and a worker lost m
 
 Host B runs ``worker_graph`` (the study's pair) in a ROS domain of its own; the coordinator
 on host A runs ``compare`` with one graph of its own (``--workers 1``) and B's
-(``--attach``), and finds B's pair from its node names. Once B has flown an episode, B's
-worker graph is killed (SIGKILL: its nodes get SIGTERM from the kernel as their parent
-dies). The episode B was flying is flown again on A's graph: the table is whole and equal,
-byte for byte, to the table of the same campaign flown on one local graph.
+(``--attach``: an engine worker of A's local cluster flies it over DDS), and finds B's pair
+from its node names. Once B has flown an episode, B's worker graph is killed (SIGKILL: its
+nodes get SIGTERM from the kernel as their parent dies). The episode B was flying is flown
+again on A's graph (the engine's retry): the table is whole and equal, byte for byte, to
+the table of the same campaign flown on one local graph. (test_cluster_hosts.py: the
+engine's scheduler on A, an engine worker on B.)
 """
 from __future__ import annotations
 
@@ -48,7 +50,7 @@ def test_a_campaign_uses_a_second_hosts_graph_and_survives_losing_it(tmp_path):
                          net.ros_env("A", graph_env(domain)))
             coord.wait(f"compare: domain {domain} flies backstepping+mpc", 60)
             # B has flown one episode: lose it in the middle of its next one.
-            wait_for(lambda: any(f"(domain {domain})" in x for x in coord.lines), 120,
+            wait_for(lambda: any(f"domain {domain} (attached)" in x for x in coord.lines), 120,
                      "an episode flown on host B")
             after_one = net.counters("A")
             os.kill(worker.proc.pid, signal.SIGKILL)
@@ -62,10 +64,10 @@ def test_a_campaign_uses_a_second_hosts_graph_and_survives_losing_it(tmp_path):
     timing = json.loads((out / "timing.json").read_text())
     episodes = json.loads((out / "episodes.json").read_text())
     assert len(episodes) == 6 and all(r["outcome"] == "finished" for r in episodes.values())
-    assert [x["domain"] for x in timing["lost_workers"]] == [domain], timing
+    assert timing["lost_attached_graphs"] == [domain], timing
     by = timing["episodes_per_worker"]
-    assert by.get(f"backstepping+mpc domain {domain}", 0) >= 1, by
-    assert by.get("backstepping+mpc local", 0) >= 1, by
+    assert sum(n for k, n in by.items() if f"domain {domain} (attached)" in k) >= 1, by
+    assert sum(n for k, n in by.items() if "(attached)" not in k) >= 1, by
     # the same campaign on one local graph: the same table, byte for byte
     local = subprocess.run(compare("--workers", "1", "--output-dir", str(tmp_path / "one")),
                            capture_output=True, text=True, timeout=600)

@@ -4,19 +4,22 @@ DDS worker graphs and write a comparison table (quad_ga_tuner.campaign).
     ./quad compare --pairs backstepping+mpc,se3+se3,pid+pid --trajectories helix,figure8 \\
         --conditions nominal,disturbed --seeds 10 --tune-episodes 60
 
-Each pair is flown on worker graphs of that pair: ``--workers`` spawned here, each in a ROS
-domain of its own, plus graphs already running (``--attach`` DOMAIN[,DOMAIN...]: started
+The episodes are tasks of the engine (quad_ga_tuner.engine, Dask distributed;
+docs/cluster.md): a local cluster of ``--workers`` processes, or the workers of
+``--scheduler tcp://HOST:PORT``, each flying on a graph of its own (a ROS domain of its own,
+localhost discovery), plus graphs already running (``--attach`` DOMAIN[,DOMAIN...]: started
 with ``ros2 run quad_ga_tuner worker_graph``, here or on another machine; the pair a graph
 flies is read from its node names). An episode sets the plant's seed, condition and
 initial state and the reference's trajectory through the nodes' parameter services, then
-flies as the tuner's episodes do. An episode that could not be flown (a node died, a worker
-graph was lost) is flown again on another worker; a worker lost mid-campaign costs only its
-episode. With ``--tune-episodes N`` every pair's gains (both loops) are first tuned by the
-GA with the same budget and fitness (joint mode, helix, nominal).
+flies as the tuner's episodes do. An episode whose graph broke is flown again by the engine
+(``--retries``), and so is the episode of a worker lost mid-campaign. With
+``--tune-episodes N`` every pair's gains (both loops) are first tuned by the GA with the same
+budget and fitness (joint mode, helix, nominal), on the same engine.
 
 Run folder: comparison.md and comparison.json (the table; same options, same bytes),
 episodes.json (every episode's metrics), gains.json, figures (errors.png, paths.png),
-timing.json (wall times, retries, lost workers) and the tuning runs.
+timing.json (wall times, episodes per engine worker, lost attached graphs) and the tuning
+runs.
 """
 from __future__ import annotations
 
@@ -162,6 +165,23 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
                              "lost_attached_graphs": engine.lost_attached()}
 
 
+def on_engine(a, out: Path, say, stop, remote: list) -> tuple:
+    """Tune (``--tune-episodes``) and fly the matrix on one engine: (gains, monotonic time
+    the tuning ended, episodes, results, kept tables, timing)."""
+    from quad_ga_tuner.engine import Engine
+    engine = Engine(a.workers, a.scheduler or None, a.attach_list, a.retries, say)
+    try:
+        gains = tune_pairs(a, out, say, stop, engine, remote) if a.tune_episodes else {}
+        t_tuned = time.monotonic()
+        episodes = C.matrix(a.pair_list, a.trajectory_list, a.condition_list, a.seeds,
+                            a.first_seed)
+        logs = out / "logs" if engine.local else None
+        return (gains, t_tuned, episodes,
+                *fly_matrix(a, episodes, gains, logs, say, stop, remote, engine))
+    finally:
+        engine.close()
+
+
 def run(a, say, stop) -> int:
     from quad_bringup.runfolder import make_run_dir
     try:
@@ -183,18 +203,7 @@ def run(a, say, stop) -> int:
         return 2
     say(f"compare: run folder {out}")
     t0 = time.monotonic()
-    from quad_ga_tuner.engine import Engine
-    engine = Engine(a.workers, a.scheduler or None, a.attach_list, a.retries, say)
-    try:
-        gains = tune_pairs(a, out, say, stop, engine, remote) if a.tune_episodes else {}
-        t_tuned = time.monotonic()
-        episodes = C.matrix(a.pair_list, a.trajectory_list, a.condition_list, a.seeds,
-                            a.first_seed)
-        results, tables, timing = fly_matrix(a, episodes, gains,
-                                             out / "logs" if engine.local else None, say,
-                                             stop, remote, engine)
-    finally:
-        engine.close()
+    gains, t_tuned, episodes, results, tables, timing = on_engine(a, out, say, stop, remote)
     wall = time.monotonic() - t0
     rows = C.aggregate(results)
     meta = {"pairs": [f"{p}+{t}" for p, t in a.pair_list], "trajectories": a.trajectory_list,

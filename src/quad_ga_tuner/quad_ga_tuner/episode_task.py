@@ -148,7 +148,8 @@ def run(job: Job) -> dict:
 
 def _where(w) -> str:
     import socket
-    return f"{socket.gethostname()} domain {w.domain}" + ("" if w.spawn else " (attached)")
+    return (f"worker {_name()} on {socket.gethostname()}, domain {w.domain}"
+            + ("" if w.spawn else " (attached)"))
 
 
 def _broken(w, e) -> None:

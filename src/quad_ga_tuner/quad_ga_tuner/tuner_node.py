@@ -10,8 +10,11 @@ The tuner is a node (``/tuner``): its settings are read-only declared parameters
 ``/tuner/progress`` (diagnostic_msgs/DiagnosticStatus: episode, best and median fitness,
 episodes per minute, best gains), so ``ros2 topic echo /tuner/progress`` follows a run.
 
-Each worker is one graph of the four nodes in its own ROS domain (``workers`` of them run
-in parallel; ``attach`` names domains of graphs already running, e.g. on other machines).
+The episodes are tasks of the engine (quad_ga_tuner.engine, Dask distributed;
+docs/cluster.md): a local cluster of ``workers`` processes, or the workers of
+``scheduler``, each flying on a graph of the four nodes in its own ROS domain; ``attach``
+names domains of graphs already running, e.g. on other machines. A generation is ``batch``
+candidates, told to the GA in their order: the result does not depend on the workers.
 What is tuned: the gains each loop declares (its ``TUNING``, quad_ga_tuner.space) of the
 ``tune`` loop(s) of the pair (``position``, ``attitude``). ``mode``: ``per_axis`` (the
 study: one GA per axis over the gains acting on it -- (k1, k2), (k3, k4), (k5, k6) for the
@@ -23,7 +26,7 @@ new folder ``<output_dir>/<time>-tune`` (quad_bringup.runfolder.make_run_dir) wi
 gains.yaml (load with ``--params-file`` or ``./quad fly --gains``), history.csv,
 convergence.png, summary.json. An ``attach`` domain must show a worker graph of the pair
 within options.ATTACH_PROBE_S s, or the tuning is refused (exit 2); an attached graph lost
-on the way is dropped and its candidate flown again on another.
+on the way is dropped and its candidate flown again on another (the engine's retry).
 """
 from __future__ import annotations
 
