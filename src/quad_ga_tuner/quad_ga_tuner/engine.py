@@ -125,10 +125,14 @@ class Engine:
         return [d for n, d in self.attach.items() if n not in names]
 
     def close(self) -> None:
-        try:
-            self.client.run(close_graph)
-        except Exception:                 # noqa: BLE001 (workers gone: nothing to close)
-            pass
+        """A local cluster's graphs are stopped (SIGINT to their nodes), then its workers.
+        A cluster's workers may serve other coordinators: their graphs stop when idle
+        (episode_task.GRAPH_IDLE_S)."""
+        if self.cluster is not None:
+            try:
+                self.client.run(close_graph)
+            except Exception:             # noqa: BLE001 (workers gone: nothing to close)
+                pass
         self.client.close()
         if self.cluster is not None:
             self.cluster.close()
