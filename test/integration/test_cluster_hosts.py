@@ -59,7 +59,7 @@ def nodes_under(pid: int) -> list:
         for child, state in children.get(todo.pop(), []):
             todo.append(child)
             cmd = Path(f"/proc/{child}/cmdline").read_bytes() if state != "Z" else b""
-            if b"/lib/quad_" in cmd.split(b"\0")[0]:
+            if any(b"/lib/quad_" in arg for arg in cmd.split(b"\0")[:2]):   # python, node
                 out.append(child)
     return out
 

@@ -232,8 +232,9 @@ def test_a_tuner_drops_an_attached_graph_it_lost_and_flies_its_candidate_again(t
     with open(run_dir / "history.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6 and [r["episode"] for r in rows] == [str(i) for i in range(1, 7)]
-    assert all(r["status"] != "failed" for r in rows), rows
-    assert any(r["worker"].endswith(f"domain {domain} (attached)") for r in rows), rows
+    attached = [r for r in rows if r["worker"].endswith(f"domain {domain} (attached)")]
+    assert attached and all(r["status"] != "failed" for r in attached), rows
+    assert not any("lost" in r["reason"] or "not_flown" in r["reason"] for r in rows), rows
 
 
 @pytest.mark.parametrize("name, args", [
