@@ -136,6 +136,13 @@ def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
     ("compare", ["--attach", "{domain},{domain}"], "is listed twice"),
     ("tuner", ["--attach", "300"], "attach: '300' is not a ROS_DOMAIN_ID"),
     ("worker_graph", ["--domain-id", "300"], "--domain-id 300: a ROS_DOMAIN_ID is an integer"),
+    ("tuner", ["--scheduler", "10.0.0.1:8786"], "scheduler '10.0.0.1:8786': write "
+                                                "tcp://HOST:PORT"),
+    ("compare", ["--scheduler", "tcp://host:x"], "--scheduler 'tcp://host:x': write "
+                                                 "tcp://HOST:PORT"),
+    ("compare", ["--scheduler", "tcp://host:8786", "--attach", "{domain}"],
+     "--scheduler: attach drives graphs from this machine's local workers"),
+    ("tuner", ["--batch", "0"], "batch out of range Min: 1"),
 ])
 def test_a_setting_that_cannot_work_is_one_line_and_exit_2_for_every_coordinator(
         tmp_path, name, args, why):
