@@ -142,7 +142,7 @@ def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
                                                  "tcp://HOST:PORT"),
     ("compare", ["--scheduler", "tcp://host:8786", "--attach", "{domain}"],
      "--scheduler: attach drives graphs from this machine's local workers"),
-    ("tuner", ["--batch", "0"], "batch out of range Min: 1"),
+    ("tuner", ["--batch", "0"], "batch out of range. Min: 1"),
 ])
 def test_a_setting_that_cannot_work_is_one_line_and_exit_2_for_every_coordinator(
         tmp_path, name, args, why):
