@@ -17,6 +17,7 @@ sends that worker's episodes to the others.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import re
 import threading
 import time
 from pathlib import Path
@@ -68,7 +69,10 @@ class _Graph:
             self.close()
         if self.worker is None:
             log = Path(job.log_dir) if job.log_dir else None
-            self.worker = Worker(_name(), job.config, episode_duration=job.duration,
+            # The engine worker's name in the node's name and log folder: ROS names
+            # take letters, digits and underscores only (a Dask name may be an address).
+            name = re.sub(r"\W", "_", str(_name()))
+            self.worker = Worker(name, job.config, episode_duration=job.duration,
                                  episode_timeout=job.timeout, log_dir=log, domain=domain,
                                  spawn=domain is None, position=job.position,
                                  attitude=job.attitude, space=job.space)
@@ -76,7 +80,7 @@ class _Graph:
         w = self.worker
         w.duration, w.timeout = job.duration, job.timeout
         if job.space is not None:
-            w._space = job.space
+            w.space = job.space
         if job.spec is not None:
             w.spec = job.spec
         if self._watch is None:

@@ -88,7 +88,8 @@ class EpisodeError(Exception):
 
 
 class Worker:
-    def __init__(self, index: int, config: str = "tuned", episode_duration: float = 20.0,
+    def __init__(self, index: int | str, config: str = "tuned",
+                 episode_duration: float = 20.0,
                  episode_timeout: float = 120.0, log_dir: Path | None = None,
                  domain: int | None = None, spawn: bool = True, namespace: str = "",
                  spec: FitnessSpec | None = None, plant_params: dict | None = None,
@@ -141,6 +142,10 @@ class Worker:
         if self._space is None:
             self._space = GeneSpace.of(*self.pair, "position", self.config)
         return self._space
+
+    @space.setter
+    def space(self, space: GeneSpace) -> None:
+        self._space = space
 
     # -- graph -----------------------------------------------------------------------------
     def _start_graph(self) -> None:
