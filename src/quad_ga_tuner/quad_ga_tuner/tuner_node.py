@@ -15,7 +15,7 @@ docs/cluster.md): a local cluster of ``workers`` processes, or the workers of
 ``scheduler``, each flying on a graph of the four nodes in its own ROS domain; ``attach``
 names domains of graphs already running, e.g. on other machines. A generation is ``batch``
 candidates, told to the GA in their order: the result does not depend on the workers.
-What is tuned: the gains each loop declares (its ``TUNING``, quad_ga_tuner.space) of the
+What is tuned: the gains each loop declares (its ``tuning``, quad_ga_tuner.space) of the
 ``tune`` loop(s) of the pair (``position``, ``attitude``). ``mode``: ``per_axis`` (the
 study: one GA per axis over the gains acting on it -- (k1, k2), (k3, k4), (k5, k6) for the
 backstepping loop -- each scored by its own axis' fitness, all served by one episode) or
