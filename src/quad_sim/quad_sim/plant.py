@@ -15,7 +15,7 @@ import math
 import random
 
 from quad_core import lockstep
-from quad_sim.dynamics import rk4_steps
+from quad_sim.dynamics import derivative, rk4_steps
 from quad_core.contract import omega_d
 from quad_sim.mixer import Mixer
 from quad_core.rotation import euler_to_quat
@@ -197,6 +197,14 @@ class Plant:
         if 1.0 - 2.0 * (s[7] ** 2 + s[8] ** 2) < 0.0:
             return Outcome.TUMBLED
         return Outcome.RUNNING
+
+    def acceleration(self) -> tuple:
+        """World acceleration (m/s^2) at the current state under the wrench held over the
+        period that just ended (rotor speeds, wind and gust as applied): what an
+        accelerometer feels at this instant (quad_sim.sensors)."""
+        u = self.applied
+        f_ext = tuple(w + g for w, g in zip(self.dist.wind_force, self._gust))
+        return derivative(self.s, u[0], u[1:], omega_d(self.omega), self.params, f_ext)[3:6]
 
     def tilt(self) -> float:
         """Angle (rad) between the body z axis and the world z axis."""
