@@ -42,25 +42,30 @@ class FlightLog:
 
 def fly(plant: Plant, trajectory, position_law, attitude_law, duration: float,
         period: float, initial_position=(0.0, 0.0, -1.0),
-        initial_euler=(0.0, 0.0, 0.0)) -> FlightLog:
+        initial_euler=(0.0, 0.0, 0.0), observer=None) -> FlightLog:
     """Fly ``trajectory`` for ``duration`` s with one control step every ``period`` s.
 
     Any pair of loops: ``position_law.update(state, ref)`` -> AttitudeCommand,
     ``attitude_law.torque(t, state, setpoint, omega_d)`` -> (U2, U3, U4), what the loop
-    nodes call (quad_core.loop_nodes); both are reset first where they have a reset."""
+    nodes call (quad_core.loop_nodes); both are reset first where they have a reset.
+    ``observer``: None, the loops get ``plant.measure()``; else an object whose
+    ``observe(t_ns, plant)`` gives the state they get (quad_estimator.observer: sensors and
+    the filter) and whose ``restart()`` starts its episode."""
     plant.reset(position=initial_position, euler=initial_euler)
     for law in (position_law, attitude_law):
         if hasattr(law, "reset"):
             law.reset()
     log = FlightLog()
     steps = int(round(duration / period))
-    exact = plant.noise_free          # then the measured attitude is the true one
+    exact = plant.noise_free and observer is None   # then the measured attitude is true
+    if observer is not None:
+        observer.restart()
     period_ns = int(round(period * 1e9))
     for k in range(steps + 1):
         # Time as the graph has it: integer ns since the episode start, then seconds
         # (k * period differs from it in the last bits, which the loop can amplify).
         t = (k * period_ns) * 1e-9
-        meas = plant.measure()
+        meas = plant.measure() if observer is None else observer.observe(k * period_ns, plant)
         ref = trajectory.sample(t)
         cmd = position_law.update(meas, ref)
         setpoint = (cmd.roll, cmd.pitch, cmd.yaw)

@@ -5,13 +5,16 @@ Defaults (docs/estimator.md §1): the IMU of the TDK InvenSense ICM-42688-P data
 pose source of an OptiTrack PrimeX 13 system. Conventions as docs/model.md §1: world ENU,
 body FLU, quaternions (w, x, y, z) body to world.
 
-- :class:`Imu`, one sample per control step at t_k: the body rates omega(t_k) and the
-  specific force f = R^T (a + g e_z) of the wrench held over the period that ended at t_k,
-  each plus a bias (turn-on value + random walk) and white noise. A white noise of density
+- :class:`Imu`, one sample per control step at t_k, of the period that ended at t_k (an
+  IMU that integrates at a high internal rate and reports delta angles and velocities per
+  period, as PX4 takes them): the mean body rate (omega(t_(k-1)) + omega(t_k)) / 2, exact
+  while the rate changes linearly over a period of held torques, and the specific force
+  f = R^T (a + g e_z) of the wrench held over the period (constant in the body frame
+  without drag and wind), each plus a bias (turn-on value + random walk) and white noise. A white noise of density
   N (unit/sqrt(Hz)) sampled every dt has the standard deviation N / sqrt(dt); a bias random
   walk of density S (unit/s/sqrt(Hz)) moves by S sqrt(dt) per sample.
-- :class:`Mocap`, frames every ``period`` s acquired at start + j period, each delivered
-  ``latency`` s after its acquisition: position plus white noise (m, per axis), attitude
+- :class:`Mocap`, frames delivered every ``period`` s from the episode's start, each
+  acquired ``latency`` s before its delivery: position plus white noise (m, per axis), attitude
   turned by a small body-frame rotation with white noise (rad, per axis). Before the
   episode's start the vehicle is held at its initial state, so the first frame is delivered
   at the start.
@@ -168,8 +171,9 @@ class Mocap:
         self._truth = deque(maxlen=n)       # (t_ns, position, quat) of the last steps
 
     def due(self, t_ns: int) -> bool:
-        """A frame is delivered at t_ns (acquired at t_ns - latency)."""
-        return (t_ns - self.start_ns - self.latency_ns) % self.period_ns == 0
+        """A frame is delivered at t_ns (acquired at t_ns - latency): every period from the
+        episode's start."""
+        return (t_ns - self.start_ns) % self.period_ns == 0
 
     def step(self, t_ns: int, position, quat) -> PoseSample | None:
         """Give the true pose at t_ns (every control step); the frame delivered at t_ns."""
@@ -200,14 +204,21 @@ class SensorSuite:
 
     def __init__(self, imu: Imu, mocap: Mocap):
         self.imu, self.mocap = imu, mocap
+        self._omega = None
 
     def reset(self, start_ns: int, plant) -> None:
+        """A new episode from the plant's state (held there before the start)."""
         st = plant.state()
         self.imu.reset()
         self.mocap.reset(start_ns, st.position, st.quat)
+        self._omega = st.omega
 
     def measure(self, t_ns: int, plant) -> tuple:
-        """(ImuSample, PoseSample or None) of the plant's true state at t_ns."""
+        """(ImuSample, PoseSample or None) of the plant's true state at t_ns, once per
+        control step: the IMU sample is of the period that ended at t_ns."""
         st = plant.state()
+        w0 = self._omega if self._omega is not None else st.omega
+        mean = tuple(0.5 * (a + b) for a, b in zip(w0, st.omega))
+        self._omega = st.omega
         f = specific_force(st, plant.acceleration(), plant.params.gravity)
-        return self.imu.sample(t_ns, st.omega, f), self.mocap.step(t_ns, st.position, st.quat)
+        return self.imu.sample(t_ns, mean, f), self.mocap.step(t_ns, st.position, st.quat)
