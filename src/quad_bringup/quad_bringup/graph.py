@@ -15,18 +15,23 @@ import threading
 import time
 from pathlib import Path
 
-from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, LOOPS, PLANT, POSITION_LOOP,
-                                REFERENCE, loop, loop_names, loop_of_node)
+from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, ESTIMATORS, LOOPS,
+                                PLANT, POSITION_LOOP, REFERENCE, loop, loop_names,
+                                loop_of_node)
 from quad_core.dds import package_prefix, use_dds_profile
 
 
 def graph_nodes(position: str = DEFAULT_LOOPS[POSITION_LOOP],
-                attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> tuple:
-    """The graph of Figure 2 with the given loops: (package, executable, node name) of each
-    node, in the order they are started. ValueError for an unknown loop."""
+                attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP], estimator: str = "") -> tuple:
+    """The graph of Figure 2 with the given loops (and the state estimator ``estimator``,
+    one of ESTIMATORS, or none): (package, executable, node name) of each node, in the
+    order they are started. ValueError for an unknown loop or estimator."""
     p, a = loop(POSITION_LOOP, position), loop(ATTITUDE_LOOP, attitude)
-    return (("quad_sim", "plant", PLANT), ("quad_trajectory", "reference", REFERENCE),
-            (p.package, p.executable, p.node), (a.package, a.executable, a.node))
+    nodes = (("quad_sim", "plant", PLANT), ("quad_trajectory", "reference", REFERENCE),
+             (p.package, p.executable, p.node), (a.package, a.executable, a.node))
+    if estimator and estimator not in ESTIMATORS:
+        raise ValueError(f"no estimator {estimator!r} (one of {', '.join(ESTIMATORS)})")
+    return nodes + ((("quad_estimator", "estimator", ESTIMATOR),) if estimator else ())
 
 
 NODES = graph_nodes()            # the study's graph: backstepping + LPV-MPC

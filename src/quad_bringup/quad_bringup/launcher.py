@@ -36,7 +36,8 @@ from quad_bringup.runfolder import RunFolder, check_name, disk_problem
 from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
                                 node_args, pick_domain_id, release_domain_id, rss_mb,
                                 scheduling_report, stop_all)
-from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
+from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, ESTIMATORS,
+                                POSITION_LOOP, loop_names)
 from quad_core.dds import DDS_PROFILE_VAR
 from quad_core.environment import check_ros_environment
 from quad_core.lockstep import ENDED
@@ -119,6 +120,9 @@ def _parser() -> OneLineParser:
     ap.add_argument("--attitude", default=DEFAULT_LOOPS[ATTITUDE_LOOP],
                     choices=loop_names(ATTITUDE_LOOP),
                     help="attitude loop [mpc, the study's LPV-MPC]")
+    ap.add_argument("--estimator", choices=ESTIMATORS,
+                    help="fly on estimated state: the plant's IMU and motion capture, fused "
+                         "by the quad_estimator node (docs/estimator.md) [off: true state]")
     ap.add_argument("--gains", help="gains params YAML for the loops (e.g. from ./quad tune)")
     ap.add_argument("--mode", choices=("lockstep", "realtime"), help="plant mode")
     ap.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE",
@@ -319,9 +323,10 @@ class Flight:
         a, node, period_ns = self.a, self.node, self.period_ns
         self.rec = rec = FlightRecorder(node, subscribe=not a.record)
         from quad_core.contract import publishers
+        pubs = publishers(a.position, a.attitude, a.estimator)
         self.graph_rec = (GraphRecorder(node, self.run.path / "flight.mcap", a.namespace,
                                         taps=rec.tap, period_ns=period_ns if self.lockstep else 0,
-                                        publishers=publishers(a.position, a.attitude))
+                                        publishers=pubs)
                           if a.record else None)
         if self.lockstep:
             # The plant runs at most RECORD_WINDOW steps ahead of what is recorded.
@@ -667,8 +672,10 @@ def preflight(a):
     returns (overrides, the plant's values, node specs); LookupError / ValueError with
     the reason otherwise."""
     from quad_bringup.preflight import check_domain_id, check_namespace, merged_values
-    nodes = graph_nodes(a.position, a.attitude)
+    nodes = graph_nodes(a.position, a.attitude, a.estimator)
     overrides = parse_overrides(a.set, nodes)
+    if a.estimator:
+        overrides.setdefault("plant", {})["sensors"] = "true"
     if a.duration is not None:
         overrides.setdefault("plant", {})["duration"] = repr(float(a.duration))
     # The plant waits until the recorder is connected, so the run folder has the whole flight.
@@ -695,6 +702,11 @@ def preflight(a):
         for k in given:
             given[k] = rcl_text(values[node][k])
     plant = values["plant"]
+    if a.estimator:
+        from quad_bringup.preflight import ESTIMATOR_SHARES
+        mine = overrides.setdefault(ESTIMATOR, {})
+        mine.update({k: rcl_text(plant[k]) for k in ESTIMATOR_SHARES})
+        values[ESTIMATOR] = merged_values(ESTIMATOR, a.config, gains[ESTIMATOR], mine)
     if plant["mode"] == "lockstep" and "record_window" not in overrides["plant"]:
         overrides["plant"]["record_window"] = str(RECORD_WINDOW)
         plant["record_window"] = RECORD_WINDOW

@@ -16,14 +16,17 @@ import yaml
 
 from quad_bringup.graph import config_file
 
-from quad_core.contract import LOOPS, PLANT, REFERENCE
+from quad_core.contract import ESTIMATOR, LOOPS, PLANT, REFERENCE
 
 # node name -> (package, module with PARAMS and the validation, validation's name)
 NODE_PARAMS = {
     PLANT: ("quad_sim", "quad_sim.plant_node", "build_plant"),
     REFERENCE: ("quad_trajectory", "quad_trajectory.trajectory_node", "build"),
     **{lp.node: (lp.package, lp.module, "build") for lp in LOOPS},
+    ESTIMATOR: ("quad_estimator", "quad_estimator.estimator_node", "build"),
 }
+# The plant's parameters the estimator is given (its sensors' schedule and period).
+ESTIMATOR_SHARES = ("control_period", "pose_period", "pose_latency")
 
 
 class PreflightError(ValueError):

@@ -27,7 +27,7 @@ from quad_bringup import bag
 from quad_core import wire as W
 from quad_bringup.flight_table import LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS, FlightTable
 from quad_core import messages as M
-from quad_core.contract import publishers as contract_publishers
+from quad_core.contract import SENSORS_STEPPED, publishers as contract_publishers
 from quad_bringup import metrics
 from quad_bringup.metrics import COLUMNS
 from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, REPLAY_REQUEST_TOPIC, QoSProfile,
@@ -217,7 +217,9 @@ class GraphRecorder:
         self.lock = threading.Lock()
         self.subs: dict = {}
         self.skipped: dict = {}      # topic -> why it is not recorded
-        self.lockstep = [bag.resolve(t, namespace) for t in bag.LOCKSTEP_TOPICS]
+        # The lockstep topics of this graph (the sensors' only with the estimator).
+        self.lockstep = [bag.resolve(t, namespace) for t in bag.LOCKSTEP_TOPICS + SENSORS_STEPPED
+                         if t in self.publishers]
         # The graph's own topics: one publisher each, validated before they are recorded.
         self.ours = set(self.lockstep) | {bag.resolve("ground_truth", namespace)}
         self.replays = {replay_topic(t): t for t in self.ours}

@@ -38,12 +38,17 @@ class Topic:
     frame: str = ""      # header.frame_id ("" where the type has no header)
     stepped: bool = False   # one message per control step, stamped with the step
     sim_time: bool = True   # its header is stamped on the plant's clock
+    sensors: bool = False   # published only with the sensors on (the estimator in the loop)
     doc: str = ""
 
 
 # Node names of the graph (Figure 2 of the study). The two loops are roles: any position
 # loop of LOOPS publishes the position loop's topics, any attitude loop the attitude loop's.
 PLANT, REFERENCE, POSITION_LOOP, ATTITUDE_LOOP = "plant", "reference", "position", "attitude"
+# The state estimator (quad_estimator, ./quad fly --estimator ekf): with it, the plant
+# publishes its sensors (imu, pose) and its truth (ground_truth), the estimator ``state``.
+ESTIMATOR = "estimator"
+ESTIMATORS = ("ekf",)
 RECORDER = "flight_recorder"      # the launcher's node (./quad fly), or a tuner worker
 
 
@@ -100,12 +105,16 @@ def loop(role: str, name: str) -> Loop:
 
 
 def publishers(position: str = DEFAULT_LOOPS[POSITION_LOOP],
-               attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> dict:
-    """Topic name -> the node that publishes it in a graph flying this pair of loops."""
+               attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP], estimator: str = "") -> dict:
+    """Topic name -> the node that publishes it in a graph flying this pair of loops (and
+    the estimator, when ``estimator`` names one of ESTIMATORS: then ``state`` is its)."""
     nodes = {PLANT: PLANT, REFERENCE: REFERENCE, RECORDER: RECORDER,
              POSITION_LOOP: loop(POSITION_LOOP, position).node,
-             ATTITUDE_LOOP: loop(ATTITUDE_LOOP, attitude).node}
-    return {t.name: nodes[t.publisher] for t in TOPICS}
+             ATTITUDE_LOOP: loop(ATTITUDE_LOOP, attitude).node, ESTIMATOR: ESTIMATOR}
+    out = {t.name: nodes[t.publisher] for t in TOPICS if estimator or not t.sensors}
+    if estimator:
+        out["state"] = ESTIMATOR
+    return out
 
 
 TOPICS = (
@@ -134,7 +143,16 @@ TOPICS = (
     Topic("status", "diagnostic_msgs/msg/DiagnosticStatus", PLANT, sim_time=False,
           doc="latched: the episode's outcome and the plant's figures"),
     Topic("ground_truth", "nav_msgs/msg/Odometry", PLANT, WORLD_FRAME,
-          doc="as state, without sensor noise (published only when noise is on)"),
+          doc="as state, without sensor noise (published only when noise or the sensors "
+              "are on)"),
+    Topic("imu", "sensor_msgs/msg/Imu", PLANT, BODY_FRAME, stepped=True, sensors=True,
+          doc="with the sensors on (the estimator in the loop): angular_velocity = mean body "
+              "rate, linear_acceleration = specific force of the period that ended at the "
+              "stamp; no orientation (orientation_covariance[0] = -1)"),
+    Topic("pose", "geometry_msgs/msg/PoseWithCovarianceStamped", PLANT, WORLD_FRAME,
+          sensors=True,
+          doc="with the sensors on: the motion-capture pose, stamped with its acquisition "
+              "time, delivered pose_latency s later, every pose_period s"),
     Topic("reference_path", "nav_msgs/msg/Path", REFERENCE, WORLD_FRAME,
           doc="latched: the whole reference trajectory, for viewers"),
     Topic("path", "nav_msgs/msg/Path", PLANT, WORLD_FRAME, doc="the flown path (last poses)"),
@@ -148,8 +166,10 @@ TOPICS = (
               "again on replay/<topic>"),
 )
 BY_NAME = {t.name: t for t in TOPICS}
-# One message per control step, in the order the graph's cycle sends them.
-STEPPED = tuple(t.name for t in TOPICS if t.stepped)
+# One message per control step, in the order the graph's cycle sends them; the sensors'
+# ones (with the estimator in the loop) apart.
+STEPPED = tuple(t.name for t in TOPICS if t.stepped and not t.sensors)
+SENSORS_STEPPED = tuple(t.name for t in TOPICS if t.stepped and t.sensors)
 
 
 def omega_d(omega) -> float:

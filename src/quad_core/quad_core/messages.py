@@ -281,3 +281,57 @@ def markers_to_msg(specs, stamp: Time, msg: MarkerArray | None = None) -> Marker
                 (q.x, q.y, q.z) != v for q, v in zip(m.points, s.points)):
             m.points = [Point(x=x, y=y, z=z) for x, y, z in s.points]
     return msg
+
+
+# -- sensors (imu, pose) and the estimate ----------------------------------------------
+def imu_to_msg(t_ns: int, gyro, accel, gyro_var: float, accel_var: float):
+    """sensor_msgs/Imu in base_link: no orientation (orientation_covariance[0] = -1, REP-145),
+    angular_velocity = gyro (rad/s), linear_acceleration = specific force (m/s^2)."""
+    from sensor_msgs.msg import Imu
+    msg = Imu()
+    msg.header.stamp = ns_to_stamp(t_ns)
+    msg.header.frame_id = BODY_FRAME
+    msg.orientation_covariance[0] = -1.0
+    a, f = msg.angular_velocity, msg.linear_acceleration
+    a.x, a.y, a.z = gyro
+    f.x, f.y, f.z = accel
+    for i in (0, 4, 8):
+        msg.angular_velocity_covariance[i] = gyro_var
+        msg.linear_acceleration_covariance[i] = accel_var
+    return msg
+
+
+def imu_from_msg(msg):
+    """(stamp_ns, (gyro, accel)): the values as they are (the filter gates bad ones)."""
+    a, f = msg.angular_velocity, msg.linear_acceleration
+    return stamp_ns(msg.header.stamp), ((a.x, a.y, a.z), (f.x, f.y, f.z))
+
+
+def pose_to_cov_msg(t_ns: int, position, quat, pos_var: float, att_var: float):
+    """geometry_msgs/PoseWithCovarianceStamped in world, stamped with the acquisition time;
+    covariance (x, y, z, rot x, rot y, rot z) diagonal."""
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    msg = PoseWithCovarianceStamped()
+    msg.header.stamp = ns_to_stamp(t_ns)
+    msg.header.frame_id = WORLD_FRAME
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    p.x, p.y, p.z = position
+    o.w, o.x, o.y, o.z = quat
+    for i in range(6):
+        msg.pose.covariance[7 * i] = pos_var if i < 3 else att_var
+    return msg
+
+
+def pose_from_msg(msg):
+    """(stamp_ns, (position, quat (w, x, y, z))), the values as they are."""
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    return stamp_ns(msg.header.stamp), ((p.x, p.y, p.z), (o.w, o.x, o.y, o.z))
+
+
+def estimate_to_msg(t_ns: int, s: VehicleState, pose_cov, twist_cov) -> Odometry:
+    """The state with its covariance: pose_cov 6x6 (position, rotation about world x, y, z),
+    twist_cov 6x6 (body velocity, body rates), both row-major nested sequences."""
+    msg = state_to_msg(s, stamp=ns_to_stamp(t_ns))
+    msg.pose.covariance = [float(v) for row in pose_cov for v in row]
+    msg.twist.covariance = [float(v) for row in twist_cov for v in row]
+    return msg

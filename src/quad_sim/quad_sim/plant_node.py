@@ -59,7 +59,7 @@ from visualization_msgs.msg import MarkerArray
 
 from quad_core import lockstep as L
 from quad_core import messages as M
-from quad_sim import viz
+from quad_sim import sensors, viz
 from quad_core import wire as W
 from quad_sim.failsafe import Failsafe
 from quad_core.node_tools import (QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, QOS_PUB, STEADY,
@@ -121,7 +121,15 @@ PARAMS = [
     Param("velocity_noise", 0.0, "m/s, std-dev of measured velocity", 0.0, 10.0),
     Param("attitude_noise", 0.0, "rad, std-dev of measured Euler angles", 0.0, 1.0),
     Param("rate_noise", 0.0, "rad/s, std-dev of measured body rates", 0.0, 10.0),
-    Param("seed", 0, "seed of every random disturbance", 0, 2**31 - 1),
+    Param("seed", 0, "seed of every random disturbance and of the sensors", 0, 2**31 - 1),
+    Param("sensors", False, "publish the IMU (imu) and the motion-capture pose (pose) and "
+          "the truth on ground_truth instead of state: the estimator publishes state "
+          "(./quad fly --estimator ekf; docs/estimator.md)", read_only=True),
+    Param("pose_period", sensors.PRIMEX13.period, "s between motion-capture frames (a whole "
+          "number of control periods)", 1e-4, 10.0),
+    Param("pose_latency", sensors.PRIMEX13.latency, "s from a frame's acquisition to its "
+          "delivery (a whole number of control periods)", 0.0, 10.0),
+    Param("imu_turn_on_bias", True, "draw the IMU's turn-on biases (ICM-42688-P offsets)"),
     Param("viz_period", 0.1, "s of simulated time between path/markers updates for RViz and "
           "Foxglove; 0 = off, else at least control_period", 0.0, 3600.0),
     Param("path_length", 200, "poses kept in the flown path (the last ones; 200 at 0.1 s: "
@@ -158,14 +166,26 @@ def build_plant(v: dict) -> Plant:
     if 0.0 < v["viz_period"] < v["control_period"]:
         raise ValueError(f"viz_period must be 0 (off) or at least control_period "
                          f"({v['control_period']} s), got {v['viz_period']}")
+    if v["sensors"]:
+        sensor_suite(v)                 # the pose schedule must fit the control period
     return Plant(params, dist, max_substep=v["max_substep"])
+
+
+def sensor_suite(v: dict) -> sensors.SensorSuite:
+    """The IMU and the pose source of the parameters (quad_sim.sensors' datasheet noise)."""
+    from dataclasses import replace
+    period, seed = v["control_period"], int(v["seed"])
+    mocap = replace(sensors.PRIMEX13, period=v["pose_period"], latency=v["pose_latency"])
+    return sensors.SensorSuite(
+        sensors.Imu(sensors.ICM42688P, period, seed, v["imu_turn_on_bias"]),
+        sensors.Mocap(mocap, period, seed))
 
 
 WATCH_PERIOD = 0.02    # s (wall), the lockstep watchdog
 FOREIGN_CHECK_PERIOD = 0.1   # s (wall), graph queries for foreign publishers
 # The lockstep topics the plant watches for publishers other than the graph's own.
 WATCHED = ("thrust", "torque", "state", "reference", "attitude_setpoint", "rotor_speeds",
-           "episode_time", "/clock")
+           "episode_time", "/clock", "imu")
 
 
 class PlantViz:
@@ -237,17 +257,33 @@ class Outbox:
     Lockstep traffic as serialized bytes (quad_core.wire): same messages on the wire, no
     message objects built per step."""
 
-    def __init__(self, node: Node):
+    def __init__(self, node: Node, sensors: bool = False):
+        """``sensors``: the plant publishes imu and pose instead of state (the estimator's)."""
         self.replay = ReplayCache(node)
         pub = lambda t, n: self.replay.add(  # noqa: E731
             node.create_publisher(t, n, QOS_LOCKSTEP_PUB))
         self.clock = pub(Clock, "/clock")
         self.episode = pub(TimeReference, "episode_time")
-        self.state = pub(Odometry, "state")
+        self.state = None if sensors else pub(Odometry, "state")
         self.truth = pub(Odometry, "ground_truth")
         self.rotors = pub(JointState, "rotor_speeds")
         self.announced_ns = -1          # latest episode_time stamp sent
         self._state_cache = None
+        self.sensors = None             # a SensorSuite when the sensors are on
+        self._node = node
+
+    def sensor_publishers(self) -> None:
+        """imu and pose, for a plant with its sensors on (made once, at start)."""
+        from geometry_msgs.msg import PoseWithCovarianceStamped
+        from sensor_msgs.msg import Imu
+        self.imu = self.replay.add(self._node.create_publisher(Imu, "imu", QOS_LOCKSTEP_PUB))
+        self.pose = self.replay.add(self._node.create_publisher(
+            PoseWithCovarianceStamped, "pose", QOS_LOCKSTEP_PUB))
+
+    def sensors_on(self, suite, start_ns: int, plant: Plant) -> None:
+        """The sensors for this episode, from the plant's initial state."""
+        self.sensors = suite
+        suite.reset(start_ns, plant)
 
     def tick(self, ep, episode_time: bool = True) -> None:
         """/clock for t_k, and episode_time for it unless it was announced with t_(k-1)."""
@@ -266,6 +302,9 @@ class Outbox:
     def send_state(self, t_ns: int, plant: Plant) -> None:
         # Encoded once per step: a re-sent tick sends the same bytes (a second measure()
         # would draw new sensor noise and make the flight depend on the re-sends).
+        if self.sensors is not None:
+            self._send_sensors(t_ns, plant)
+            return
         if self._state_cache is None or self._state_cache[0] != t_ns:
             meas = plant.measure()
             truth = None if plant.noise_free else W.encode_state(t_ns, plant.state())
@@ -278,6 +317,30 @@ class Outbox:
         if truth is not None:
             self.replay.publish(self.truth, t_ns, truth)
         self.replay.publish(self.rotors, t_ns, rotors)
+
+
+    def _send_sensors(self, t_ns: int, plant: Plant) -> None:
+        """The sensors' messages of the step, the truth on ground_truth, the rotors."""
+        from rclpy.serialization import serialize_message
+        if self._state_cache is None or self._state_cache[0] != t_ns:
+            imu, pose = self.sensors.measure(t_ns, plant)
+            spec, dt = self.sensors.imu.spec, self.sensors.imu.period
+            out = [(self.imu, t_ns, serialize_message(M.imu_to_msg(
+                t_ns, imu.gyro, imu.accel, spec.gyro_noise_density ** 2 / dt,
+                spec.accel_noise_density ** 2 / dt)))]
+            if pose is not None:
+                ms = self.sensors.mocap.spec
+                out.append((self.pose, pose.t_ns, serialize_message(M.pose_to_cov_msg(
+                    pose.t_ns, pose.position, pose.quat, ms.position_noise ** 2,
+                    ms.attitude_noise ** 2))))
+            omega = plant.omega
+            b = plant.params.thrust_factor
+            out.append((self.truth, t_ns, W.encode_state(t_ns, plant.state())))
+            out.append((self.rotors, t_ns,
+                        W.encode_rotors(t_ns, omega, [b * w * w for w in omega])))
+            self._state_cache = (t_ns, out)
+        for pub, stamp, data in self._state_cache[1]:
+            self.replay.publish(pub, stamp, data)
 
 
 def status_message(name: str, message: str, lock: L.Lockstep, rt: RealtimeInputs,
@@ -366,7 +429,9 @@ class PlantNode(Node):
         self._publish_status("waiting for controllers" if self.lockstep else "running")
 
     def _make_publishers(self) -> None:
-        self.out = Outbox(self)
+        self.out = Outbox(self, self.values["sensors"])
+        if self.values["sensors"]:
+            self.out.sensor_publishers()
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
         self.viz = PlantViz(self, self.values["path_length"])
 
@@ -409,6 +474,8 @@ class PlantNode(Node):
         self.last_cmd = None
         self.rt = RealtimeInputs(now)                # grace at the start
         self.out.new_episode()
+        if v["sensors"]:
+            self.out.sensors_on(sensor_suite(v), t_ns, plant)
         self.viz.restart(v["path_length"], t_ns)
         self._publish_status("running")
         self._send_tick()
