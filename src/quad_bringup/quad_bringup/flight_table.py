@@ -39,6 +39,7 @@ class FlightTable:
             self.last_stamp = -1
             self.newest = dict.fromkeys(KEYS, -1)   # per topic: the latest stamp filed
             self.conflicts = 0
+            self.estimation = EstimationErrors()
 
     def handler(self, topic: str):
         """The callback for a topic (last name component) of the stack: serialized bytes
@@ -174,10 +175,46 @@ class FlightTable:
             states = d["truth"] if self.truth_seen else d["state"]
             stamps = sorted(ns for ns in states if before_ns is None or ns < before_ns)
             rows = _rows(d, states, start, stamps)
+            if self.truth_seen:
+                self.estimation.add(d["state"], d["truth"], stamps, start)
             for v in d.values():
                 for ns in [ns for ns in v if before_ns is None or ns < before_ns]:
                     del v[ns]
         return rows
+
+
+class EstimationErrors:
+    """state - ground_truth per stamp (the estimator's error when it publishes state, the
+    sensor noise when the plant adds it): max |e| and RMS of position (m), velocity (m/s)
+    and Euler angles (rad, wrapped), per axis, over t >= 5 s of the episode."""
+
+    NAMES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw")
+    AFTER_NS = 5_000_000_000
+
+    def __init__(self):
+        self.n = 0
+        self.max = np.zeros(9)
+        self.sq = np.zeros(9)
+
+    def add(self, state: dict, truth: dict, stamps, start_ns: int) -> None:
+        ks = [ns for ns in stamps if ns - start_ns >= self.AFTER_NS and ns in state
+              and ns in truth]
+        if not ks:
+            return
+        e = np.array([state[ns][:9] for ns in ks]) - np.array([truth[ns][:9] for ns in ks])
+        e[:, 6:] = (e[:, 6:] + np.pi) % (2.0 * np.pi) - np.pi
+        self.n += len(ks)
+        self.max = np.maximum(self.max, np.abs(e).max(axis=0))
+        self.sq += (e * e).sum(axis=0)
+
+    def summary(self) -> dict:
+        """{} before any; else estimation_max_abs_err_<axis>, estimation_rms_err_<axis>."""
+        if not self.n:
+            return {}
+        rms = np.sqrt(self.sq / self.n)
+        out = {f"estimation_max_abs_err_{k}": float(v) for k, v in zip(self.NAMES, self.max)}
+        out.update({f"estimation_rms_err_{k}": float(v) for k, v in zip(self.NAMES, rms)})
+        return out
 
 
 def _rows(d: dict, states: dict, episode_start_ns: int, stamps) -> np.ndarray:

@@ -516,6 +516,8 @@ class Flight:
         flight_status = self.status
         self._judge()
         self.summary.update(self._summary_fields(flight_status, steps))
+        if rec is not None:
+            self.summary.update(rec.estimation.summary())
         if not self.lockstep:
             self.summary["deadlines"] = {k: _num(plant.get(k)) for k in DEADLINE_KEYS}
             self.summary["failsafe_steps"] = int(plant.get("failsafe_steps", 0))
