@@ -7,7 +7,6 @@
   <maintainer email="dev@example.com">Quad control team</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>quad_core</exec_depend>
@@ -17,6 +16,7 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
   <test_depend>quad_se3</test_depend>
   <test_depend>quad_trajectory</test_depend>
 
