@@ -28,10 +28,11 @@ def tuned_mpc():
 
 
 def pair_flight(trajectory, position: str, attitude: str, duration: float = 25.0,
-                start=(0.0, 0.0, -1.0), disturbances=None) -> tuple:
+                start=(0.0, 0.0, -1.0), disturbances=None, observer=None) -> tuple:
     """(max |p - p_d| per axis after 5 s, max tilt in deg) of a pair of loops with their
-    default gains (the tuned LPV-MPC) flown in one process on the study's vehicle at 100 Hz;
-    AssertionError if the flight ends early."""
+    default gains (the tuned LPV-MPC) flown in one process on the study's vehicle at 100 Hz,
+    on the true state or, with ``observer`` (quad_estimator.observer.Observer), on the
+    estimate; AssertionError if the flight ends early."""
     import numpy as np
     from quad_mpc.mpc import LpvMpc
     from quad_pid.pid import PidAttitudeController, PidPositionController
@@ -39,12 +40,14 @@ def pair_flight(trajectory, position: str, attitude: str, duration: float = 25.0
     from quad_sim.inprocess import fly
     from quad_sim.plant import Plant
     from quad_sim.vehicle import PAPER
-    pos = {"pid": PidPositionController, "se3": SE3PositionController}[position](
+    from quad_backstepping.backstepping import BacksteppingController
+    pos = {"pid": PidPositionController, "se3": SE3PositionController,
+           "backstepping": lambda m, g: BacksteppingController(m, g, tuned_gains())}[position](
         PAPER.mass, PAPER.gravity)
     att = {"pid": PidAttitudeController, "se3": SE3AttitudeController,
            "mpc": lambda: LpvMpc(tuned_mpc())}[attitude]()
     log = fly(Plant(PAPER, disturbances), trajectory, pos, att, duration, 0.01,
-              initial_position=start)
+              initial_position=start, observer=observer)
     assert log.outcome == "finished", log.outcome
     e = np.asarray(log.euler)
     tilt = np.degrees(np.arccos(np.cos(e[:, 0]) * np.cos(e[:, 1])))
