@@ -1,5 +1,5 @@
 """ros2 launch quad_bringup fly.launch.py [config:=tuned|paper] [mode:=lockstep|realtime]
-[namespace:=/quad1] [gains:=FILE] [duration:=S]
+[namespace:=/quad1] [gains:=FILE] [duration:=S] [estimator:=ekf]
 
 Starts the graph of ./quad fly (plant, reference, backstepping, mpc) with the same
 parameters, on the plant's clock. It records nothing: `ros2 bag record -a -s mcap` beside it

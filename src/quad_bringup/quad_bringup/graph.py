@@ -89,26 +89,33 @@ LAUNCH_ARGUMENTS = (
      + ", ".join(loop_names(POSITION_LOOP))),
     ("attitude", DEFAULT_LOOPS[ATTITUDE_LOOP], "attitude loop: "
      + ", ".join(loop_names(ATTITUDE_LOOP))),
+    ("estimator", "", "state estimator in the loop: " + ", ".join(ESTIMATORS)
+     + " (default: none, the controllers get the plant's state)"),
 )
 
 
 def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gains: str = "",
                  duration: str = "", position: str = DEFAULT_LOOPS[POSITION_LOOP],
-                 attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> list:
+                 attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP], estimator: str = "") -> list:
     """The launch_ros ``Node`` arguments of the graph, from the same :func:`node_spec` as
     ``./quad fly`` (which adds only what its recorder needs: autostart false, record_window).
     Each value has the type its node declares (as ./quad fly's, by quad_bringup.preflight,
     which also refuses a bad one before anything starts: duration:=30 is the double 30.0)."""
     import yaml
-    from quad_bringup.preflight import merged_values
+    from quad_bringup.preflight import ESTIMATOR_SHARES, merged_values
     plant = {}
     if mode:
         plant["mode"] = mode
     if duration:
         plant["duration"] = duration
+    given_to = {PLANT: plant}
+    if estimator:
+        plant["sensors"] = "true"
+        shared = merged_values(PLANT, config, (), plant)
+        given_to[ESTIMATOR] = {k: repr(shared[k]) for k in ESTIMATOR_SHARES}
     out = []
-    for package, executable, node in graph_nodes(position, attitude):
-        given = plant if node == PLANT else None
+    for package, executable, node in graph_nodes(position, attitude, estimator):
+        given = given_to.get(node)
         spec = node_spec(package, config, given, namespace, gains_files(gains, node))
         typed = merged_values(node, config, gains_files(gains, node), given)
         values = {k: typed[k] if k in typed else yaml.safe_load(v)

@@ -100,7 +100,8 @@ def test_the_launch_file_is_installed_and_declares_its_arguments():
     assert LAUNCH_FILE.is_file()
     declared, _ = launched({})
     assert declared == {"config": "tuned", "mode": "", "namespace": "", "gains": "",
-                        "duration": "", "position": "backstepping", "attitude": "mpc"}
+                        "duration": "", "position": "backstepping", "attitude": "mpc",
+                        "estimator": ""}
 
 
 @pytest.mark.parametrize("arguments, overrides, namespace, gains", [
@@ -110,6 +111,9 @@ def test_the_launch_file_is_installed_and_declares_its_arguments():
     ({"namespace": "/quad1", "gains": "GAINS"}, {}, "/quad1", "GAINS"),
     ({"position": "se3", "attitude": "mpc", "config": "paper"}, {}, "", None),
     ({"position": "backstepping", "attitude": "se3", "gains": "GAINS"}, {}, "", "GAINS"),
+    # The estimator gets the plant's period and pose schedule, as ./quad fly gives them.
+    ({"estimator": "ekf"}, {"plant": {"sensors": "true"}, "estimator": {
+        "control_period": "0.01", "pose_period": "0.02", "pose_latency": "0.02"}}, "", None),
 ])
 def test_the_launch_file_starts_the_nodes_of_quad_fly(arguments, overrides, namespace, gains,
                                                       tmp_path):
@@ -123,7 +127,7 @@ def test_the_launch_file_starts_the_nodes_of_quad_fly(arguments, overrides, name
         gains = str(g)
     _, nodes = launched(arguments)
     graph = graph_nodes(arguments.get("position", "backstepping"),
-                        arguments.get("attitude", "mpc"))
+                        arguments.get("attitude", "mpc"), arguments.get("estimator", ""))
     specs = node_specs(arguments.get("config", "tuned"), gains, overrides, namespace, graph)
     assert [(n["package"], n["executable"]) for n in nodes] == [g[:2] for g in graph]
     for node, (pkg, exe, args) in zip(nodes, specs):
