@@ -1,6 +1,7 @@
 """The estimator in the loop over the graph (./quad fly --estimator ekf): the plant's IMU
 and motion capture, fused by quad_estimator's node, fly the helix; the record holds every
-step of every lockstep topic including imu; two flights at once fly identically."""
+step of every lockstep topic including imu; two flights at once fly identically; the
+figure of the estimate against the truth."""
 from __future__ import annotations
 
 from flights import fly_at_once
@@ -8,8 +9,7 @@ from quad_sim.sensors import PRIMEX13
 
 
 def test_helix_on_the_estimator_finishes_with_a_complete_record_and_small_errors(tmp_path):
-    runs = fly_at_once(tmp_path, ["a", "b"], "--duration", "15", "--estimator", "ekf",
-                       "--no-plots")
+    runs = fly_at_once(tmp_path, ["a", "b"], "--duration", "15", "--estimator", "ekf")
     (pa, run_a, s), (pb, run_b, sb) = runs["a"], runs["b"]
     for p, summary in ((pa, s), (pb, sb)):
         assert p.returncode == 0, p.stderr
@@ -32,3 +32,5 @@ def test_helix_on_the_estimator_finishes_with_a_complete_record_and_small_errors
     for ax in ("roll", "pitch", "yaw"):
         assert s[f"estimation_max_abs_err_{ax}"] <= 5.0 * PRIMEX13.attitude_noise
     print({k: f"{v:.3g}" for k, v in s.items() if k.startswith("estimation_")})
+    # The estimate against the truth with its +-3 sigma band, from the recording.
+    assert (run_a / "fig8_estimation.png").stat().st_size > 10_000

@@ -704,3 +704,35 @@ def summary(path) -> dict:
               for cid, c in s.channels.items()}
     return {"topics": topics, "messages": st.message_count,
             "start_ns": st.message_start_time, "end_ns": st.message_end_time}
+
+
+def read_estimation(path, namespace: str = "") -> dict:
+    """The estimator's state against the truth, from a recording of a flight on the estimate
+    (``--estimator``): arrays by stamp of both in ``state`` and ``ground_truth``, t (s from
+    the first), err (estimate - truth: position m, Euler angles rad, wrapped) and sigma (the
+    standard deviations of the state's pose covariance: position, rotation about x, y, z)."""
+    import numpy as np
+    from mcap_ros2.decoder import DecoderFactory
+    from quad_core.rotation import quat_to_euler
+    _, iterate, _ = _messages(path)
+    state, truth = resolve("state", namespace), resolve("ground_truth", namespace)
+    factory, decoders, got = DecoderFactory(), {}, {state: {}, truth: {}}
+    for schema, channel, message in iterate([state, truth]):
+        dec = decoders.get(channel.topic)
+        if dec is None:
+            dec = decoders[channel.topic] = factory.decoder_for(channel.message_encoding,
+                                                               schema)
+        m = dec(message.data)
+        p, o = m.pose.pose.position, m.pose.pose.orientation
+        ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+        cov = m.pose.covariance
+        got[channel.topic][ns] = ((p.x, p.y, p.z, *quat_to_euler(o.w, o.x, o.y, o.z)),
+                                  [cov[7 * i] for i in range(6)])
+    stamps = sorted(set(got[state]) & set(got[truth]))
+    if not stamps:
+        return {"t": np.zeros(0), "err": np.zeros((0, 6)), "sigma": np.zeros((0, 6))}
+    est = np.array([got[state][ns][0] for ns in stamps])
+    err = est - np.array([got[truth][ns][0] for ns in stamps])
+    err[:, 3:] = (err[:, 3:] + np.pi) % (2.0 * np.pi) - np.pi
+    sigma = np.sqrt(np.maximum(np.array([got[state][ns][1] for ns in stamps]), 0.0))
+    return {"t": (np.array(stamps) - stamps[0]) * 1e-9, "err": err, "sigma": sigma}

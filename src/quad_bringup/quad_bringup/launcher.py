@@ -575,6 +575,11 @@ class Flight:
             from quad_bringup.plots import plot_flight
             try:
                 plot_flight(self.table, run_dir, f"({a.config}, {a.position} + {a.attitude})")
+                if a.estimator and a.record:
+                    from quad_bringup.bag import read_estimation
+                    from quad_bringup.plots import plot_estimation
+                    plot_estimation(read_estimation(run_dir / "flight.mcap", a.namespace),
+                                    run_dir, f"({a.estimator})")
             except OSError as e:
                 if disk_problem(e) is None:
                     raise

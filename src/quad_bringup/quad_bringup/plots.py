@@ -147,3 +147,28 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def plot_estimation(est: dict, out_dir: Path, title: str = "") -> list:
+    """fig8_estimation.png: the estimator's error (estimate - truth) in position (mm) and
+    attitude (mrad) per axis with its +-3 sigma band (quad_bringup.bag.read_estimation)."""
+    plt = _mpl()
+    t, err, sig = est["t"], est["err"], est["sigma"]
+    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
+    names = ("x", "y", "z", "roll", "pitch", "yaw")
+    for i, ax in enumerate(axes.flat):
+        scale, unit = (1e3, "mm") if i < 3 else (1e3, "mrad")
+        ax.fill_between(t, -3.0 * sig[:, i] * scale, 3.0 * sig[:, i] * scale, color="0.85",
+                        label="±3σ")
+        ax.plot(t, err[:, i] * scale, "r-", lw=0.6, label="estimate − truth")
+        ax.set_title(names[i])
+        ax.set_ylabel(unit)
+        if i >= 3:
+            ax.set_xlabel("t [s]")
+    axes[0, 0].legend(loc="upper right", fontsize=7)
+    fig.suptitle(f"state estimate vs ground truth {title}")
+    fig.tight_layout()
+    path = Path(out_dir) / "fig8_estimation.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
