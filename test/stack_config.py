@@ -28,11 +28,13 @@ def tuned_mpc():
 
 
 def pair_flight(trajectory, position: str, attitude: str, duration: float = 25.0,
-                start=(0.0, 0.0, -1.0), disturbances=None, observer=None) -> tuple:
+                start=(0.0, 0.0, -1.0), disturbances=None, observer=None,
+                scale: float = 1.0) -> tuple:
     """(max |p - p_d| per axis after 5 s, max tilt in deg) of a pair of loops with their
     default gains (the tuned LPV-MPC) flown in one process on the study's vehicle at 100 Hz,
     on the true state or, with ``observer`` (quad_estimator.observer.Observer), on the
-    estimate; AssertionError if the flight ends early."""
+    estimate; ``scale``: the true mass and inertia over the nominal ones the loops assume;
+    AssertionError if the flight ends early."""
     import numpy as np
     from quad_mpc.mpc import LpvMpc
     from quad_pid.pid import PidAttitudeController, PidPositionController
@@ -46,7 +48,9 @@ def pair_flight(trajectory, position: str, attitude: str, duration: float = 25.0
         PAPER.mass, PAPER.gravity)
     att = {"pid": PidAttitudeController, "se3": SE3AttitudeController,
            "mpc": lambda: LpvMpc(tuned_mpc())}[attitude]()
-    log = fly(Plant(PAPER, disturbances), trajectory, pos, att, duration, 0.01,
+    vehicle = PAPER.with_(mass=PAPER.mass * scale, ixx=PAPER.ixx * scale,
+                          iyy=PAPER.iyy * scale, izz=PAPER.izz * scale)
+    log = fly(Plant(vehicle, disturbances), trajectory, pos, att, duration, 0.01,
               initial_position=start, observer=observer)
     assert log.outcome == "finished", log.outcome
     e = np.asarray(log.euler)

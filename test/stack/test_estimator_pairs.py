@@ -24,3 +24,20 @@ def test_every_pair_flies_the_helix_on_the_estimate_within_a_centimetre(position
           f"{np.round(err * 1e3, 3)} mm, max estimation error "
           f"{np.abs(est[late, :3]).max() * 1e3:.3f} mm, max tilt {tilt:.1f} deg")
     assert np.all(err <= 0.01), err        # the issue's 1 cm, nominal
+
+
+@pytest.mark.parametrize("position, attitude", [("backstepping", "mpc"), ("se3", "se3"),
+                                                ("pid", "pid")])
+def test_under_wind_and_mass_error_the_estimate_flies_as_the_truth(position, attitude):
+    """Wind 1.1 N with 0.5 N gusts, mass and inertia +20 %: the tracking error is the
+    controllers' (no integral action in backstepping or SE(3)); the estimator adds what
+    its own error (~0.3 mm) can, well within ten pose-noise sigmas."""
+    from quad_sim.plant import Disturbances
+    from quad_sim.sensors import PRIMEX13
+    dist = lambda: Disturbances(wind_force=(1.0, 0.5, 0.0), gust_std=0.5, seed=3)  # noqa: E731
+    truth, _ = pair_flight(Helix(), position, attitude, 25.0, disturbances=dist(), scale=1.2)
+    est, _ = pair_flight(Helix(), position, attitude, 25.0, disturbances=dist(), scale=1.2,
+                         observer=Observer(0.01, seed=3))
+    print(f"{position} + {attitude}, wind and +20 % mass: max error after 5 s on the truth "
+          f"{np.round(truth * 1e3, 1)} mm, on the estimate {np.round(est * 1e3, 1)} mm")
+    assert np.all(np.abs(est - truth) <= 10.0 * PRIMEX13.position_noise), (est, truth)
