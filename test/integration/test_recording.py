@@ -79,10 +79,13 @@ def test_every_topic_of_the_graph_with_its_schema(flight):
                 assert lines[i - 1] == "=" * 80
         assert "offered_qos_profiles" in c.metadata
     types = {t: f.summary.schemas[c.schema_id].name for t, c in chans.items()}
-    # Every topic of the contract crossed the graph with the contract's type, and every
-    # stamped one (replays aside) in the contract's frame.
-    from quad_core.contract import TOPICS
+    # Every topic of the contract in this graph (the sensors' only with the estimator)
+    # crossed the graph with the contract's type, and every stamped one (replays aside) in
+    # the contract's frame.
+    from quad_core.contract import TOPICS, publishers
     for topic in TOPICS:
+        if topic.name not in publishers():
+            continue
         name = "/" + topic.name
         assert name in chans, f"{name} is missing from the recording"
         assert types[name] == topic.type, (name, types[name])
