@@ -54,10 +54,11 @@ def test_every_topic_has_a_real_type_and_one_of_the_graphs_nodes_as_publisher():
                                C.RECORDER)
         assert not t.name.startswith("/")
     assert C.STEPPED == ("clock", "episode_time", "state", "rotor_speeds", "reference",
-                         "attitude_setpoint", "thrust", "torque")
+                         "attitude_setpoint", "thrust", "torque", "imu")
 
 
-@pytest.mark.parametrize("topic", C.STEPPED)
+# The lockstep path's own encoding (the sensors' messages are rclpy-serialized).
+@pytest.mark.parametrize("topic", [t for t in C.STEPPED if not C.BY_NAME[t].sensors])
 def test_both_encodings_of_a_stepped_topic_are_the_contracts_message(topic):
     cls = M.message_type(topic)
     frame = C.BY_NAME[topic].frame
