@@ -15,7 +15,7 @@ from sensor_msgs.msg import Imu, TimeReference
 from harness import wait_for
 from quad_core import messages as M
 from quad_core import wire as W
-from quad_core.node_tools import QOS_LOCKSTEP
+from quad_core.qos import QOS_LOCKSTEP
 
 START = 1_000_000_000
 STEP = 10_000_000

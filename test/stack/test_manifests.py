@@ -28,7 +28,8 @@ ROS = {"rclpy", "std_msgs", "geometry_msgs", "nav_msgs", "sensor_msgs", "traject
 PYTHON = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
           "matplotlib": "python3-matplotlib", "pytest": "python3-pytest",
           "osqp": "python3-osqp-pip", "mcap": "python3-mcap-pip",
-          "mcap_ros2": "python3-mcap-ros2-support-pip"}
+          "mcap_ros2": "python3-mcap-ros2-support-pip", "dask": "python3-dask-pip",
+          "distributed": "python3-distributed-pip"}
 ROSDEP_SOURCE = SRC / "quad_bringup" / "rosdep" / "quad.yaml"
 
 
@@ -114,7 +115,6 @@ def test_every_key_outside_rosdep_is_in_the_repository_rosdep_source():
 
 # The reference and every loop of the graph (quad_core.contract.LOOPS).
 CONTROLLERS = ("quad_trajectory", *sorted({lp.package for lp in LOOPS}))
-CONTROLLER_MODULES = ("quad_trajectory.trajectory_node", *(lp.module for lp in LOOPS))
 
 
 def closure(pkg: str) -> set:
@@ -140,8 +140,13 @@ def test_controllers_depend_on_the_contract_alone(pkg):
 
 
 def test_controller_nodes_load_no_plotting_or_recording_library():
+    """What a controller node loads: the reference's node module, the loops' node class and
+    every registered loop with the law it builds."""
     code = ("import sys\n"
-            f"import {', '.join(CONTROLLER_MODULES)}\n"
+            "import quad_trajectory.trajectory_node, quad_core.loop_nodes\n"
+            "from quad_core.contract import LOOPS\n"
+            "from quad_core.params import declared\n"
+            "laws = [lp.law({p.name: p.default for p in declared(lp.params)}) for lp in LOOPS]\n"
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in "
             "('matplotlib', 'mcap', 'mcap_ros2', 'quad_sim', 'quad_bringup', 'quad_ros2cli'))\n"
             "print(' '.join(bad))\n")

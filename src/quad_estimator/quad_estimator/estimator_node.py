@@ -26,8 +26,13 @@ from std_srvs.srv import Trigger
 from quad_core import messages as M
 from quad_core import wire as W
 from quad_core.contract import ESTIMATOR
-from quad_core.node_tools import (QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, LockstepInputs, Param,
-                                  Refusals, ReplayCache, declare, guarded_subscription)
+from quad_core.declare import declare
+from quad_core.lockstep_inputs import LockstepInputs
+from quad_core.params import Param
+from quad_core.qos import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
+from quad_core.refusals import Refusals
+from quad_core.replay import ReplayCache
+from quad_core.source_guard import guarded_subscription
 from quad_estimator.eskf import BG, P, TH, V, quat_matrix
 from quad_estimator.fusion import NIS_GATE, DelayedFusion, FilterSettings
 from quad_estimator.observer import state_of

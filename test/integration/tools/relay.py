@@ -1,6 +1,6 @@
 """A pass-through lockstep participant: the node ``relay`` sends each step's ``reference``
 again on ``reference_relayed`` (the same bytes, so the same stamp), and answers the
-recorder's replay requests for it (quad_core.node_tools.ReplayCache).
+recorder's replay requests for it (quad_core.replay.ReplayCache).
 
     PYTHONPATH=tools/relay_participant:$PYTHONPATH python relay.py [--lose-first N]
 
@@ -23,9 +23,11 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from quad_core import wire as W
-from quad_core.node_tools import (QOS_LOCKSTEP, QOS_LOCKSTEP_PUB, REPLAY_REQUEST_TOPIC,
-                                  Refusals, ReplayCache, guarded_subscription, replay_topic,
-                                  run)
+from quad_core.node_tools import run
+from quad_core.qos import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
+from quad_core.refusals import Refusals
+from quad_core.replay import REPLAY_REQUEST_TOPIC, ReplayCache, replay_topic
+from quad_core.source_guard import guarded_subscription
 
 IN, OUT = "reference", "reference_relayed"
 MATCH_CHECK_PERIOD = 0.05     # s (wall) between looks at the subscription's match
@@ -44,7 +46,7 @@ class Relay(Node):
                                            QOS_LOCKSTEP, self.refusals, raw=True)
         self.in_name = self.resolve_topic_name(IN)
         self.out_name = self.resolve_topic_name(OUT)
-        # The steps it lacks, from the reference's publisher (node_tools.ReplayCache).
+        # The steps it lacks, from the reference's publisher (quad_core.replay.ReplayCache).
         self.ask_upstream = self.create_publisher(String, REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)
         self.create_subscription(String, REPLAY_REQUEST_TOPIC, self._on_request, QOS_LOCKSTEP)
         guarded_subscription(self, MultiDOFJointTrajectory, replay_topic(self.in_name),
