@@ -21,7 +21,7 @@ from rcl_interfaces.srv import DescribeParameters, SetParameters
 
 from harness import wait_for
 from quad_bringup import bag
-from quad_core.contract import STEPPED
+from quad_core.contract import STEPPED, publishers
 from quad_bringup.recorder import read_csv, write_csv
 from flights import fly
 from harness import double_param
@@ -32,7 +32,8 @@ PATH_LENGTH = 12          # < the 31 poses of a 3 s flight at viz_period 0.1: th
 GRAPH_TOPICS = {"/clock", "/episode_time", "/state", "/ground_truth", "/rotor_speeds",
                 "/reference", "/reference_path", "/attitude_setpoint", "/thrust", "/torque",
                 "/status", "/diagnostics", "/path", "/markers", "/rosout", "/parameter_events"}
-LOCKSTEP = tuple(bag.resolve(t) for t in STEPPED)
+# The stepped topics of this (the default) graph: no sensors' without the estimator.
+LOCKSTEP = tuple(bag.resolve(t) for t in STEPPED if t in publishers())
 
 
 def read_all(path):
@@ -79,10 +80,13 @@ def test_every_topic_of_the_graph_with_its_schema(flight):
                 assert lines[i - 1] == "=" * 80
         assert "offered_qos_profiles" in c.metadata
     types = {t: f.summary.schemas[c.schema_id].name for t, c in chans.items()}
-    # Every topic of the contract crossed the graph with the contract's type, and every
-    # stamped one (replays aside) in the contract's frame.
+    # Every topic of the contract in this graph (the sensors' only with the estimator)
+    # crossed the graph with the contract's type, and every stamped one (replays aside) in
+    # the contract's frame.
     from quad_core.contract import TOPICS
     for topic in TOPICS:
+        if topic.name not in publishers():
+            continue
         name = "/" + topic.name
         assert name in chans, f"{name} is missing from the recording"
         assert types[name] == topic.type, (name, types[name])

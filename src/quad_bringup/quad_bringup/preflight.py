@@ -16,7 +16,7 @@ import yaml
 
 from quad_bringup.graph import config_file
 
-from quad_core.contract import PLANT, REFERENCE, loop_of_node
+from quad_core.contract import ESTIMATOR, PLANT, REFERENCE, loop_of_node
 from quad_core.params import declared
 
 # The plant and the reference: node name -> (package, module with PARAMS and the
@@ -24,7 +24,10 @@ from quad_core.params import declared
 NODE_PARAMS = {
     PLANT: ("quad_sim", "quad_sim.plant_node", "build_plant"),
     REFERENCE: ("quad_trajectory", "quad_trajectory.trajectory_node", "build"),
+    ESTIMATOR: ("quad_estimator", "quad_estimator.estimator_node", "build"),
 }
+# The plant's parameters the estimator is given (its sensors' schedule and period).
+ESTIMATOR_SHARES = ("control_period", "pose_period", "pose_latency")
 
 
 class PreflightError(ValueError):

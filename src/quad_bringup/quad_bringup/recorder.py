@@ -198,9 +198,12 @@ class GraphRecorder:
         self.lock = threading.Lock()
         self.subs: dict = {}
         self.skipped: dict = {}      # topic -> why it is not recorded
-        self.lockstep = [bag.resolve(t, namespace) for t in bag.LOCKSTEP_TOPICS]
+        # The lockstep topics of this graph (the sensors' only with the estimator).
+        self.lockstep = [bag.resolve(t, namespace) for t in bag.LOCKSTEP_TOPICS
+                         if t in self.publishers]
         # The graph's own topics: one publisher each, validated before they are recorded.
-        self.ours = {bag.resolve(t, namespace) for t in bag.GUARDED_TOPICS}
+        self.ours = {bag.resolve(t, namespace) for t in bag.GUARDED_TOPICS
+                     if t in self.publishers}
         self.replays = {replay_topic(t): t for t in self.ours}
         self.guards: dict = {}        # topic -> SourceGuard
         self.malformed: dict = {}     # topic -> messages left out: not a valid message

@@ -88,6 +88,8 @@ def write_summary(f) -> None:
     flight_status = f.status
     _judge(f)
     f.summary.update(_summary_fields(f, flight_status, steps))
+    if rec is not None:
+        f.summary.update(rec.estimation.summary())
     if not f.lockstep:
         f.summary["deadlines"] = {k: _num(plant.get(k)) for k in DEADLINE_KEYS}
         f.summary["failsafe_steps"] = int(plant.get("failsafe_steps", 0))
@@ -154,6 +156,11 @@ def draw_plots(f) -> None:
         from quad_bringup.plots import plot_flight
         try:
             plot_flight(f.table, run_dir, f"({a.config}, {a.position} + {a.attitude})")
+            if a.estimator and a.record:
+                from quad_bringup.bag import read_estimation
+                from quad_bringup.plots import plot_estimation
+                plot_estimation(read_estimation(run_dir / "flight.mcap", a.namespace),
+                                run_dir, f"({a.estimator})")
         except OSError as e:
             if disk_problem(e) is None:
                 raise

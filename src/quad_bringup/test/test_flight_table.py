@@ -141,5 +141,6 @@ def test_the_tables_topics_and_the_records_sets_are_derived_from_the_contract():
                            "rotors": "rotor_speeds"}
     assert set(F.LOCKSTEP_KEYS) == set(F.KEYS) - {"truth"}      # ground_truth: not stepped
     assert all(callable(FlightTable().handler(t)) for t in TOPICS)
-    assert bag.LOCKSTEP_TOPICS == C.STEPPED + ("status",)
-    assert bag.GUARDED_TOPICS == bag.LOCKSTEP_TOPICS + ("ground_truth",)
+    graph = tuple(t for t in C.STEPPED if not C.BY_NAME[t].sensors)
+    assert bag.LOCKSTEP_TOPICS == graph + ("status", "imu")     # imu: with the estimator
+    assert bag.GUARDED_TOPICS == graph + ("status", "ground_truth", "imu")

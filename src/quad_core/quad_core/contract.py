@@ -47,6 +47,7 @@ class Topic:
     frame: str = ""      # header.frame_id ("" where the type has no header)
     stepped: bool = False   # one message per control step, stamped with the step
     sim_time: bool = True   # its header is stamped on the plant's clock
+    sensors: bool = False   # published only with the sensors on (the estimator in the loop)
     doc: str = ""
     # The name its publisher creates it under when not ``name``: "/clock", ROS's clock
     # topic (remapped to <ns>/clock in a namespace, quad_bringup.graph.node_args).
@@ -84,6 +85,10 @@ class Topic:
 # position loop (LOOPS) publishes the position loop's topics, any attitude loop the
 # attitude loop's.
 PLANT, REFERENCE, POSITION_LOOP, ATTITUDE_LOOP = "plant", "reference", "position", "attitude"
+# The state estimator (quad_estimator, ./quad fly --estimator ekf): with it, the plant
+# publishes its sensors (imu, pose) and its truth (ground_truth), the estimator ``state``.
+ESTIMATOR = "estimator"
+ESTIMATORS = ("ekf",)
 RECORDER = "flight_recorder"      # the launcher's node (./quad fly), or a tuner worker
 
 
@@ -184,16 +189,23 @@ def loop(role: str, name: str) -> Loop:
     raise ValueError(f"no {role} loop {name!r} (one of {names})")
 
 
-def publishers(position: str | None = None, attitude: str | None = None) -> dict:
+def publishers(position: str | None = None, attitude: str | None = None,
+               estimator: str = "") -> dict:
     """Topic name -> the node that publishes it in a graph flying this pair of loops (by
-    default the study's)."""
+    default the study's), and the estimator when ``estimator`` names one of ESTIMATORS:
+    then ``state`` is its."""
     position = position or _default_loops()[POSITION_LOOP]
     attitude = attitude or _default_loops()[ATTITUDE_LOOP]
     nodes = {PLANT: PLANT, REFERENCE: REFERENCE, RECORDER: RECORDER,
              POSITION_LOOP: loop(POSITION_LOOP, position).node,
-             ATTITUDE_LOOP: loop(ATTITUDE_LOOP, attitude).node}
-    # A participant's publisher is its own node's name.
-    return {t.name: nodes.get(t.publisher, t.publisher) for t in TOPICS}
+             ATTITUDE_LOOP: loop(ATTITUDE_LOOP, attitude).node, ESTIMATOR: ESTIMATOR}
+    # A participant's publisher is its own node's name. The sensors' topics are in a graph
+    # with the estimator only.
+    out = {t.name: nodes.get(t.publisher, t.publisher) for t in TOPICS
+           if estimator or not t.sensors}
+    if estimator:
+        out["state"] = ESTIMATOR
+    return out
 
 
 # The graph's own topics.
@@ -224,7 +236,16 @@ GRAPH_TOPICS = (
     Topic("status", "diagnostic_msgs/msg/DiagnosticStatus", PLANT, sim_time=False, lockstep=True,
           doc="latched: the episode's outcome and the plant's figures"),
     Topic("ground_truth", "nav_msgs/msg/Odometry", PLANT, WORLD_FRAME, guarded=True, table="truth",
-          doc="as state, without sensor noise (published only when noise is on)"),
+          doc="as state, without sensor noise (published only when noise or the sensors "
+              "are on)"),
+    Topic("imu", "sensor_msgs/msg/Imu", PLANT, BODY_FRAME, stepped=True, sensors=True,
+          doc="with the sensors on (the estimator in the loop): angular_velocity = mean body "
+              "rate, linear_acceleration = specific force of the period that ended at the "
+              "stamp; no orientation (orientation_covariance[0] = -1)"),
+    Topic("pose", "geometry_msgs/msg/PoseWithCovarianceStamped", PLANT, WORLD_FRAME,
+          sensors=True,
+          doc="with the sensors on: the motion-capture pose, stamped with its acquisition "
+              "time, delivered pose_latency s later, every pose_period s"),
     Topic("reference_path", "nav_msgs/msg/Path", REFERENCE, WORLD_FRAME,
           doc="latched: the whole reference trajectory, for viewers"),
     Topic("path", "nav_msgs/msg/Path", PLANT, WORLD_FRAME, doc="the flown path (last poses)"),
@@ -307,7 +328,8 @@ def names(topics, field: str) -> tuple:
 
 
 BY_NAME = {t.name: t for t in TOPICS}
-# One message per control step, in the order the graph's cycle sends them.
+# One message per control step, in the order the graph's cycle sends them (imu: in a graph
+# with the estimator only, as publishers() says).
 STEPPED = names(TOPICS, "stepped")
 # The record's lockstep set, and every topic the recorder guards (Topic.lockstep, .guarded).
 LOCKSTEP = names(TOPICS, "lockstep")

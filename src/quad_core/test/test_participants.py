@@ -40,10 +40,14 @@ def declared(tmp_path, monkeypatch):
 def test_the_derived_lists_are_the_graphs_own_topics():
     stepped = ("clock", "episode_time", "state", "rotor_speeds", "reference",
                "attitude_setpoint", "thrust", "torque")
-    assert C.STEPPED == stepped
-    assert C.LOCKSTEP == stepped + ("status",)
-    assert C.GUARDED == stepped + ("status", "ground_truth")
-    assert C.WATCHED == ("/clock",) + stepped[1:]
+    # imu: the plant's with its sensors on (a graph with the estimator, docs/estimator.md)
+    assert C.STEPPED == stepped + ("imu",)
+    assert C.LOCKSTEP == stepped + ("status", "imu")
+    assert C.GUARDED == stepped + ("status", "ground_truth", "imu")
+    assert C.WATCHED == ("/clock",) + stepped[1:] + ("imu",)
+    assert set(C.publishers()) == {t.name for t in C.TOPICS} - {"imu", "pose"}
+    assert set(C.publishers(estimator="ekf")) == {t.name for t in C.TOPICS}
+    assert C.publishers(estimator="ekf")["state"] == C.ESTIMATOR
     assert C.TABLE == {"episode_time": "episode", "state": "state", "rotor_speeds": "rotors",
                        "reference": "ref", "attitude_setpoint": "sp", "thrust": "thrust",
                        "torque": "torque", "ground_truth": "truth"}
