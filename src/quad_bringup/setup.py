@@ -20,6 +20,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'container = quad_bringup.container:main',
             'fly = quad_bringup.launcher:main',
             'plot = quad_bringup.plots:main',
             'recover = quad_bringup.recover:main',

@@ -17,7 +17,7 @@ from quad_backstepping.backstepping import (OBSERVER_BANDWIDTH, OBSERVER_BANDWID
                                             OBSERVER_MAX_ACCEL, OBSERVER_MAX_ACCEL_RANGE,
                                             PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 from quad_core.node_tools import Gain, Param
 
 GAIN_DOC = {1: "z position", 2: "z velocity", 3: "x position", 4: "x velocity",
@@ -57,7 +57,8 @@ def build(v: dict) -> BacksteppingController:
                                   observer_max_accel=v["observer_max_accel"])
 
 
-main = loop_main(__name__, PARAMS, build)
+make_node = loop_factory(__name__, PARAMS, build)   # what a container builds
+main = loop_main(make_node)
 
 
 if __name__ == "__main__":

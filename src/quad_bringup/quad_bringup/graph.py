@@ -116,13 +116,14 @@ def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gai
 
 
 def start_graph(nodes, config: str | None, env: dict, log_dir: Path | None = None,
-                params: dict | None = None) -> list:
+                params: dict | None = None, compose: bool = False) -> list:
     """Start ``nodes`` ((package, executable, node name) triples, e.g. :func:`graph_nodes`)
     as ``ros2 run`` would: each with its package's ``config`` and ``params[node]`` as ``-p``
-    values. Returns their :class:`Process` es."""
+    values; with ``compose`` all in one container. Returns their :class:`Process` es."""
     params = params or {}
-    return [Process(pkg, exe, node_args(pkg, config, params.get(node)), env, log_dir,
-                    name=f"{pkg}_{exe}") for pkg, exe, node in nodes]
+    specs = [(pkg, exe, node_args(pkg, config, params.get(node))) for pkg, exe, node in nodes]
+    return spawn_graph(specs, env, log_dir, compose,
+                       names=[f"{pkg}_{exe}" for pkg, exe, _ in nodes])
 
 
 def gains_files(gains: str, node: str) -> list:
@@ -371,9 +372,11 @@ class Process:
 
     def __init__(self, package: str, executable: str, ros_args: list, env: dict,
                  log_dir: Path | None = None, name: str | None = None, nice: int = 0,
-                 realtime_priority: int = 0):
+                 realtime_priority: int = 0, argv: list | None = None):
+        """``argv``: the executable's arguments, instead of ``--ros-args`` + ``ros_args``."""
         self.name = name or f"{package}/{executable}"
-        cmd = [str(find_executable(package, executable)), "--ros-args", *ros_args]
+        cmd = [str(find_executable(package, executable)),
+               *(argv if argv is not None else ["--ros-args", *ros_args])]
         self.cmd = cmd
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
@@ -431,15 +434,91 @@ class Process:
             self.proc.kill()
             self.proc.wait(5)
 
+    def node_codes(self, code: int | None) -> dict:
+        """The exit code of each node it held, by name, given its own ``code``."""
+        return {self.name: code}
+
+    def exit_message(self) -> str:
+        """What ended it, for a flight that ends because it did."""
+        return f"{self.name} exited with {self.proc.returncode}"
+
     def log_tail(self, n: int = 20) -> str:
         if self.log_path is None or not self.log_path.exists():
             return ""
         return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
 
 
+class ContainerProcess(Process):
+    """One ``quad_bringup container`` process holding the nodes of ``specs`` ((package,
+    executable, ros_args) triples) in one executor. Supervised as one process (it lives
+    and ends with all its nodes); each node's exit code comes from the container's status
+    file (quad_bringup.container), by the name each node would have as a :class:`Process`
+    of its own (``names``, default ``package/executable``)."""
+
+    def __init__(self, specs, env: dict, log_dir: Path | None = None, names=None,
+                 nice: int = 0, realtime_priority: int = 0, name: str = "quad_bringup/container"):
+        import tempfile
+        self.members = list(names or [f"{pkg}/{exe}" for pkg, exe, _ in specs])
+        if log_dir is not None:
+            log_dir.mkdir(parents=True, exist_ok=True)
+            self.status_path, self._temp = log_dir / f"{name.replace('/', '_')}.status.json", False
+        else:
+            fd, path = tempfile.mkstemp(prefix="quad_container_", suffix=".json")
+            os.close(fd)
+            os.unlink(path)
+            self.status_path, self._temp = Path(path), True
+        self._status: dict | None = None
+        argv = ["--status", str(self.status_path)]
+        for pkg, exe, args in specs:
+            argv += ["--node", pkg, exe, "--ros-args", *args]
+        super().__init__("quad_bringup", "container", [], env, log_dir, name, nice,
+                         realtime_priority, argv=argv)
+
+    def status(self) -> dict | None:
+        """The container's report of its nodes' codes (None: not written; killed)."""
+        if self._status is None and not self.alive():
+            import json
+            try:
+                self._status = json.loads(self.status_path.read_text())
+            except (OSError, ValueError):
+                return None
+            if self._temp:
+                self.status_path.unlink(missing_ok=True)
+        return self._status
+
+    def node_codes(self, code: int | None) -> dict:
+        st = self.status()
+        if st is None or len(st.get("nodes", ())) != len(self.members):
+            return {m: code for m in self.members}
+        return {m: n["code"] for m, n in zip(self.members, st["nodes"])}
+
+    def exit_message(self) -> str:
+        code, st = self.proc.returncode, self.status()
+        failed = st.get("failed") if st else None
+        if failed:
+            member = next((m for m, n in zip(self.members, st["nodes"])
+                           if n["node"] == failed), failed)
+            return f"{member} (node {failed} in {self.name}) exited with {code}"
+        return f"{self.name} (holding {', '.join(self.members)}) exited with {code}"
+
+
+def spawn_graph(specs, env: dict, log_dir: Path | None = None, compose: bool = False,
+                names=None, nice: int = 0, realtime_priority: int = 0) -> list:
+    """Start the nodes of ``specs`` ((package, executable, ros_args) triples): one
+    :class:`Process` each (what ``ros2 run`` starts), or with ``compose`` one
+    :class:`ContainerProcess` holding them all. ``names``: the processes' names (default
+    ``package/executable``)."""
+    names = list(names or [f"{pkg}/{exe}" for pkg, exe, _ in specs])
+    if compose:
+        return [ContainerProcess(specs, env, log_dir, names, nice, realtime_priority)]
+    return [Process(pkg, exe, args, env, log_dir, name=n, nice=nice,
+                    realtime_priority=realtime_priority)
+            for (pkg, exe, args), n in zip(specs, names)]
+
+
 def stop_all(procs, timeout: float = 10.0) -> dict:
     """SIGINT every process, wait, SIGKILL the ones that hang. Returns name -> exit code
-    (None for one that had to be killed)."""
+    (None for one that had to be killed); a container's, each of its nodes'."""
     for p in procs:
         p.interrupt()
     codes = {}
@@ -449,5 +528,5 @@ def stop_all(procs, timeout: float = 10.0) -> dict:
         if code is None:
             p.dump_stacks()
             p.kill()
-        codes[p.name] = code
+        codes.update(p.node_codes(code))
     return codes

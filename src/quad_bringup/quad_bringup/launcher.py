@@ -4,7 +4,8 @@
 
 Starts plant, reference, a position loop (--position, the study's backstepping by default)
 and an attitude loop (--attitude, the study's LPV-MPC by default) as separate processes
-(what ``ros2 run`` would start) with ``share/<pkg>/config/<config>.yaml``, in a ROS domain of
+(what ``ros2 run`` would start; with --compose, all in one ``quad_bringup container``
+process and executor) with ``share/<pkg>/config/<config>.yaml``, in a ROS domain of
 its own with localhost-only discovery, records what crosses the graph, stops every process
 with SIGINT at the end (or on Ctrl-C) and checks their exit codes. The run folder holds
 flight.csv (quad_bringup.metrics.COLUMNS), summary.json, the node logs, the figures and, with
@@ -33,9 +34,9 @@ import numpy as np
 from quad_bringup.metrics import COLUMNS, FAR_OFF_M
 from quad_bringup.runfolder import RunFolder, check_name, disk_problem
 
-from quad_bringup.graph import (NODES, Process, cpu_s, gains_files, graph_env, graph_nodes,
+from quad_bringup.graph import (NODES, cpu_s, gains_files, graph_env, graph_nodes,
                                 node_args, pick_domain_id, release_domain_id, rss_mb,
-                                scheduling_report, stop_all)
+                                scheduling_report, spawn_graph, stop_all)
 from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
 from quad_core.dds import DDS_PROFILE_VAR
 from quad_core.environment import check_ros_environment
@@ -133,6 +134,9 @@ def _parser() -> OneLineParser:
                     help="record every topic of the graph into flight.mcap [on]")
     ap.add_argument("--timeout", type=_positive, default=3600.0,
                     help="s (wall) after which the flight is abandoned")
+    ap.add_argument("--compose", action="store_true",
+                    help="run the nodes in one process and one executor (quad_bringup "
+                         "container) instead of one process each; same flight, faster")
     ap.add_argument("--quiet", action="store_true")
     return ap
 
@@ -343,10 +347,9 @@ class Flight:
         # machine (SCHED_FIFO where the system permits it, else nice -10, else as they are;
         # the nodes block on DDS between steps, so a moderate FIFO priority leaves the
         # machine its CPUs).
-        for pkg, exe, args in self.specs:
-            self.procs.append(Process(pkg, exe, args, self.env, self.run.path / "logs",
-                                      nice=0 if self.lockstep else REALTIME_NICE,
-                                      realtime_priority=0 if self.lockstep else REALTIME_FIFO))
+        self.procs += spawn_graph(self.specs, self.env, self.run.path / "logs", a.compose,
+                                  nice=0 if self.lockstep else REALTIME_NICE,
+                                  realtime_priority=0 if self.lockstep else REALTIME_FIFO)
         self.priority = None if self.lockstep else scheduling_report(
             self.procs, REALTIME_FIFO, REALTIME_NICE)
 
@@ -427,7 +430,7 @@ class Flight:
         if dead:
             self.died = died = dead[0]
             self.status = NODE_DIED
-            self.message = f"{died.name} exited with {died.proc.returncode}"
+            self.message = died.exit_message()
             return True
         if now - self.t_start > self.a.timeout:
             self.status, self.message = TIMEOUT, f"no end within {self.a.timeout} s"

@@ -99,4 +99,5 @@ def node_entry(module: str):
         import importlib
         return importlib.import_module(module).main(args)
     main.__qualname__ = f"node_entry({module!r})"
+    main.module = module          # where a container finds the node's make_node
     return main

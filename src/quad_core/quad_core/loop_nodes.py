@@ -31,8 +31,9 @@ from quad_core.node_tools import (QOS_LOCKSTEP_PUB, LockstepInputs, Refusals, Re
 
 
 class _LoopNode(Node):
-    def __init__(self, name: str, params, build):
-        super().__init__(name)
+    def __init__(self, name: str, params, build, **node_kwargs):
+        """``node_kwargs``: rclpy Node's (context, cli_args, ...), e.g. a container's."""
+        super().__init__(name, **node_kwargs)
         self.refusals = Refusals(self)
         self.law = None
         self._build = build
@@ -57,8 +58,8 @@ class PositionLoopNode(_LoopNode):
     """``build(values)`` returns a law with ``update(VehicleState, Reference) ->
     AttitudeCommand`` (and optionally ``reset()``)."""
 
-    def __init__(self, name: str, params, build):
-        super().__init__(name, params, build)
+    def __init__(self, name: str, params, build, **node_kwargs):
+        super().__init__(name, params, build, **node_kwargs)
         self.pub_att = self.replay.add(self.create_publisher(
             QuaternionStamped, "attitude_setpoint", QOS_LOCKSTEP_PUB))
         self.pub_thrust = self.replay.add(self.create_publisher(WrenchStamped, "thrust",
@@ -82,8 +83,8 @@ class AttitudeLoopNode(_LoopNode):
     ``failures`` grows (a solver that fell back) has it counted in /diagnostics as a fault,
     with its ``failure_reason``, not as refused input."""
 
-    def __init__(self, name: str, params, build):
-        super().__init__(name, params, build)
+    def __init__(self, name: str, params, build, **node_kwargs):
+        super().__init__(name, params, build, **node_kwargs)
         self._failures = 0
         self.pub = self.replay.add(self.create_publisher(WrenchStamped, "torque",
                                                          QOS_LOCKSTEP_PUB))
@@ -102,16 +103,26 @@ class AttitudeLoopNode(_LoopNode):
         self.inputs.publish((self.pub, W.encode_wrench(stamp, torque=tuple(tau))))
 
 
-def loop_main(module: str, params, build):
-    """The ``main`` (console script) of a loop's node module ``module``: its node, named
-    and given its role as quad_core.contract.LOOPS says, with ``params`` and ``build``."""
+def loop_factory(module: str, params, build):
+    """``make_node(**node_kwargs)`` of a loop's node module ``module`` (what ``ros2 run``
+    and a container build): its node, named and given its role as quad_core.contract.LOOPS
+    says, with ``params`` and ``build``."""
     import sys
-    from quad_core.node_tools import run
     if module == "__main__":                        # python -m pkg.module
         module = sys.modules["__main__"].__spec__.name
     lp = next(lp for lp in LOOPS if lp.module == module)
     cls = PositionLoopNode if lp.role == POSITION_LOOP else AttitudeLoopNode
 
+    def make_node(**node_kwargs):
+        return cls(lp.node, params, build, **node_kwargs)
+    return make_node
+
+
+def loop_main(make_node):
+    """The ``main`` (console script) of a loop's node module: ``make_node`` of
+    :func:`loop_factory` under node_tools.run."""
+    from quad_core.node_tools import run
+
     def main(args=None):
-        raise SystemExit(run(lambda: cls(lp.node, params, build), args))
+        raise SystemExit(run(make_node, args))
     return main

@@ -480,7 +480,8 @@ def spin(executor, context=None, stop=None) -> None:
 
 
 def run(node_factory, args=None) -> int:
-    """Init rclpy, build the node, spin until SIGINT / SIGTERM; exit code 0.
+    """The ``ros2 run`` entry of one node: init rclpy, build the node, spin until SIGINT /
+    SIGTERM (or the node is ``done``), tear it down and end the process with its code.
 
     The signals only set a flag; the spin loop sees it within 0.1 s and the node is torn
     down outside the executor (shutting the context down under a running EventsExecutor
@@ -490,44 +491,23 @@ def run(node_factory, args=None) -> int:
     The node's work is done when the spin loop ends, so the teardown runs under a watchdog:
     if the middleware has not let go within TEARDOWN_TIMEOUT s, the threads' stacks go to
     the log with a warning and the process exits with the node's code (a Ctrl-C always
-    ends the node; the log says where it stuck).
+    ends the node; the log says where it stuck). Only this entry (and the container's,
+    quad_bringup.container) ends the process: a node itself is built with
+    :func:`build_node` and torn down with :func:`destroy_node`, so several can share one.
     """
-    from quad_core.environment import exit_on_bad_environment
-    exit_on_bad_environment()    # the nodes' entries check before rclpy loads; this is for
-                                 # the ones that start here otherwise (python -m, the tuner)
-    import faulthandler
-    import signal
-    from rclpy.signals import SignalHandlerOptions
-    # SIGUSR1 prints every thread's Python stack to the log: stop_all asks for it before
-    # it SIGKILLs a node that did not exit on SIGINT, so a hang says where it hung.
-    faulthandler.register(signal.SIGUSR1, all_threads=True)
-    stopping = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stopping.append(True))
-    from quad_core.dds import use_dds_profile
-    use_dds_profile(os.environ)     # e.g. under `ros2 run`; before rclpy makes a participant
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as e:       # noqa: BLE001 (rcl's errors: bad --ros-args, security, ...)
-        print(f"[FATAL] cannot start: {_first_line(e)}", file=sys.stderr)
+    stopping = start_process(args)
+    if stopping is None:
         return 2
     node = executor = None
     code = 0
     try:
-        try:
-            node = node_factory()
-        except Exception as e:   # noqa: BLE001 (bad parameters; rcl: e.g. SROS2 Enforce)
-            if not _user_error(e):
-                raise                # a bug: its traceback belongs in the log
-            print(f"[FATAL] cannot start: {_first_line(e)}", file=sys.stderr)
-            code = 2                 # also the watchdog's, should the teardown hang
-            return code
+        node, code = build_node(node_factory)
+        if node is None:
+            return code              # also the watchdog's, should the teardown hang
         executor = make_executor()
         executor.add_node(node)
         spin(executor, stop=lambda: bool(stopping) or getattr(node, "done", False))
-        if hasattr(node, "on_shutdown"):
-            node.on_shutdown()       # work of its own threads (the tuner's GA) ends first
-        code = getattr(node, "exit_code", 0)
+        code = finish_node(node)
     except BaseException:
         # The process ends with os._exit below, which would swallow the exception: a bug's
         # traceback goes to the log here, and the exit code says it failed.
@@ -541,14 +521,77 @@ def run(node_factory, args=None) -> int:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
             _release(node)
-        # The endpoints are gone (their peers were told); what is left is the participant,
-        # whose destruction can hang in the middleware while holding the GIL, where no
-        # watchdog thread can run (seen in CI: destroy_when_not_in_use). Peers drop it at
-        # its lease (3 s). So the process ends here, with the node's code.
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+        exit_process(code)
     return code
+
+
+def start_process(args=None):
+    """What a process that hosts nodes sets up once, before rclpy: the environment check,
+    SIGUSR1 -> every thread's Python stack in the log (stop_all asks for it before it
+    SIGKILLs a node that did not exit on SIGINT, so a hang says where it hung), SIGINT /
+    SIGTERM -> a flag, the DDS profile, ``rclpy.init(args)``. Returns the flag (a list, not
+    empty once a signal came), or None after one line on stderr when rcl refuses."""
+    from quad_core.environment import exit_on_bad_environment
+    exit_on_bad_environment()    # the nodes' entries check before rclpy loads; this is for
+                                 # the ones that start here otherwise (python -m, the tuner)
+    import faulthandler
+    import signal
+    from rclpy.signals import SignalHandlerOptions
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    stopping: list = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopping.append(True))
+    from quad_core.dds import use_dds_profile
+    use_dds_profile(os.environ)     # e.g. under `ros2 run`; before rclpy makes a participant
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as e:       # noqa: BLE001 (rcl's errors: bad --ros-args, security, ...)
+        print(f"[FATAL] cannot start: {_first_line(e)}", file=sys.stderr)
+        return None
+    return stopping
+
+
+def build_node(node_factory, what: str = "", **node_kwargs):
+    """``node_factory(**node_kwargs)`` -> (node, 0); (None, 2) after one line on stderr
+    when a user can fix why it did not start (bad parameters, an rcl refusal such as
+    SROS2 Enforce). A bug raises: its traceback belongs in the log. ``what``: the node's
+    name in that line (several nodes in one process)."""
+    try:
+        return node_factory(**node_kwargs), 0
+    except Exception as e:   # noqa: BLE001 (bad parameters; rcl: e.g. SROS2 Enforce)
+        if not _user_error(e):
+            raise
+        print(f"[FATAL] cannot start{' ' + what if what else ''}: {_first_line(e)}",
+              file=sys.stderr)
+        return None, 2
+
+
+def finish_node(node) -> int:
+    """The end of a node's work, the executor stopped: its own threads' work ends first
+    (``on_shutdown``, e.g. the tuner's GA); returns its exit code (``exit_code``, 0)."""
+    if hasattr(node, "on_shutdown"):
+        node.on_shutdown()
+    return getattr(node, "exit_code", 0)
+
+
+def destroy_node(node) -> None:
+    """Tear ``node`` down without ending the process: its endpoints, then its helper nodes
+    and itself (the node removed from its executor first)."""
+    _release(node)
+    for n in getattr(node, "helper_nodes", lambda: [])():
+        n.destroy_node()
+    node.destroy_node()
+
+
+def exit_process(code: int) -> None:
+    """End a process that hosted nodes, with ``code``, once their endpoints are gone.
+
+    What is left is the participant, whose destruction can hang in the middleware while
+    holding the GIL, where no watchdog thread can run (seen in CI:
+    destroy_when_not_in_use). Peers drop it at its lease (3 s). So the process ends here."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _user_error(e: Exception) -> bool:

@@ -78,8 +78,8 @@ def step_time_ms(cfg, steps: int = 5) -> float:
 
 
 class MpcNode(AttitudeLoopNode):
-    def __init__(self):
-        super().__init__("mpc", PARAMS, build)
+    def __init__(self, **node_kwargs):
+        super().__init__("mpc", PARAMS, build, **node_kwargs)
 
     def _apply(self, values: dict) -> None:
         """A change reconfigures the flying MPC (its warm start kept where it fits)."""
@@ -101,6 +101,9 @@ class MpcNode(AttitudeLoopNode):
                 f"step takes {ms:.1f} ms here, more than the {cfg.ts * 1e3:g} ms sample "
                 f"time: the attitude loop cannot keep the control rate (real time misses "
                 f"deadlines, lockstep runs {ms / (1e3 * cfg.ts):.1f}x slower than real time)")
+
+
+make_node = MpcNode       # what a container builds (quad_bringup.container)
 
 
 def main(args=None):

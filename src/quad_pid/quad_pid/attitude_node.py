@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 from quad_core.node_tools import Gain, Param
 from quad_pid.pid import PidAttitudeController, PidAttitudeGains
 
@@ -55,7 +55,8 @@ def build(v: dict) -> PidAttitudeController:
                                  feedforward=v["feedforward"])
 
 
-main = loop_main(__name__, PARAMS, build)
+make_node = loop_factory(__name__, PARAMS, build)   # what a container builds
+main = loop_main(make_node)
 
 
 if __name__ == "__main__":

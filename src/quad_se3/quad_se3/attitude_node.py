@@ -11,7 +11,7 @@ the rate feed-forward).
 """
 from __future__ import annotations
 
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 from quad_core.node_tools import Gain, Param
 from quad_se3.geometric import SE3AttitudeController, SE3AttitudeGains
 
@@ -40,7 +40,8 @@ def build(v: dict) -> SE3AttitudeController:
                                  feedforward=v["feedforward"])
 
 
-main = loop_main(__name__, PARAMS, build)
+make_node = loop_factory(__name__, PARAMS, build)   # what a container builds
+main = loop_main(make_node)
 
 
 if __name__ == "__main__":

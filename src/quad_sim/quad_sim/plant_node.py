@@ -220,7 +220,8 @@ class PlantViz:
         if self.helper is None:
             ctx = self.node.context
             self.helper = Node("plant_viz", context=ctx, enable_rosout=False,
-                               start_parameter_services=False)
+                               start_parameter_services=False,
+                               **_helper_args(getattr(self.node, "node_kwargs", {})))
             self.helper.create_subscription(MultiDOFJointTrajectory, "reference",
                                             self._on_reference, QOS_VIZ_INPUT, raw=True)
             self._executor = SingleThreadedExecutor(context=ctx)
@@ -229,6 +230,22 @@ class PlantViz:
 
     def _on_reference(self, raw: bytes) -> None:
         self._ref_raw = raw
+
+
+def _helper_args(node_kwargs: dict) -> dict:
+    """A helper node's arguments in a process shared with other nodes (a container): its
+    node's own --ros-args (namespace, remappings), without a rename of the node."""
+    if "cli_args" not in node_kwargs:
+        return {}
+    args, out = list(node_kwargs["cli_args"]), []
+    while args:
+        a = args.pop(0)
+        if a in ("-r", "--remap") and args and args[0].startswith(("__node:=", "__name:=")):
+            args.pop(0)
+            continue
+        out.append(a)
+    return {"cli_args": out,
+            "use_global_arguments": node_kwargs.get("use_global_arguments", True)}
 
 
 class Outbox:
@@ -336,8 +353,10 @@ class PlantNode(Node):
     """The ROS side of the plant: publishers, subscriptions, timers, graph queries. The
     lockstep protocol's decisions are quad_core.lockstep's; the vehicle is quad_sim.plant."""
 
-    def __init__(self):
-        super().__init__("plant")
+    def __init__(self, **node_kwargs):
+        """``node_kwargs``: rclpy Node's (context, cli_args, ...), e.g. a container's."""
+        super().__init__("plant", **node_kwargs)
+        self.node_kwargs = node_kwargs
         self.plant = None
         self.failsafe = None
         self.last_cmd = None
@@ -586,6 +605,9 @@ class PlantNode(Node):
                 self.get_logger().info(text)
                 self._publish_status("resumed after failsafe")
         self._advance(cmd)
+
+
+make_node = PlantNode      # what a container builds (quad_bringup.container)
 
 
 def main(args=None):

@@ -61,8 +61,9 @@ def build(values: dict):
 
 
 class TrajectoryNode(Node):
-    def __init__(self):
-        super().__init__("reference")
+    def __init__(self, **node_kwargs):
+        """``node_kwargs``: rclpy Node's (context, cli_args, ...), e.g. a container's."""
+        super().__init__("reference", **node_kwargs)
         self.refusals = Refusals(self)
         self.traj = None
         declare(self, PARAMS, build, self._apply)
@@ -114,6 +115,9 @@ class TrajectoryNode(Node):
         if not self._path_published:
             t0 = start_ns // 1_000_000_000 + (start_ns % 1_000_000_000) * 1e-9  # from_stamp
             self._publish_path(t0, M.ns_to_stamp(stamp_ns))
+
+
+make_node = TrajectoryNode    # what a container builds (quad_bringup.container)
 
 
 def main(args=None):
