@@ -1,10 +1,11 @@
 """ros2 launch quad_bringup fly.launch.py [config:=tuned|paper] [mode:=lockstep|realtime]
-[namespace:=/quad1] [gains:=FILE] [duration:=S]
+[namespace:=/quad1] [gains:=FILE] [duration:=S] [compose:=true]
 
 Starts the graph of ./quad fly (plant, reference, backstepping, mpc) with the same
 parameters, on the plant's clock. It records nothing: `ros2 bag record -a -s mcap` beside it
 does, or ./quad fly for the whole run folder. In lockstep the plant starts the flight once
-both controllers are connected.
+both controllers are connected. compose:=true runs the same nodes in one process and one
+executor (quad_bringup container), as ./quad fly --compose.
 """
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction

@@ -84,16 +84,21 @@ LAUNCH_ARGUMENTS = (
      + ", ".join(loop_names(POSITION_LOOP))),
     ("attitude", DEFAULT_LOOPS[ATTITUDE_LOOP], "attitude loop: "
      + ", ".join(loop_names(ATTITUDE_LOOP))),
+    ("compose", "false", "true: all the nodes in one process and executor (quad_bringup "
+     "container), as ./quad fly --compose"),
 )
 
 
 def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gains: str = "",
                  duration: str = "", position: str = DEFAULT_LOOPS[POSITION_LOOP],
-                 attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP]) -> list:
+                 attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP], compose: str = "false") -> list:
     """The launch_ros ``Node`` arguments of the graph, from the same :func:`node_spec` as
     ``./quad fly`` (which adds only what its recorder needs: autostart false, record_window).
     Each value has the type its node declares (as ./quad fly's, by quad_bringup.preflight,
-    which also refuses a bad one before anything starts: duration:=30 is the double 30.0)."""
+    which also refuses a bad one before anything starts: duration:=30 is the double 30.0).
+    ``compose`` "true": one Node, the container holding them all (:func:`container_node`)."""
+    if compose not in ("true", "false"):
+        raise ValueError(f"compose:={compose!r}: true or false")
     import yaml
     from quad_bringup.preflight import merged_values
     plant = {}
@@ -112,7 +117,27 @@ def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gai
                     "namespace": namespace or None, "output": "screen",
                     "parameters": [*spec["params_files"], values],
                     "remappings": spec["remappings"]})
-    return out
+    return [container_node(out)] if compose == "true" else out
+
+
+def container_node(nodes: list) -> dict:
+    """The launch_ros ``Node`` arguments of one container holding ``nodes`` (launch_ros
+    ``Node`` arguments): each node's parameters, namespace and remappings as its own
+    ``--ros-args`` of ``container --node PACKAGE EXECUTABLE``."""
+    from quad_bringup.launcher import rcl_text
+    args = []
+    for n in nodes:
+        args += ["--node", n["package"], n["executable"], "--ros-args"]
+        for p in n["parameters"]:
+            if isinstance(p, str):
+                args += ["--params-file", p]
+            else:
+                args += [a for k, v in p.items() for a in ("-p", f"{k}:={rcl_text(v)}")]
+        if n["namespace"]:
+            args += ["-r", f"__ns:={n['namespace']}"]
+        args += [a for x, y in n["remappings"] for a in ("-r", f"{x}:={y}")]
+    return {"package": "quad_bringup", "executable": "container", "output": "screen",
+            "arguments": args}
 
 
 def start_graph(nodes, config: str | None, env: dict, log_dir: Path | None = None,

@@ -100,7 +100,8 @@ def test_the_launch_file_is_installed_and_declares_its_arguments():
     assert LAUNCH_FILE.is_file()
     declared, _ = launched({})
     assert declared == {"config": "tuned", "mode": "", "namespace": "", "gains": "",
-                        "duration": "", "position": "backstepping", "attitude": "mpc"}
+                        "duration": "", "position": "backstepping", "attitude": "mpc",
+                        "compose": "false"}
 
 
 @pytest.mark.parametrize("arguments, overrides, namespace, gains", [
@@ -147,3 +148,21 @@ def test_a_launch_argument_gets_the_type_its_node_declares():
     assert values["use_sim_time"] is False
     with pytest.raises(ValueError, match="duration"):
         launched({"duration": "-5"})
+
+
+@pytest.mark.parametrize("arguments", [{}, {"namespace": "/quad1", "duration": "30"}])
+def test_compose_true_starts_one_container_holding_the_same_nodes(arguments):
+    _, separate = launched(arguments)
+    _, (container,) = launched({**arguments, "compose": "true"})
+    assert (container["package"], container["executable"]) == ("quad_bringup", "container")
+    from quad_bringup.container import parse
+    _, members = parse(container["arguments"])
+    assert [(m.package, m.executable) for m in members] == \
+        [(n["package"], n["executable"]) for n in separate]
+    for m, node in zip(members, separate):
+        assert typed(m.ros_args) == typed(as_ros_args(node)), m.package
+
+
+def test_compose_is_true_or_false():
+    with pytest.raises(ValueError, match="compose"):
+        launched({"compose": "yes"})
