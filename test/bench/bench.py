@@ -18,7 +18,12 @@ Writes runs/bench-<time>/bench.json and bench.md:
   7. messages per control step over the graph, counted by a raw probe on every topic;
   8. the Fast DDS profile (share/quad_core/config/fastdds.xml), before/after in the same run:
      graph flights with Fast DDS's default reliability timing against the stack's profile,
-     interleaved, with the graph's CPU per step (all processes).
+     interleaved, with the graph's CPU per step (all processes);
+  9. the floor: the graph's per-step message pattern (types, sizes, deliveries, read off a
+     live flight) through bare rclpy with no control work (floor.py), all in one process,
+     laid out as a composed flight (graph | recorder) and as a separate one.
+Section 2 flies the graph three ways in one run, interleaved: separate processes (./quad
+fly), composed (./quad fly --compose: one container process), in-process (no ROS).
 Options: --quick (shorter runs), --paper (also the paper-preset study), --only N,N.
 """
 from __future__ import annotations
@@ -181,15 +186,24 @@ def bench_cycle(duration, tmp) -> dict:
         walls.append(time.perf_counter() - t0)
     wall_in = min(walls)
     # Median of 3 flights each, interleaved: one flight on a shared machine is noise.
-    full, bare = [], []
+    full, bare, comp = [], [], []
     for i in range(3):
         full.append(fly_graph(duration, tmp, f"cycle{i}"))
         bare.append(fly_graph(duration, tmp, f"cycle_bare{i}", extra=BARE))
+        comp.append(fly_graph(duration, tmp, f"cycle_composed{i}", extra=("--compose",)))
     rtf = float(np.median([f["real_time_factor"] for f in full]))
     rtf_bare = float(np.median([f["real_time_factor"] for f in bare]))
+    rtf_comp = float(np.median([f["real_time_factor"] for f in comp]))
     s = full[0]
     rtf_in = duration / wall_in
+    same = (tmp / "cycle0" / "flight.csv").read_bytes() == \
+        (tmp / "cycle_composed0" / "flight.csv").read_bytes()
     return {"duration_s": duration, "graph_rtf": rtf, "graph_ms_per_step": 10.0 / rtf,
+            "composed_rtf": rtf_comp, "composed_ms_per_step": 10.0 / rtf_comp,
+            "composed_rtf_runs": [f["real_time_factor"] for f in comp],
+            "composed_cpu_ms_per_step": float(np.median([f["cpu_ms_per_step"] for f in comp])),
+            "composed_over_graph": rtf_comp / rtf, "composed_over_inprocess": rtf_comp / rtf_in,
+            "graph_over_inprocess": rtf / rtf_in, "composed_flight_csv_identical": same,
             "graph_rtf_runs": [f["real_time_factor"] for f in full],
             "graph_cpu_ms_per_step": float(np.median([f["cpu_ms_per_step"] for f in full])),
             "graph_bare_rtf": rtf_bare, "graph_bare_ms_per_step": 10.0 / rtf_bare,
@@ -201,12 +215,51 @@ def bench_cycle(duration, tmp) -> dict:
 
 
 def bench_executor(duration, tmp) -> dict:
+    """Both executors, separate processes and composed (the container spins all its nodes
+    in one executor of the kind make_executor picks)."""
     env = dict(os.environ, QUAD_EXECUTOR="single")
     before = fly_graph(duration, tmp, "single", env)
     after = fly_graph(duration, tmp, "events")
+    c_before = fly_graph(duration, tmp, "single_composed", env, ("--compose",))
+    c_after = fly_graph(duration, tmp, "events_composed", extra=("--compose",))
     return {"single_threaded_rtf": before["real_time_factor"],
             "events_rtf": after["real_time_factor"],
-            "speedup": after["real_time_factor"] / before["real_time_factor"]}
+            "speedup": after["real_time_factor"] / before["real_time_factor"],
+            "composed_single_threaded_rtf": c_before["real_time_factor"],
+            "composed_events_rtf": c_after["real_time_factor"],
+            "composed_speedup": c_after["real_time_factor"] / c_before["real_time_factor"],
+            "composed_outcomes": [c_before["exit_status"], c_after["exit_status"]]}
+
+
+def bench_floor(tmp, cycle: dict | None, steps=2000, runs=3) -> dict:
+    """The bare-rclpy floor of the graph's per-step message pattern (floor.py), read off
+    a live flight, in three process layouts; medians of ``runs``, interleaved."""
+    import floor
+    from quad_bringup.graph import graph_nodes, pick_domain_id, release_domain_id
+    domain = pick_domain_id()
+    fly_cmd = [sys.executable, "-m", "quad_bringup.launcher", "--duration", "600",
+               "--runs-dir", str(tmp), "--name", "floor_pattern", "--no-plots", "--quiet",
+               "--domain-id", str(domain)]
+    flier = subprocess.Popen(fly_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        pat = floor.pattern(domain)
+    finally:
+        flier.send_signal(2)
+        flier.wait(120)
+        release_domain_id(domain)
+    lays = floor.layouts(pat, [n for _, _, n in graph_nodes()])
+    got: dict = {k: [] for k in lays}
+    for _ in range(runs):
+        for k, lay in lays.items():
+            got[k].append(floor.run(pat, lay, steps))
+    out = {"pattern": pat, "deliveries_per_step": floor.deliveries(pat),
+           "publishes_per_step": len(pat), "layouts": lays,
+           "ms_per_step": {k: float(np.median(v)) for k, v in got.items()},
+           "ms_per_step_runs": got}
+    if cycle:
+        out["composed_over_floor"] = cycle["composed_ms_per_step"] / out["ms_per_step"]["composed"]
+        out["graph_over_floor"] = cycle["graph_ms_per_step"] / out["ms_per_step"]["separate"]
+    return out
 
 
 def bench_dds(duration, tmp, runs=3) -> dict:
@@ -413,9 +466,16 @@ def markdown(r: dict) -> str:
                f"{c['graph_cpu_ms_per_step']:.2f}) |"),
               (f"| the graph alone (--no-record, viz_period 0) | {c['graph_bare_rtf']:.1f} | "
                f"{c['graph_bare_ms_per_step']:.2f} |"),
-              f"| same objects in one process | {c['inprocess_rtf']:.1f} | "
+              (f"| composed graph (--compose: one container process + the recorder) | "
+               f"{c['composed_rtf']:.1f} | {c['composed_ms_per_step']:.2f} (CPU, all "
+               f"processes: {c['composed_cpu_ms_per_step']:.2f}) |"),
+              f"| same objects in one process, no ROS | {c['inprocess_rtf']:.1f} | "
               f"{c['inprocess_ms_per_step']:.2f} |",
-              f"| middleware factor | {c['middleware_factor']:.1f}x | |", ""]
+              f"| middleware factor | {c['middleware_factor']:.1f}x | |", "",
+              (f"Ratios (real-time factors): composed / separate {c['composed_over_graph']:.2f}, "
+               f"composed / in-process {c['composed_over_inprocess']:.3f}, separate / "
+               f"in-process {c['graph_over_inprocess']:.3f}; composed flight.csv identical "
+               f"to the separate one: {c['composed_flight_csv_identical']}."), ""]
         st = c.get("stages_us")
         if st:
             L += ["In-process step by stage (mean us, instrumented run):", "",
@@ -430,6 +490,11 @@ def markdown(r: dict) -> str:
               f"| rclpy SingleThreadedExecutor (before) | {e['single_threaded_rtf']:.2f} |",
               f"| rclpy EventsExecutor (after) | {e['events_rtf']:.2f} |",
               f"| speed-up | {e['speedup']:.2f}x |", ""]
+        if "composed_events_rtf" in e:
+            L[-1:] = [f"| composed: SingleThreadedExecutor | "
+                      f"{e['composed_single_threaded_rtf']:.2f} |",
+                      f"| composed: EventsExecutor | {e['composed_events_rtf']:.2f} |",
+                      f"| composed speed-up | {e['composed_speedup']:.2f}x |", ""]
     if "dds" in r:
         d = r["dds"]
         L += ["## Profile-driven pass: Fast DDS reliability timing (median of 3, interleaved)",
@@ -456,6 +521,18 @@ def markdown(r: dict) -> str:
             L.append(f"| {t} | {v:.2f} | {m['subscribers_in_graph'][t]} |")
         L += [f"| **all** | **{m['publishes_per_step']:.2f} publishes** | "
               f"**{m['deliveries_per_step']:.1f} deliveries** |", ""]
+    if "floor" in r:
+        f = r["floor"]
+        L += ["## The floor: the graph's message pattern through bare rclpy (median of 3)", "",
+              (f"{f['publishes_per_step']} publishes, {f['deliveries_per_step']} deliveries "
+               f"per step (read off a live flight), no control work."), "",
+              "| layout | processes | ms per step |", "|---|---|---|"]
+        for k, v in f["ms_per_step"].items():
+            L.append(f"| {k} | {len(f['layouts'][k])} | {v:.3f} |")
+        if "composed_over_floor" in f:
+            L += ["", (f"Graph / floor of the same layout (ms per step): composed "
+                       f"{f['composed_over_floor']:.2f}, separate {f['graph_over_floor']:.2f}.")]
+        L.append("")
     if "scale" in r:
         L += ["## Vehicles in one graph", "", "| vehicles | wall s per sim s | per vehicle |",
               "|---|---|---|"]
@@ -477,7 +554,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--paper", action="store_true")
-    ap.add_argument("--only", default="1,2,3,4,5,6,7,8")
+    ap.add_argument("--only", default="1,2,3,4,5,6,7,8,9")
     ap.add_argument("--runs-dir", default="runs")
     a = ap.parse_args(argv)
     only = set(a.only.split(","))
@@ -507,6 +584,9 @@ def main(argv=None) -> int:
     if "3" in only:
         say("bench: vehicles in one graph")
         r["scale"] = bench_scale(5.0 if a.quick else 10.0, (1, 2, 4, 8), out)
+    if "9" in only:
+        say("bench: bare-rclpy floor")
+        r["floor"] = bench_floor(out, r.get("cycle"))
     if "4" in only:
         say("bench: GA throughput")
         r["ga"] = bench_ga(out, 4 if a.quick else 6)

@@ -20,6 +20,7 @@ timing.json (wall times, retries, lost workers) and the tuning runs.
 """
 from __future__ import annotations
 
+import argparse
 from collections import deque
 import datetime as dt
 import math
@@ -57,6 +58,9 @@ def options(argv=None):
                     help="s of helix per tuning episode [%(default)s]")
     ap.add_argument("--tune-seed", type=int, default=1, help="[%(default)s]")
     ap.add_argument("--config", default="tuned", help="config of the graphs [%(default)s]")
+    ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=True,
+                    help="each spawned graph in one container process (--no-compose: one "
+                         "process per node) [on]")
     ap.add_argument("--episode-timeout", type=float, default=120.0,
                     help="s (wall) before an episode counts as hung [%(default)s]")
     ap.add_argument("--retries", type=int, default=2,
@@ -99,7 +103,8 @@ def tune_pairs(a, out: Path, say, stop) -> dict:
         o = dict(DEFAULTS, position=pos, attitude=att, tune="both", mode="joint",
                  episodes=a.tune_episodes, workers=a.workers, seed=a.tune_seed,
                  episode_duration=a.tune_duration, episode_timeout=a.episode_timeout,
-                 config=a.config, output_dir=str(out / "tune" / f"{pos}+{att}"))
+                 config=a.config, compose=a.compose,
+                 output_dir=str(out / "tune" / f"{pos}+{att}"))
         say(f"compare: tuning {pos}+{att} ({a.tune_episodes} episodes)")
         code, best = tune(o, lambda status: None, stop)
         if code != 0:
@@ -132,7 +137,7 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path, say, stop,
             break
         pair = f"{pos}+{att}"
         common = dict(episode_duration=a.duration, episode_timeout=a.episode_timeout,
-                      position=pos, attitude=att)
+                      position=pos, attitude=att, compose=a.compose)
         workers = [Worker(i, a.config, log_dir=log_dir / pair, **common)
                    for i in range(a.workers)]
         workers += [Worker(len(workers) + j, a.config, domain=d, spawn=False, **common)

@@ -93,10 +93,13 @@ class Worker:
                  spec: FitnessSpec | None = None, plant_params: dict | None = None,
                  position: str = DEFAULT_LOOPS[POSITION_LOOP],
                  attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP],
-                 space: GeneSpace | None = None, node_params: dict | None = None):
+                 space: GeneSpace | None = None, node_params: dict | None = None,
+                 compose: bool = True):
         """``space``: what a gain vector means (default: the position loop's gains).
         ``node_params``: node -> {parameter: value} given to the graph's nodes at start
-        (plant_params are the plant's)."""
+        (plant_params are the plant's). ``compose``: the spawned graph's nodes in one
+        container process (quad_bringup.container), else one process each."""
+        self.compose = compose
         self.index = index
         self.config = config
         self.duration = episode_duration
@@ -148,7 +151,7 @@ class Worker:
         plant = {"autostart": "false", "command_timeout": "10.0", **self.plant_params}
         logs = self.log_dir / f"worker{self.index}" if self.log_dir else None
         self.procs = start_graph(self.nodes, self.config, graph_env(self.domain), logs,
-                                 {**self.node_params, "plant": plant})
+                                 {**self.node_params, "plant": plant}, self.compose)
 
     def restart_graph(self) -> None:
         if not self.spawn:

@@ -71,6 +71,8 @@ PARAMS = (
     Param("gain_high", 0.0, "upper bound of every gain (0: declared ranges)", 0.0, 1e6,
           read_only=True),
     Param("config", "tuned", "config the worker graphs load", read_only=True),
+    Param("compose", True, "each spawned worker graph in one process and executor (quad_bringup "
+          "container); false: one process per node", read_only=True),
     Param("output_dir", "runs", "where the <time>-tune folder goes", read_only=True),
 )
 DEFAULTS = {p.name: p.default for p in PARAMS}
@@ -87,7 +89,8 @@ def options(argv) -> list:
         argv, ros = argv[:i], argv[i:]
     ap = argparse.ArgumentParser(prog="tuner", description=__doc__.splitlines()[0])
     for p in PARAMS:
-        ap.add_argument("--" + p.name.replace("_", "-"), dest=p.name, type=type(p.default),
+        ap.add_argument("--" + p.name.replace("_", "-"), dest=p.name,
+                        type=_flag if isinstance(p.default, bool) else type(p.default),
                         default=None, help=f"{p.description} [{p.default}]")
     given = {k: v for k, v in vars(ap.parse_args(argv)).items() if v is not None}
     it = iter(ros)
@@ -98,12 +101,20 @@ def options(argv) -> list:
                 ap.error(f"unknown parameter {name!r}; known: {', '.join(DEFAULTS)}")
     args = ["--ros-args"] if given else []
     for k, v in given.items():
-        if isinstance(DEFAULTS[k], str):
+        if isinstance(DEFAULTS[k], bool):
+            v = "true" if v else "false"
+        elif isinstance(DEFAULTS[k], str):
             # rcl reads a -p value as YAML: quoted, "191" stays the string a text
             # parameter (attach, config, output_dir) needs.
             v = "'" + str(v).replace("'", "''") + "'"
         args += ["-p", f"{k}:={v}"]
     return args + ros
+
+
+def _flag(text: str) -> bool:
+    if text.lower() not in ("true", "false"):
+        raise argparse.ArgumentTypeError(f"true or false, got {text!r}")
+    return text.lower() == "true"
 
 
 def validate(o: dict) -> None:
@@ -216,7 +227,7 @@ def make_workers(o: dict, space: GeneSpace, log_dir: Path | None, plant_params=N
     from quad_ga_tuner.episodes import Worker
     common = dict(episode_duration=o["episode_duration"], episode_timeout=o["episode_timeout"],
                   position=o["position"], attitude=o["attitude"], space=space,
-                  plant_params=plant_params, node_params=node_params)
+                  plant_params=plant_params, node_params=node_params, compose=o["compose"])
     workers = []
     for i in range(o["workers"]):
         workers.append(Worker(i, o["config"], log_dir=log_dir, **common))

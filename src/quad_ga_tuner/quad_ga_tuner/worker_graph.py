@@ -13,6 +13,7 @@ episode it was flying elsewhere).
 """
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import sys
@@ -37,6 +38,9 @@ def main(argv=None) -> int:
                     choices=loop_names(ATTITUDE_LOOP))
     ap.add_argument("--config", default="tuned")
     ap.add_argument("--log-dir", help="node logs (default: none)")
+    ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=True,
+                    help="the nodes in one container process (--no-compose: one process "
+                         "per node) [on]")
     a = ap.parse_args(sys.argv[1:] if argv is None else argv)
     nodes = graph_nodes(a.position, a.attitude)
     try:
@@ -68,7 +72,8 @@ def main(argv=None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    procs = start_graph(nodes, a.config, env, logs, {"plant": {"autostart": "false"}})
+    procs = start_graph(nodes, a.config, env, logs, {"plant": {"autostart": "false"}},
+                        a.compose)
     print(f"worker_graph: {a.position}+{a.attitude} in ROS_DOMAIN_ID {a.domain_id} "
           f"(pid {os.getpid()})", flush=True)
     died = None
@@ -79,7 +84,7 @@ def main(argv=None) -> int:
             break
     codes = stop_all(procs)
     if died is not None:
-        print(f"worker_graph: {died.name} exited with {died.proc.returncode}; stopped",
+        print(f"worker_graph: {died.exit_message()}; stopped",
               file=sys.stderr)
         return 1
     bad = {k: v for k, v in codes.items() if v != 0}
