@@ -426,15 +426,24 @@ def bench_scale(duration, counts, tmp) -> dict:
 
 
 def bench_ga(tmp, episodes=6) -> dict:
+    """Episodes per minute with 1 and 2 workers, their graphs composed (the tuner's
+    default) and one process per node; same seed, so the same best gains both ways."""
     out = {}
     for w in (1, 2):
-        cmd = [sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes", str(episodes),
-               "--workers", str(w), "--episode-duration", "10", "--output-dir",
-               str(tmp / f"ga{w}")]
-        subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
-        s = json.loads(next((tmp / f"ga{w}").glob("*-tune/summary.json")).read_text())
-        out[f"{w}_workers"] = {"episodes_per_minute": s["episodes_per_minute"],
-                               "episode_s_simulated": 10.0}
+        for compose in ("true", "false"):
+            d = tmp / f"ga{w}_{'composed' if compose == 'true' else 'separate'}"
+            cmd = [sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes",
+                   str(episodes), "--workers", str(w), "--episode-duration", "10",
+                   "--output-dir", str(d), "--compose", compose]
+            subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
+            run = next(d.glob("*-tune"))
+            s = json.loads((run / "summary.json").read_text())
+            out[f"{w}_workers_{d.name.split('_')[1]}"] = {
+                "episodes_per_minute": s["episodes_per_minute"], "episode_s_simulated": 10.0,
+                "gains": (run / "gains.yaml").read_text()}
+        c, p = out[f"{w}_workers_composed"], out[f"{w}_workers_separate"]
+        c["over_separate"] = c["episodes_per_minute"] / p["episodes_per_minute"]
+        c["same_gains"] = c["gains"] == p["gains"]
     return out
 
 
@@ -540,10 +549,14 @@ def markdown(r: dict) -> str:
             L.append(f"| {k} | {v['wall_per_sim_s']:.3f} | {v['wall_per_sim_s_per_vehicle']:.3f} |")
         L.append("")
     if "ga" in r:
-        L += ["## GA throughput (10 s episodes over DDS)", "", "| workers | episodes/min |",
-              "|---|---|"]
+        L += ["## GA throughput (10 s episodes over DDS, same seed)", "",
+              "| workers | graphs | episodes/min | composed / separate | same best gains |",
+              "|---|---|---|---|---|"]
         for k, v in r["ga"].items():
-            L.append(f"| {k.split('_')[0]} | {v['episodes_per_minute']:.1f} |")
+            w, how = k.split("_")[0], k.split("_")[-1]
+            ratio = f"{v['over_separate']:.2f}" if "over_separate" in v else ""
+            same = str(v["same_gains"]) if "same_gains" in v else ""
+            L.append(f"| {w} | {how} | {v['episodes_per_minute']:.1f} | {ratio} | {same} |")
         L.append("")
     if "paper" in r:
         L += ["## Paper preset (in-process, 200 s)", "", r["paper"], ""]

@@ -48,19 +48,29 @@ def pattern(domain: int, timeout: float = 60.0) -> dict:
             node.create_subscription(ty, "/" + t.name, lambda b, n=t.name: sizes.setdefault(
                 n, len(b)), QOS_LOCKSTEP, raw=True)
         deadline = time.monotonic() + timeout
-        while len(sizes) < len(topics) and time.monotonic() < deadline:
+        while time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
-        out = {}
-        for t in topics:
-            subs = sorted(i.node_name for i in node.get_subscriptions_info_by_topic("/" + t.name)
-                          if i.node_name != "floor_probe")
-            pubs = [i.node_name for i in node.get_publishers_info_by_topic("/" + t.name)]
-            out[t.name] = {"type": t.type, "publisher": pubs[0] if pubs else "",
-                           "subscribers": subs, "size": sizes.get(t.name, 0)}
-        return out
+            out = _read_graph(node, topics, sizes)
+            names = [n for v in out.values() for n in [v["publisher"], *v["subscribers"]]]
+            if len(sizes) == len(topics) and all(v["publisher"] for v in out.values()) \
+                    and not any(n.startswith("_NODE_NAME_UNKNOWN") for n in names):
+                return out
+        raise RuntimeError(f"the graph in domain {domain} was not all discovered in "
+                           f"{timeout:g} s")
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def _read_graph(node, topics, sizes: dict) -> dict:
+    out = {}
+    for t in topics:
+        subs = sorted(i.node_name for i in node.get_subscriptions_info_by_topic("/" + t.name)
+                      if i.node_name != "floor_probe")
+        pubs = [i.node_name for i in node.get_publishers_info_by_topic("/" + t.name)]
+        out[t.name] = {"type": t.type, "publisher": pubs[0] if len(pubs) == 1 else "",
+                       "subscribers": subs, "size": sizes.get(t.name, 0)}
+    return out
 
 
 def _msg_type(name: str):

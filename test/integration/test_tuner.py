@@ -27,8 +27,10 @@ def tuner(*args, timeout=600) -> subprocess.CompletedProcess:
         release_domain_id(domain)
 
 
-def test_worker_scores_episodes_and_survives_failures(tmp_path):
-    w = Worker(0, episode_duration=2.0, episode_timeout=60.0, log_dir=tmp_path)
+@pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
+def test_worker_scores_episodes_and_survives_failures(tmp_path, compose):
+    w = Worker(0, episode_duration=2.0, episode_timeout=60.0, log_dir=tmp_path,
+               compose=compose)
     try:
         good = w.evaluate(PAPER_GAINS)
         assert good["status"] == "finished", good
@@ -40,12 +42,14 @@ def test_worker_scores_episodes_and_survives_failures(tmp_path):
         assert refused["status"] == "failed" and "refused" in refused["reason"]
         assert "k1" in refused["reason"]
 
-        # Kill the backstepping node in the middle of an episode.
+        # Kill the backstepping node's process (composed: the container holding it) in the
+        # middle of an episode.
         import threading
         box = {}
         th = threading.Thread(target=lambda: box.update(r=w.evaluate(PAPER_GAINS)))
         th.start()
-        bs = next(p for p in w.procs if p.name.startswith("quad_backstepping"))
+        bs = next(p for p in w.procs if p.name.startswith("quad_backstepping")) \
+            if not compose else w.procs[0]
         wait_for(lambda: len(w.rec.data["state"]) >= 20, 30, "an episode under way")
         bs.proc.send_signal(signal.SIGKILL)
         th.join(120)
@@ -59,9 +63,9 @@ def test_worker_scores_episodes_and_survives_failures(tmp_path):
         w.close()
 
 
-def run_tuner(out):
+def run_tuner(out, *extra):
     p = tuner("--episodes", "4", "--workers", "2", "--population", "4",
-              "--episode-duration", "1.5", "--seed", "7", "--output-dir", str(out))
+              "--episode-duration", "1.5", "--seed", "7", "--output-dir", str(out), *extra)
     assert p.returncode == 0, p.stderr
     return (out / next(out.iterdir()).name)
 
@@ -121,8 +125,10 @@ def test_bad_tuner_settings_fail_at_start_with_the_reason():
 
 
 def test_same_seed_gives_bit_identical_gains_over_the_graph(tmp_path):
+    """Also across the two ways of running the workers' graphs: composed (the default) and
+    one process per node."""
     a = run_tuner(tmp_path / "a")
-    b = run_tuner(tmp_path / "b")
+    b = run_tuner(tmp_path / "b", "--compose", "false")
     ga, gb = (a / "gains.yaml").read_text(), (b / "gains.yaml").read_text()
     assert ga == gb
     assert "k6:" in ga
