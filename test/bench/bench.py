@@ -245,7 +245,11 @@ def bench_floor(tmp, cycle: dict | None, steps=2000, runs=3) -> dict:
         pat = floor.pattern(domain)
     finally:
         flier.send_signal(2)
-        flier.wait(120)
+        try:
+            flier.wait(120)
+        except subprocess.TimeoutExpired:
+            flier.kill()
+            flier.wait(10)
         release_domain_id(domain)
     lays = floor.layouts(pat, [n for _, _, n in graph_nodes()])
     got: dict = {k: [] for k in lays}
