@@ -261,29 +261,35 @@ def flown(lines: list) -> int:
     return max(counts, default=0)
 
 
-def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_path):
-    """kill -9 of a worker's MPC node: the tuner restarts that graph from its pool thread;
-    then kill -9 of the tuner: every node of the run, the restarted ones too, exits."""
+@pytest.mark.parametrize("compose, processes, victim", [
+    ("true", 1, "/lib/quad_bringup/container"), ("false", 4, "/lib/quad_mpc/")],
+    ids=["composed", "separate"])
+def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_path, compose,
+                                                                       processes, victim):
+    """kill -9 of the process of a worker's MPC node (composed, the default: the container
+    holding the graph): the tuner restarts that graph from its pool thread; then kill -9 of
+    the tuner: every node of the run, the restarted ones too, exits."""
     out = tmp_path / "out"
     domain = pick_domain_id()
     p = subprocess.Popen([exe("tuner"), "--episodes", "1000", "--workers", "1",
-                          "--episode-duration", "20", "--output-dir", str(out)],
+                          "--episode-duration", "20", "--output-dir", str(out),
+                          "--compose", compose],
                          env=graph_env(domain), stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
     lines: list = []
     reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
     reader.start()
     try:
-        wait_for(lambda: out.exists() and len(nodes_logging_under(out)) == 4, 120,
-                 "the worker graph's four nodes")
+        wait_for(lambda: out.exists() and len(nodes_logging_under(out)) == processes, 120,
+                 "the worker graph's node processes")
         first = set(nodes_logging_under(out))
-        mpc = [pid for pid in first if "/lib/quad_mpc/" in cmdline(pid)]
+        mpc = [pid for pid in first if victim in cmdline(pid)]
         assert len(mpc) == 1, [cmdline(x) for x in first]
         os.kill(mpc[0], signal.SIGKILL)
-        restarted = wait_for(lambda: (lambda now: len(now) == 4 and not now & first
+        restarted = wait_for(lambda: (lambda now: len(now) == processes and not now & first
                                       and now)(set(nodes_logging_under(out))), 120,
                              "the tuner to restart the graph")
-        assert any("/lib/quad_mpc/" in cmdline(x) for x in restarted)
+        assert any(victim in cmdline(x) for x in restarted)
         # Up and flying, not just forked: an episode begun after the restart has ended.
         at_restart = flown(lines)
         wait_for(lambda: flown(lines) >= at_restart + 2, 180,

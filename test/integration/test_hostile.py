@@ -239,7 +239,8 @@ def test_a_killed_campaign_leaves_no_graph_behind(tmp_path):
         wait_for(lambda: any("/helix/nominal/" in x for x in list(lines)), 180,
                  "an episode flown")
         time.sleep(random.Random(os.getpid()).uniform(0.0, 3.0))
-        assert len(marked()) >= 9                 # the coordinator and two graphs of four
+        assert len(marked()) >= 3        # the coordinator and two graphs (composed: one
+                                         # container process each)
         p.send_signal(signal.SIGKILL)
         p.wait(10)
         wait_for(lambda: not marked(), 30, "the worker graphs to exit")

@@ -75,7 +75,7 @@ def workers(n, attach: list, what: str = "workers") -> int:
         raise OptionError(f"{what} {n!r} is not an integer")
     if not 0 <= n <= MAX_WORKERS:
         raise OptionError(f"{what} {n}: must be in [0, {MAX_WORKERS}] (each is a graph of "
-                          f"four node processes)")
+                          f"four nodes)")
     if n == 0 and not attach:
         raise OptionError("need at least one worker (workers >= 1 or attach)")
     return n
