@@ -146,3 +146,22 @@ def test_kill_9_of_the_container_ends_the_flight_as_node_died(tmp_path):
     # Nothing of the flight is left running (the container's command line names the
     # run folder: its status file and logs are there).
     wait_for(lambda: not _running_with(str(run)), 10, "no process of the flight left")
+
+
+def test_a_composed_flight_under_two_cpu_hogs_and_an_intruder_is_the_separate_flight(
+        tmp_path):
+    """The record contract holds composed: two CPU hogs beside the container and a foreign
+    publisher on state, reference, thrust and torque for 2 s, and the flight is still the
+    separate graph's unloaded flight, byte for byte, with every step recorded."""
+    from test_hostile import _fly_with_intruder, cpu_hogs
+    args = ("--duration", "20")
+    p, clean, s = fly(tmp_path, "clean", *args, "--no-plots")
+    assert p.returncode == 0 and s["record"]["complete"], p.stderr[-2000:]
+    with cpu_hogs(2):
+        code, err, run, s = _fly_with_intruder(tmp_path, "attacked",
+                                               fly_args=(*args, "--compose"))
+    assert code == 0, err
+    assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
+    assert all(n == 2001 for n in s["record"]["mcap_stamps"].values()), s["record"]
+    assert "/intruder" in s["record"]["foreign_publishers_seen"]
+    assert (run / "flight.csv").read_bytes() == (clean / "flight.csv").read_bytes()
