@@ -165,3 +165,37 @@ def test_a_composed_flight_under_two_cpu_hogs_and_an_intruder_is_the_separate_fl
     assert all(n == 2001 for n in s["record"]["mcap_stamps"].values()), s["record"]
     assert "/intruder" in s["record"]["foreign_publishers_seen"]
     assert (run / "flight.csv").read_bytes() == (clean / "flight.csv").read_bytes()
+
+
+def test_every_node_is_built_and_torn_down_in_this_process_twice():
+    """Each node of every loop, built in one process (this one) with its own arguments,
+    seen in the graph, torn down without ending the process, and built again."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from quad_bringup.container import node_factory
+    from quad_bringup.graph import graph_nodes, pick_domain_id, release_domain_id
+    from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, loop_names
+    from quad_core.node_tools import destroy_node
+    domain = pick_domain_id()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    specs = {spec for pos, att in zip(loop_names(POSITION_LOOP), loop_names(ATTITUDE_LOOP))
+             for spec in graph_nodes(pos, att)}
+    try:
+        for _ in range(2):
+            nodes = [node_factory(pkg, exe)(context=ctx, use_global_arguments=False,
+                                            cli_args=["--ros-args",
+                                                      *node_args(pkg, "tuned", None, "/c")])
+                     for pkg, exe, _ in sorted(specs)]
+            want = {name for _, _, name in specs}
+            wait_for(lambda: want <= {n for n, ns in nodes[0].get_node_names_and_namespaces()
+                                      if ns == "/c"}, 30, "every node in /c")
+            for n in nodes:
+                destroy_node(n)
+            probe = rclpy.create_node("probe", context=ctx)
+            wait_for(lambda: not want & {n for n, ns in probe.get_node_names_and_namespaces()
+                                         if ns == "/c"}, 30, "every node gone")
+            probe.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+        release_domain_id(domain)

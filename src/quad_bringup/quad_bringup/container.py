@@ -88,11 +88,28 @@ def node_factory(package: str, executable: str):
            if ep.group == "console_scripts" and ep.name == executable]
     if not eps:
         raise LookupError(f"no executable {executable!r} in package {package!r}")
-    module = getattr(eps[0].load(), "module", None)
+    module = _node_module(eps[0])
     make = getattr(importlib.import_module(module), "make_node", None) if module else None
     if make is None:
         raise LookupError(f"{package} {executable} is not a node a container can hold")
     return make
+
+
+def _node_module(ep) -> str | None:
+    """The node module a console-script entry runs (quad_core.environment.node_entry keeps
+    it). The entry's name can be shadowed in its package by a submodule of the same name
+    once that is imported (quad_sim.plant, the ROS-free plant): then the package's
+    ``__init__`` is read again, apart, for the entry itself."""
+    import importlib.util
+    import types
+    target = ep.load()
+    if isinstance(target, types.ModuleType):
+        package, _, attr = ep.value.partition(":")
+        spec = importlib.util.find_spec(package.strip())
+        fresh = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(fresh)
+        target = getattr(fresh, attr.strip(), None)
+    return getattr(target, "module", None)
 
 
 def _guard(member: Member, node, failures: list) -> None:

@@ -32,6 +32,7 @@ def test_a_bad_command_line_is_one_reason(argv, why):
 
 
 def test_every_node_of_the_graph_can_be_held_and_nothing_else():
+    import quad_sim.plant  # noqa: F401 (shadows the package's entry of the same name)
     from quad_bringup.graph import graph_nodes
     from quad_core.contract import LOOPS
     for lp in LOOPS:
