@@ -32,21 +32,21 @@ def pattern(domain: int, timeout: float = 60.0) -> dict:
     of the graph flying in ``domain`` (fully qualified names, no namespace)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from quad_core.contract import TOPICS
+    from quad_core.contract import BY_NAME, STEPPED
     from quad_core.node_tools import QOS_LOCKSTEP
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("floor_probe", context=ctx)
-    topics = [t for t in TOPICS if t.stepped]
+    topics = [BY_NAME[t] for t in STEPPED]
     sizes: dict = {}
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     try:
         for t in topics:
-            ty = _msg_type(t.type)
-            node.create_subscription(ty, "/" + t.name, lambda b, n=t.name: sizes.setdefault(
-                n, len(b)), QOS_LOCKSTEP, raw=True)
+            node.create_subscription(message_type(t.name), "/" + t.name,
+                                     lambda b, n=t.name: sizes.setdefault(n, len(b)),
+                                     QOS_LOCKSTEP, raw=True)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
@@ -73,10 +73,10 @@ def _read_graph(node, topics, sizes: dict) -> dict:
     return out
 
 
-def _msg_type(name: str):
-    import importlib
-    pkg, _, cls = name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), cls)
+def message_type(topic: str):
+    """The message class of a topic of the contract (quad_core.messages.message_type)."""
+    from quad_core.messages import message_type as of_contract
+    return of_contract(topic)
 
 
 def deliveries(pat: dict) -> int:
@@ -92,13 +92,13 @@ class FloorNode:
         from quad_core.node_tools import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
         self.node = rclpy.create_node(name, context=ctx, enable_rosout=False,
                                       start_parameter_services=False)
-        self.pubs = [(self.node.create_publisher(_msg_type(v["type"]), "/" + t,
+        self.pubs = [(self.node.create_publisher(message_type(t), "/" + t,
                                                  QOS_LOCKSTEP_PUB), payload[t])
                      for t, v in pat.items() if v["publisher"] == name]
         self.gates = [t for t, v in pat.items()
                       if name in v["subscribers"] and self.pubs and t != CLOCK]
         self.have = dict.fromkeys(self.gates, 0)
-        self.subs = [self.node.create_subscription(_msg_type(v["type"]), "/" + t,
+        self.subs = [self.node.create_subscription(message_type(t), "/" + t,
                                                    lambda b, t=t: self._on(t), QOS_LOCKSTEP,
                                                    raw=True)
                      for t, v in pat.items() if name in v["subscribers"]]
