@@ -136,6 +136,13 @@ def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
     ("compare", ["--attach", "{domain},{domain}"], "is listed twice"),
     ("tuner", ["--attach", "300"], "attach: '300' is not a ROS_DOMAIN_ID"),
     ("worker_graph", ["--domain-id", "300"], "--domain-id 300: a ROS_DOMAIN_ID is an integer"),
+    ("tuner", ["--scheduler", "10.0.0.1:8786"], "scheduler '10.0.0.1:8786': write "
+                                                "tcp://HOST:PORT"),
+    ("compare", ["--scheduler", "tcp://host:x"], "--scheduler 'tcp://host:x': write "
+                                                 "tcp://HOST:PORT"),
+    ("compare", ["--scheduler", "tcp://host:8786", "--attach", "{domain}"],
+     "--scheduler: attach drives graphs from this machine's local workers"),
+    ("tuner", ["--batch", "0"], "batch out of range. Min: 1"),
 ])
 def test_a_setting_that_cannot_work_is_one_line_and_exit_2_for_every_coordinator(
         tmp_path, name, args, why):
@@ -194,9 +201,9 @@ def test_tune_and_compare_fly_on_one_attached_worker_graph(tmp_path):
 
 
 def test_a_tuner_drops_an_attached_graph_it_lost_and_flies_its_candidate_again(tmp_path):
-    """kill -9 of the attached worker_graph (its nodes follow it) once the tuning runs: the
-    tuner goes on on its own graph; the lost graph's candidate is flown again, never
-    scored as a penalty."""
+    """kill -9 of the attached worker_graph (its nodes follow it) once the tuning runs: its
+    engine worker closes, the tuner goes on on its own graph; the lost graph's candidate is
+    flown again (the engine's retry), never scored as a penalty."""
     import csv
     domain = pick_domain_id()
     g = subprocess.Popen([exe("worker_graph"), "--domain-id", str(domain)],
@@ -226,14 +233,15 @@ def test_a_tuner_drops_an_attached_graph_it_lost_and_flies_its_candidate_again(t
         release_domain_id(me)
     err = "".join(lines)
     assert t.returncode == 0, err[-3000:]
-    assert "worker 1 lost" in err and "flown again" in err, err[-3000:]
     run_dir = Path(out.strip()).parent
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["lost_workers"] == [domain] and summary["episodes"] == 6
     with open(run_dir / "history.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6 and [r["episode"] for r in rows] == [str(i) for i in range(1, 7)]
-    assert all(r["status"] != "failed" for r in rows if r["worker"] == "1"), rows
+    attached = [r for r in rows if r["worker"].endswith(f"domain {domain} (attached)")]
+    assert attached and all(r["status"] != "failed" for r in attached), rows
+    assert not any("lost" in r["reason"] or "not_flown" in r["reason"] for r in rows), rows
 
 
 @pytest.mark.parametrize("name, args", [
@@ -264,11 +272,12 @@ def flown(lines: list) -> int:
 @pytest.mark.parametrize("compose, processes, victim", [
     ("true", 1, "/lib/quad_bringup/container"), ("false", 4, "/lib/quad_mpc/")],
     ids=["composed", "separate"])
-def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_path, compose,
-                                                                       processes, victim):
+def test_a_killed_tuner_takes_the_new_graph_of_its_engine_worker_with_it(tmp_path, compose,
+                                                                        processes, victim):
     """kill -9 of the process of a worker's MPC node (composed, the default: the container
-    holding the graph): the tuner restarts that graph from its pool thread; then kill -9 of
-    the tuner: every node of the run, the restarted ones too, exits."""
+    holding the graph): the engine worker starts a new graph for its next episode; then
+    kill -9 of the tuner: every node of the run, the new ones too, exits (the engine's
+    worker process ends with the tuner, its nodes with it)."""
     out = tmp_path / "out"
     domain = pick_domain_id()
     p = subprocess.Popen([exe("tuner"), "--episodes", "1000", "--workers", "1",
@@ -280,16 +289,18 @@ def test_a_killed_tuner_takes_a_graph_it_restarted_from_a_thread_with_it(tmp_pat
     reader = threading.Thread(target=lambda: lines.extend(p.stderr), daemon=True)
     reader.start()
     try:
-        wait_for(lambda: out.exists() and len(nodes_logging_under(out)) == processes, 120,
+        # (A process just forked has its log as stdout before it runs its executable.)
+        wait_for(lambda: out.exists() and len(nodes_logging_under(out)) == processes
+                 and any(victim in cmdline(x) for x in nodes_logging_under(out)), 120,
                  "the worker graph's node processes")
         first = set(nodes_logging_under(out))
         mpc = [pid for pid in first if victim in cmdline(pid)]
         assert len(mpc) == 1, [cmdline(x) for x in first]
         os.kill(mpc[0], signal.SIGKILL)
         restarted = wait_for(lambda: (lambda now: len(now) == processes and not now & first
+                                      and any(victim in cmdline(x) for x in now)
                                       and now)(set(nodes_logging_under(out))), 120,
-                             "the tuner to restart the graph")
-        assert any(victim in cmdline(x) for x in restarted)
+                             "a new graph")
         # Up and flying, not just forked: an episode begun after the restart has ended.
         at_restart = flown(lines)
         wait_for(lambda: flown(lines) >= at_restart + 2, 180,
