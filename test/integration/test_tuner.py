@@ -27,17 +27,19 @@ def tuner(*args, timeout=600) -> subprocess.CompletedProcess:
         release_domain_id(domain)
 
 
-def test_an_episode_task_scores_on_its_process_graph_and_survives_failures(tmp_path):
+@pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
+def test_an_episode_task_scores_on_its_process_graph_and_survives_failures(tmp_path, compose):
     """quad_ga_tuner.episode_task.run, the engine's task, called here as a worker process
     would: one graph for all the process's episodes, reset between them; a node killed
-    mid-episode fails that candidate and the next episode gets a new graph."""
+    mid-episode (composed: the container holding it) fails that candidate and the next
+    episode gets a new graph."""
     from quad_ga_tuner import episode_task as T
     from quad_ga_tuner.space import GeneSpace
     space = GeneSpace.of("backstepping", "mpc", "position", "tuned")
 
     def job(gains):
         return T.Job("backstepping", "mpc", duration=2.0, timeout=60.0,
-                     gains=tuple(gains), space=space, log_dir=str(tmp_path))
+                     gains=tuple(gains), space=space, log_dir=str(tmp_path), compose=compose)
     try:
         good = T.run(job(PAPER_GAINS))
         assert good["status"] == "finished", good
@@ -50,12 +52,14 @@ def test_an_episode_task_scores_on_its_process_graph_and_survives_failures(tmp_p
         assert refused["status"] == "failed" and "refused" in refused["reason"]
         assert "k1" in refused["reason"] and T._GRAPH.worker is w
 
-        # Kill the backstepping node in the middle of an episode.
+        # Kill the backstepping node's process (composed: the container holding it) in the
+        # middle of an episode.
         import threading
         box = {}
         th = threading.Thread(target=lambda: box.update(r=T.run(job(PAPER_GAINS))))
         th.start()
-        bs = next(p for p in w.procs if p.name.startswith("quad_backstepping"))
+        bs = next(p for p in w.procs if p.name.startswith("quad_backstepping")) \
+            if not compose else w.procs[0]
         wait_for(lambda: len(w.rec.data["state"]) >= 20, 30, "an episode under way")
         bs.proc.send_signal(signal.SIGKILL)
         th.join(120)
@@ -69,9 +73,9 @@ def test_an_episode_task_scores_on_its_process_graph_and_survives_failures(tmp_p
         T.close_graph()
 
 
-def run_tuner(out):
+def run_tuner(out, *extra):
     p = tuner("--episodes", "4", "--workers", "2", "--population", "4",
-              "--episode-duration", "1.5", "--seed", "7", "--output-dir", str(out))
+              "--episode-duration", "1.5", "--seed", "7", "--output-dir", str(out), *extra)
     assert p.returncode == 0, p.stderr
     return (out / next(out.iterdir()).name)
 
@@ -131,8 +135,10 @@ def test_bad_tuner_settings_fail_at_start_with_the_reason():
 
 
 def test_same_seed_gives_bit_identical_gains_over_the_graph(tmp_path):
+    """Also across the two ways of running the workers' graphs: composed (the default) and
+    one process per node."""
     a = run_tuner(tmp_path / "a")
-    b = run_tuner(tmp_path / "b")
+    b = run_tuner(tmp_path / "b", "--compose", "false")
     ga, gb = (a / "gains.yaml").read_text(), (b / "gains.yaml").read_text()
     assert ga == gb
     assert "k6:" in ga

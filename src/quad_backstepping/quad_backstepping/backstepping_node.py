@@ -12,8 +12,9 @@ The node itself is quad_core.loop_nodes.PositionLoopNode, as for every position 
 from __future__ import annotations
 
 from quad_backstepping.loops import BACKSTEPPING
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 
+make_node = loop_factory(BACKSTEPPING)   # what a container builds
 main = loop_main(BACKSTEPPING)
 
 

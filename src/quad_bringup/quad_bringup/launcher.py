@@ -4,7 +4,8 @@
 
 Starts plant, reference, a position loop (--position, the study's backstepping by default)
 and an attitude loop (--attitude, the study's LPV-MPC by default) as separate processes
-(what ``ros2 run`` would start) with ``share/<pkg>/config/<config>.yaml``, in a ROS domain of
+(what ``ros2 run`` would start; with --compose, all in one ``quad_bringup container``
+process and executor) with ``share/<pkg>/config/<config>.yaml``, in a ROS domain of
 its own with localhost-only discovery, records what crosses the graph, stops every process
 with SIGINT at the end (or on Ctrl-C) and checks their exit codes. The run folder holds
 flight.csv (quad_bringup.metrics.COLUMNS), summary.json, the node logs, the figures and, with
@@ -123,6 +124,9 @@ def _parser() -> OneLineParser:
                     help="record every topic of the graph into flight.mcap [on]")
     ap.add_argument("--timeout", type=_positive, default=3600.0,
                     help="s (wall) after which the flight is abandoned")
+    ap.add_argument("--compose", action="store_true",
+                    help="run the nodes in one process and one executor (quad_bringup "
+                         "container) instead of one process each; same flight, faster")
     ap.add_argument("--quiet", action="store_true")
     return ap
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import sys
 import time
 
-from quad_bringup.graph import Process, cpu_s, rss_mb, scheduling_report
+from quad_bringup.graph import cpu_s, rss_mb, scheduling_report, spawn_graph
 from quad_core.lockstep import ENDED
 
 REALTIME_NICE = -10      # scheduling priority of the nodes in real-time mode
@@ -116,10 +116,10 @@ class Supervisor:
         # machine (SCHED_FIFO where the system permits it, else nice -10, else as they are;
         # the nodes block on DDS between steps, so a moderate FIFO priority leaves the
         # machine its CPUs).
-        for pkg, exe, args in f.specs:
-            f.procs.append(Process(pkg, exe, args, f.env, f.run.path / "logs",
-                                   nice=0 if f.lockstep else REALTIME_NICE,
-                                   realtime_priority=0 if f.lockstep else REALTIME_FIFO))
+        # --compose: one container process holding them all (graph.spawn_graph).
+        f.procs += spawn_graph(f.specs, f.env, f.run.path / "logs", a.compose,
+                               nice=0 if f.lockstep else REALTIME_NICE,
+                               realtime_priority=0 if f.lockstep else REALTIME_FIFO)
         f.priority = None if f.lockstep else scheduling_report(
             f.procs, REALTIME_FIFO, REALTIME_NICE)
 
@@ -194,7 +194,7 @@ class Supervisor:
         if dead:
             f.died = died = dead[0]
             f.status = NODE_DIED
-            f.message = f"{died.name} exited with {died.proc.returncode}"
+            f.message = died.exit_message()
             return True
         silent = self._plant_silent(now, st)
         if silent:

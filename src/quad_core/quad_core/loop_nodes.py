@@ -37,8 +37,9 @@ from quad_core.replay import ReplayCache
 
 
 class _LoopNode(Node):
-    def __init__(self, lp: Loop):
-        super().__init__(lp.node)
+    def __init__(self, lp: Loop, **node_kwargs):
+        """``node_kwargs``: rclpy Node's (context, cli_args, ...), e.g. a container's."""
+        super().__init__(lp.node, **node_kwargs)
         self.loop = lp
         self.refusals = Refusals(self)
         self.law = None
@@ -67,8 +68,8 @@ class PositionLoopNode(_LoopNode):
     """The loop's ``build`` returns a law with ``update(VehicleState, Reference) ->
     AttitudeCommand`` (and optionally ``reset()``)."""
 
-    def __init__(self, lp: Loop):
-        super().__init__(lp)
+    def __init__(self, lp: Loop, **node_kwargs):
+        super().__init__(lp, **node_kwargs)
         self.pub_att = self.replay.add(self.create_publisher(
             QuaternionStamped, "attitude_setpoint", QOS_LOCKSTEP_PUB))
         self.pub_thrust = self.replay.add(self.create_publisher(WrenchStamped, "thrust",
@@ -92,8 +93,8 @@ class AttitudeLoopNode(_LoopNode):
     ``failures`` grows (a solver that fell back) has it counted in /diagnostics as a fault,
     with its ``failure_reason``, not as refused input."""
 
-    def __init__(self, lp: Loop):
-        super().__init__(lp)            # its _apply sets _failures
+    def __init__(self, lp: Loop, **node_kwargs):
+        super().__init__(lp, **node_kwargs)            # its _apply sets _failures
         self.pub = self.replay.add(self.create_publisher(WrenchStamped, "torque",
                                                          QOS_LOCKSTEP_PUB))
         self.inputs = LockstepInputs(self, self.refusals, [
@@ -115,12 +116,22 @@ class AttitudeLoopNode(_LoopNode):
         self.inputs.publish((self.pub, W.encode_wrench(stamp, torque=tuple(tau))))
 
 
-def loop_main(lp: Loop):
-    """The ``main`` (console script) of loop ``lp``'s node: the role's node class, named
-    as ``lp`` says."""
-    from quad_core.node_tools import run
+def loop_factory(lp: Loop):
+    """``make_node(**node_kwargs)`` of loop ``lp``'s node (what ``ros2 run`` and a
+    container build): the role's node class, named as ``lp`` says."""
     cls = PositionLoopNode if lp.role == POSITION_LOOP else AttitudeLoopNode
 
+    def make_node(**node_kwargs):
+        return cls(lp, **node_kwargs)
+    return make_node
+
+
+def loop_main(lp: Loop):
+    """The ``main`` (console script) of loop ``lp``'s node: :func:`loop_factory`'s node
+    under node_tools.run."""
+    from quad_core.node_tools import run
+    make_node = loop_factory(lp)
+
     def main(args=None):
-        raise SystemExit(run(lambda: cls(lp), args))
+        raise SystemExit(run(make_node, args))
     return main

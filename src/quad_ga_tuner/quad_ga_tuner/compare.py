@@ -23,6 +23,7 @@ runs.
 """
 from __future__ import annotations
 
+import argparse
 import datetime as dt
 import math
 from pathlib import Path
@@ -62,6 +63,9 @@ def options(argv=None):
                     help="s of helix per tuning episode [%(default)s]")
     ap.add_argument("--tune-seed", type=int, default=1, help="[%(default)s]")
     ap.add_argument("--config", default="tuned", help="config of the graphs [%(default)s]")
+    ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=True,
+                    help="each spawned graph in one container process (--no-compose: one "
+                         "process per node) [on]")
     ap.add_argument("--episode-timeout", type=float, default=120.0,
                     help="s (wall) before an episode counts as hung [%(default)s]")
     ap.add_argument("--retries", type=int, default=2,
@@ -105,7 +109,8 @@ def tune_pairs(a, out: Path, say, stop, engine, remote: list) -> dict:
                  episodes=a.tune_episodes, workers=a.workers, attach=attach,
                  scheduler=a.scheduler, seed=a.tune_seed,
                  episode_duration=a.tune_duration, episode_timeout=a.episode_timeout,
-                 config=a.config, output_dir=str(out / "tune" / f"{pos}+{att}"))
+                 config=a.config, compose=a.compose,
+                 output_dir=str(out / "tune" / f"{pos}+{att}"))
         say(f"compare: tuning {pos}+{att} ({a.tune_episodes} episodes)")
         code, best = tune(o, lambda status: None, stop, engine)
         if code != 0:
@@ -136,7 +141,7 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
         jobs.append(Job(ep.position, ep.attitude, a.config, a.duration, a.episode_timeout,
                         params, window=C.error_window(ep.trajectory), keep_table=keep,
                         log_dir=str(log_dir / ep.pair) if log_dir else None,
-                        attach=engine.attach, tag=ep.key()))
+                        attach=engine.attach, tag=ep.key(), compose=a.compose))
     progress = Progress(len(jobs))
     say(f"compare: {len(jobs)} episodes on {engine.n_workers()} engine worker(s)")
 

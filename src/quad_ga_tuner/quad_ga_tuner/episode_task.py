@@ -49,6 +49,7 @@ class Job:
     log_dir: str | None = None
     attach: dict = field(default_factory=dict)
     tag: str = ""
+    compose: bool = True     # a spawned graph in one container process (Worker)
 
 
 class _Graph:
@@ -64,7 +65,7 @@ class _Graph:
 
     def get(self, job: Job, domain: int | None):
         from quad_ga_tuner.episodes import Worker
-        key = (job.position, job.attitude, job.config, domain, job.log_dir)
+        key = (job.position, job.attitude, job.config, domain, job.log_dir, job.compose)
         if self.worker is not None and self.key != key:
             self.close()
         if self.worker is None:
@@ -75,7 +76,8 @@ class _Graph:
             self.worker = Worker(name, job.config, episode_duration=job.duration,
                                  episode_timeout=job.timeout, log_dir=log, domain=domain,
                                  spawn=domain is None, position=job.position,
-                                 attitude=job.attitude, space=job.space)
+                                 attitude=job.attitude, space=job.space,
+                                 compose=job.compose)
             self.key = key
         w = self.worker
         w.duration, w.timeout = job.duration, job.timeout

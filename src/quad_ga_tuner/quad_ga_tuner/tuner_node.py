@@ -79,6 +79,8 @@ PARAMS = (
     Param("gain_high", 0.0, "upper bound of every gain (0: declared ranges)", 0.0, 1e6,
           read_only=True),
     Param("config", "tuned", "config the worker graphs load", read_only=True),
+    Param("compose", True, "each spawned worker graph in one process and executor (quad_bringup "
+          "container); false: one process per node", read_only=True),
     Param("output_dir", "runs", "where the <time>-tune folder goes", read_only=True),
 )
 DEFAULTS = {p.name: p.default for p in PARAMS}
@@ -95,7 +97,8 @@ def options(argv) -> list:
         argv, ros = argv[:i], argv[i:]
     ap = argparse.ArgumentParser(prog="tuner", description=__doc__.splitlines()[0])
     for p in PARAMS:
-        ap.add_argument("--" + p.name.replace("_", "-"), dest=p.name, type=type(p.default),
+        ap.add_argument("--" + p.name.replace("_", "-"), dest=p.name,
+                        type=_flag if isinstance(p.default, bool) else type(p.default),
                         default=None, help=f"{p.description} [{p.default}]")
     given = {k: v for k, v in vars(ap.parse_args(argv)).items() if v is not None}
     it = iter(ros)
@@ -106,12 +109,20 @@ def options(argv) -> list:
                 ap.error(f"unknown parameter {name!r}; known: {', '.join(DEFAULTS)}")
     args = ["--ros-args"] if given else []
     for k, v in given.items():
-        if isinstance(DEFAULTS[k], str):
+        if isinstance(DEFAULTS[k], bool):
+            v = "true" if v else "false"
+        elif isinstance(DEFAULTS[k], str):
             # rcl reads a -p value as YAML: quoted, "191" stays the string a text
             # parameter (attach, config, output_dir) needs.
             v = "'" + str(v).replace("'", "''") + "'"
         args += ["-p", f"{k}:={v}"]
     return args + ros
+
+
+def _flag(text: str) -> bool:
+    if text.lower() not in ("true", "false"):
+        raise argparse.ArgumentTypeError(f"true or false, got {text!r}")
+    return text.lower() == "true"
 
 
 def validate(o: dict) -> None:
@@ -242,7 +253,8 @@ def _jobs(o: dict, space: GeneSpace, batch: list, log_dir, attach: dict) -> list
     from quad_ga_tuner.fitness import FitnessSpec
     return [Job(o["position"], o["attitude"], o["config"], o["episode_duration"],
                 o["episode_timeout"], gains=tuple(float(v) for v in g), space=space,
-                spec=FitnessSpec(), log_dir=log_dir, attach=attach) for g in batch]
+                spec=FitnessSpec(), log_dir=log_dir, attach=attach, compose=o["compose"])
+            for g in batch]
 
 
 def _flown(r: dict | None) -> dict:

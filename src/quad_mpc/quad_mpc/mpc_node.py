@@ -15,9 +15,10 @@ as for every attitude loop.
 """
 from __future__ import annotations
 
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 from quad_mpc.loops import MPC
 
+make_node = loop_factory(MPC)   # what a container builds
 main = loop_main(MPC)
 
 

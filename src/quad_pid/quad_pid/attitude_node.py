@@ -10,9 +10,10 @@ inertia are declared parameters; ``~/reset`` clears the integrator and the rate 
 """
 from __future__ import annotations
 
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 from quad_pid.loops import ATTITUDE
 
+make_node = loop_factory(ATTITUDE)   # what a container builds
 main = loop_main(ATTITUDE)
 
 

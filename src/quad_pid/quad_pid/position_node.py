@@ -9,9 +9,10 @@ limits and the integrator bound are declared parameters; ``~/reset`` clears the 
 """
 from __future__ import annotations
 
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 from quad_pid.loops import POSITION
 
+make_node = loop_factory(POSITION)   # what a container builds
 main = loop_main(POSITION)
 
 

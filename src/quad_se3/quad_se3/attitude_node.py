@@ -11,9 +11,10 @@ the rate feed-forward).
 """
 from __future__ import annotations
 
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 from quad_se3.loops import ATTITUDE
 
+make_node = loop_factory(ATTITUDE)   # what a container builds
 main = loop_main(ATTITUDE)
 
 

@@ -9,9 +9,10 @@ the limits are declared parameters; a set that the law refuses is refused with t
 """
 from __future__ import annotations
 
-from quad_core.loop_nodes import loop_main
+from quad_core.loop_nodes import loop_factory, loop_main
 from quad_se3.loops import POSITION
 
+make_node = loop_factory(POSITION)   # what a container builds
 main = loop_main(POSITION)
 
 
