@@ -87,8 +87,9 @@ def covariances(est, R: np.ndarray, gyro_var: float) -> tuple:
 
 
 class EstimatorNode(Node):
-    def __init__(self):
-        super().__init__(ESTIMATOR)
+    def __init__(self, **node_kwargs):
+        """``node_kwargs``: rclpy Node's (context, cli_args, ...), e.g. a container's."""
+        super().__init__(ESTIMATOR, **node_kwargs)
         self.refusals = Refusals(self)
         self.settings = None
         self.values = declare(self, PARAMS, build, self._apply)
@@ -178,6 +179,9 @@ class EstimatorNode(Node):
         self.healthy = ok
         figs["filter"] = message
         self.refusals.publish(extra=figs)
+
+
+make_node = EstimatorNode     # what a container builds (quad_bringup.container)
 
 
 def main(args=None):
