@@ -187,8 +187,11 @@ def worker(spec: dict) -> int:
 def run(pat: dict, layout: list, steps: int = 2000, env=None) -> float:
     """ms per step of the pattern with the nodes grouped into processes by ``layout``
     (lists of node names); the group holding the plant's node reports."""
+    from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
     first = pat[CLOCK]["publisher"]
     procs = []
+    domain = pick_domain_id()       # a domain of its own: its nodes carry the graph's names
+    env = graph_env(domain, env)
     try:
         for group in layout:
             spec = {"pattern": pat, "nodes": group, "first": first, "steps": steps}
@@ -210,6 +213,7 @@ def run(pat: dict, layout: list, steps: int = 2000, env=None) -> float:
                 p.wait(10)
             except subprocess.TimeoutExpired:
                 p.kill()
+        release_domain_id(domain)
 
 
 def layouts(pat: dict, graph_nodes: list) -> dict:
