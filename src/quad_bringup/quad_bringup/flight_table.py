@@ -176,6 +176,15 @@ class FlightTable:
             episode_start_ns = max(starts) if starts else min(states, default=0)
         return _rows(d, states, episode_start_ns, sorted(states))
 
+    def estimation_errors(self, episode_start_ns: int) -> dict:
+        """EstimationErrors.summary() of the episode from ``episode_start_ns`` held here
+        (state against ground_truth; {} without a ground truth)."""
+        e = EstimationErrors()
+        with self.lock:
+            d = {k: dict(self.data[k]) for k in ("state", "truth")}
+        e.add(d["state"], d["truth"], sorted(d["truth"]), episode_start_ns)
+        return e.summary()
+
     def take_rows(self, before_ns: int | None = None) -> np.ndarray:
         """The rows of ``table()`` for the stamps before ``before_ns`` (all if None), and
         forget those stamps: a long flight is handed over as it goes instead of being held

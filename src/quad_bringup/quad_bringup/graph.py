@@ -108,7 +108,7 @@ def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gai
     if compose not in ("true", "false"):
         raise ValueError(f"compose:={compose!r}: true or false")
     import yaml
-    from quad_bringup.preflight import ESTIMATOR_SHARES, merged_values
+    from quad_bringup.preflight import estimator_overrides, merged_values
     plant = {}
     if mode:
         plant["mode"] = mode
@@ -116,9 +116,7 @@ def launch_nodes(config: str = "tuned", mode: str = "", namespace: str = "", gai
         plant["duration"] = duration
     given_to = {PLANT: plant}
     if estimator:
-        plant["sensors"] = "true"
-        shared = merged_values(PLANT, config, (), plant)
-        given_to[ESTIMATOR] = {k: repr(shared[k]) for k in ESTIMATOR_SHARES}
+        given_to[ESTIMATOR] = estimator_overrides(config, plant)
     out = []
     for package, executable, node in graph_nodes(position, attitude, estimator):
         given = given_to.get(node)

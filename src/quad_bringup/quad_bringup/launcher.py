@@ -405,9 +405,9 @@ def preflight(a):
             given[k] = rcl_text(values[node][k])
     plant = values["plant"]
     if a.estimator:
-        from quad_bringup.preflight import ESTIMATOR_SHARES
+        from quad_bringup.preflight import estimator_shares
         mine = overrides.setdefault(ESTIMATOR, {})
-        mine.update({k: rcl_text(plant[k]) for k in ESTIMATOR_SHARES})
+        mine.update(estimator_shares(plant))
         values[ESTIMATOR] = merged_values(ESTIMATOR, a.config, gains[ESTIMATOR], mine)
     if plant["mode"] == "lockstep" and "record_window" not in overrides["plant"]:
         overrides["plant"]["record_window"] = str(RECORD_WINDOW)

@@ -30,6 +30,19 @@ NODE_PARAMS = {
 ESTIMATOR_SHARES = ("control_period", "pose_period", "pose_latency")
 
 
+def estimator_shares(plant: dict) -> dict:
+    """The estimator's ``-p`` texts of the plant's values ``plant`` it shares."""
+    from quad_bringup.launcher import rcl_text
+    return {k: rcl_text(plant[k]) for k in ESTIMATOR_SHARES}
+
+
+def estimator_overrides(config: str, plant: dict) -> dict:
+    """A graph with the estimator: the plant's sensors on (``plant``, its ``-p`` texts, is
+    changed) and the estimator's ``-p`` texts, the values it shares with that plant."""
+    plant["sensors"] = "true"
+    return estimator_shares(merged_values(PLANT, config, (), plant))
+
+
 class PreflightError(ValueError):
     """What is wrong, in one line."""
 

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, loop
+from quad_core.contract import ATTITUDE_LOOP, ESTIMATORS, POSITION_LOOP, loop
 
 TRANSIENT = 5.0          # s: errors are taken from here on (the paper reads Figure 7 so)
 
@@ -50,7 +50,22 @@ CONDITIONS = {
     # 20 ms first-order rotor lag; on the realistic drag factor (with the study's d = 1 a
     # lag between rotors is a yaw torque of thousands of N m: docs/disturbances.md)
     "motor_lag": {"motor_time_constant": 0.02, "vehicle": "realistic"},
+    # docs/estimator.md: the IMU and the motion capture with the state estimator in the
+    # loop (the plant's sensors on), under the disturbed condition's wind, gusts and +20 %
+    # mass and inertia; the white state noise is left out: the controllers fly on the
+    # estimate, whose errors come from the sensors' own noise (docs/compare.md)
+    "sensors": {"wind_force": [1.0, 0.5, 0.0], "gust_std": 0.5, "mass_scale": 1.2,
+                "inertia_scale": 1.2},
 }
+# The conditions flown with a state estimator between the sensors and the controllers
+# (the plant's read-only ``sensors`` on: a graph of its own, episode_task).
+ESTIMATED = {"sensors": ESTIMATORS[0]}
+
+
+def estimator(condition: str) -> str:
+    """The estimator a condition's graph has ("" for none: the controllers fly the true
+    state, or the plant's noisy one)."""
+    return ESTIMATED.get(condition, "")
 # When the errors are taken from, per trajectory: after the transient, and for the step
 # the transient after the step (its settling is in the RMS over the whole episode).
 def error_window(trajectory: str) -> float:

@@ -90,6 +90,8 @@ def options(argv=None):
         if a.workers == 0 and not a.attach_list and not a.scheduler:
             raise ValueError("need --workers >= 1 or --attach")
         opt.workers(a.workers, a.attach_list or a.scheduler, "--workers")
+        opt.estimator_graphs(any(C.estimator(c) for c in a.condition_list), a.workers,
+                             a.scheduler, "--workers")
         if a.name is not None:
             check_name(a.name)
         opt.output_dir(a.output_dir, "--output-dir")
@@ -133,6 +135,10 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
     metrics, kept tables, timing). The results are put together in the matrix's order."""
     from quad_ga_tuner.engine import Job, Progress
     attached = dict(remote)
+    # A graph flies one pair with or without the estimator (episode_task): the episodes
+    # go out grouped so, for fewer graph restarts; the results are keyed by episode.
+    order = {p: i for i, p in enumerate(dict.fromkeys(ep.pair for ep in episodes))}
+    episodes = sorted(episodes, key=lambda ep: (order[ep.pair], C.estimator(ep.condition)))
     jobs = []
     for ep in episodes:
         params = C.episode_params(ep, a.duration)
@@ -141,7 +147,8 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
         jobs.append(Job(ep.position, ep.attitude, a.config, a.duration, a.episode_timeout,
                         params, window=C.error_window(ep.trajectory), keep_table=keep,
                         log_dir=str(log_dir / ep.pair) if log_dir else None,
-                        attach=engine.attach, tag=ep.key(), compose=a.compose))
+                        attach=engine.attach, tag=ep.key(), compose=a.compose,
+                        estimator=C.estimator(ep.condition)))
     progress = Progress(len(jobs))
     say(f"compare: {len(jobs)} episodes on {engine.n_workers()} engine worker(s)")
 
@@ -151,8 +158,8 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
             else "       — mm"
         say(f"  {progress.add()}  {jobs[i].tag:40s} {m['outcome']:10s} max error {err}  "
             f"({m.get('worker', m.get('reason', ''))})")
-    out = engine.map(jobs, done, lambda j: engine.where((j.position, j.attitude), attached),
-                     stop)
+    out = engine.map(jobs, done, lambda j: engine.where((j.position, j.attitude), attached,
+                                                        j.estimator), stop)
     results, tables, per_worker = {}, {}, {}
     for ep, job, m in zip(episodes, jobs, out):
         if m is None:

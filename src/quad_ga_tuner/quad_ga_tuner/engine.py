@@ -77,13 +77,14 @@ class Engine:
     def names(self) -> set:
         return {w["name"] for w in self.client.scheduler_info()["workers"].values()}
 
-    def where(self, pair: tuple, attached_pairs: dict) -> list | None:
-        """The engine workers that may fly ``pair``: the spawning ones and the attached
-        graphs of that pair; None (any) when nothing is attached."""
+    def where(self, pair: tuple, attached_pairs: dict, estimator: str = "") -> list | None:
+        """The engine workers that may fly ``pair`` (with ``estimator``): the spawning ones
+        and the attached graphs of that pair (an attached graph has no estimator); None
+        (any) when nothing is attached."""
         if not self.attach:
             return None
         return self.spawned + [n for n, d in self.attach.items()
-                               if attached_pairs.get(d) == pair]
+                               if attached_pairs.get(d) == pair and not estimator]
 
     def map(self, jobs: list, on_done=None, workers=None, stop=lambda: False) -> list:
         """Run ``jobs`` (Job), return their results in the jobs' order. A job that could
@@ -96,8 +97,9 @@ class Engine:
         for i, j in enumerate(jobs):
             allowed = workers(j) if workers else None
             if allowed == []:
+                with_ = f" with the estimator {j.estimator}" if j.estimator else ""
                 out[i] = {"outcome": NOT_FLOWN, "reason": f"no engine worker flies "
-                                                          f"{j.position}+{j.attitude}"}
+                                                          f"{j.position}+{j.attitude}{with_}"}
                 continue
             where = {} if allowed is None else {"workers": allowed}
             pending[i] = self.client.submit(run, j, pure=False, retries=self.retries,

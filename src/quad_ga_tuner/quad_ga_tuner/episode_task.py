@@ -6,8 +6,10 @@ in a ROS domain of its own, localhost discovery) from its first episode on and r
 between episodes. The nodes are forked by graph.py's spawner with PR_SET_PDEATHSIG, so they
 die with the worker process however it dies (kill -9 too). A graph that broke under an
 episode (a node died, a service or the episode did not answer in time) is dropped; the next
-episode starts a new one. A job of another pair replaces the graph; a graph left idle for
-GRAPH_IDLE_S s is stopped (the coordinator that sent the jobs may be gone).
+episode starts a new one. A job of another pair, or with another state estimator
+(``estimator``: the plant's sensors on and the estimator node in the graph, a read-only
+choice of the plant's), replaces the graph; a graph left idle for GRAPH_IDLE_S s is
+stopped (the coordinator that sent the jobs may be gone).
 
 A job can name, for some engine workers (by their name), the ROS domain of a graph started
 elsewhere (``worker_graph``, ``--attach``): those workers fly it over DDS instead of a
@@ -34,7 +36,9 @@ class Job:
     """One episode. ``params``: node -> {parameter: value} (seed, condition, trajectory,
     the campaign's gains); ``gains``: a vector of ``space`` (tuning), scored with ``spec``;
     otherwise the campaign's metrics from ``window`` s on. ``keep_table``: return the
-    flight table too. ``attach``: engine worker name -> ROS domain of an attached graph."""
+    flight table too. ``attach``: engine worker name -> ROS domain of an attached graph.
+    ``estimator``: one of quad_core.contract.ESTIMATORS flies the episode on its estimate
+    (the plant's sensors on), "" on the plant's state."""
     position: str
     attitude: str
     config: str = "tuned"
@@ -50,6 +54,7 @@ class Job:
     attach: dict = field(default_factory=dict)
     tag: str = ""
     compose: bool = True     # a spawned graph in one container process (Worker)
+    estimator: str = ""
 
 
 class _Graph:
@@ -65,7 +70,8 @@ class _Graph:
 
     def get(self, job: Job, domain: int | None):
         from quad_ga_tuner.episodes import Worker
-        key = (job.position, job.attitude, job.config, domain, job.log_dir, job.compose)
+        key = (job.position, job.attitude, job.config, domain, job.log_dir, job.compose,
+               job.estimator)
         if self.worker is not None and self.key != key:
             self.close()
         if self.worker is None:
@@ -77,7 +83,7 @@ class _Graph:
                                  episode_timeout=job.timeout, log_dir=log, domain=domain,
                                  spawn=domain is None, position=job.position,
                                  attitude=job.attitude, space=job.space,
-                                 compose=job.compose)
+                                 compose=job.compose, estimator=job.estimator)
             self.key = key
         w = self.worker
         w.duration, w.timeout = job.duration, job.timeout
@@ -189,6 +195,8 @@ def _campaign(w, job: Job) -> dict:
         _broken(w, e)
         raise GraphLost(f"{where}: {e}") from None
     out = C.episode_metrics(table, st, job.window)
+    if job.estimator:
+        out.update(w.estimation_errors())
     out["worker"] = where
     if job.keep_table:
         out["table"] = table

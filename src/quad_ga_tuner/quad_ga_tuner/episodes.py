@@ -31,7 +31,9 @@ from quad_ga_tuner.fitness import FitnessSpec, failed, score
 from quad_ga_tuner.space import GeneSpace
 from quad_bringup.graph import (graph_env, graph_nodes, pick_domain_id, release_domain_id,
                                 start_graph, stop_all)
-from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_of_node
+from quad_bringup.preflight import estimator_overrides
+from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, POSITION_LOOP,
+                                loop_of_node)
 from quad_core.lockstep import ENDED
 from quad_core.node_tools import make_executor, spin
 from quad_bringup.recorder import FlightRecorder
@@ -96,12 +98,15 @@ class Worker:
                  position: str = DEFAULT_LOOPS[POSITION_LOOP],
                  attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP],
                  space: GeneSpace | None = None, node_params: dict | None = None,
-                 compose: bool = True):
+                 compose: bool = True, estimator: str = ""):
         """``space``: what a gain vector means (default: the position loop's gains).
         ``node_params``: node -> {parameter: value} given to the graph's nodes at start
         (plant_params are the plant's). ``compose``: the spawned graph's nodes in one
-        container process (quad_bringup.container), else one process each."""
+        container process (quad_bringup.container), else one process each.
+        ``estimator``: one of quad_core.contract.ESTIMATORS in the graph, the plant's
+        sensors on (docs/estimator.md); "" for none."""
         self.compose = compose
+        self.estimator = estimator
         self.index = index
         self.config = config
         self.duration = episode_duration
@@ -112,13 +117,14 @@ class Worker:
         self.spec = spec or FitnessSpec()
         self.plant_params = plant_params or {}
         self.node_params = node_params or {}
-        self.nodes = graph_nodes(position, attitude)
+        self.nodes = graph_nodes(position, attitude, estimator)
         self._space = space
         self.pair = (position, attitude)
         self.own_domain = domain is None
         self.domain = pick_domain_id() if domain is None else domain
         self.procs: list = []
         self.episodes = 0
+        self.episode_start_ns = 0
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=self.domain,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -154,8 +160,13 @@ class Worker:
     def _start_graph(self) -> None:
         plant = {"autostart": "false", "command_timeout": "10.0", **self.plant_params}
         logs = self.log_dir / f"worker{self.index}" if self.log_dir else None
+        params = {**self.node_params, "plant": plant}
+        if self.estimator:       # the plant's sensors on, the estimator on its schedule
+            plant = {k: str(v) for k, v in plant.items()}
+            params.update({"plant": plant,
+                           ESTIMATOR: estimator_overrides(self.config, plant)})
         self.procs = start_graph(self.nodes, self.config, graph_env(self.domain), logs,
-                                 {**self.node_params, "plant": plant}, self.compose)
+                                 params, self.compose)
 
     def dead(self) -> list:
         return [p.name for p in self.procs if not p.alive()]
@@ -270,7 +281,13 @@ class Worker:
         except EpisodeError as e:
             what = {k: f"{len(v)} from t={v[0] * 1e-9:.2f} s" for k, v in gaps[0].items()}
             raise EpisodeError(f"{e}: missing {what}") from None
+        self.episode_start_ns = start_ns
         return st, self.rec.table(start_ns)
+
+    def estimation_errors(self) -> dict:
+        """The last episode's estimation errors (flight_table.EstimationErrors: the
+        estimate against the plant's truth, from 5 s on); {} without a ground truth."""
+        return self.rec.estimation_errors(self.episode_start_ns)
 
     def close(self) -> None:
         stop_all(self.procs, timeout=5.0)

@@ -11,6 +11,7 @@ import math
 import os
 from pathlib import Path
 
+from quad_core.contract import ESTIMATORS
 from quad_core.environment import (MAX_DOMAIN_ID, RosEnvironmentError, check_domain_id,
                                    check_ros_environment)
 from quad_ga_tuner.campaign import TRAJECTORIES, error_window
@@ -79,6 +80,22 @@ def workers(n, attach: list, what: str = "workers") -> int:
     if n == 0 and not attach:
         raise OptionError("need at least one worker (workers >= 1 or attach)")
     return n
+
+
+def estimator(name, what: str = "estimator") -> str:
+    """"" (the controllers fly the plant's state) or one of quad_core.contract.ESTIMATORS."""
+    v = str(name if name is not None else "").strip()
+    if v and v not in ESTIMATORS:
+        raise OptionError(f"{what} {v!r}: one of {', '.join(ESTIMATORS)}, or empty for none")
+    return v
+
+
+def estimator_graphs(needed: bool, n: int, address, what: str = "workers") -> None:
+    """Episodes on the estimator need graphs that start it (spawned here or by a
+    scheduler's workers): an attached graph flies without it."""
+    if needed and n == 0 and not str(address or "").strip():
+        raise OptionError(f"{what} 0: episodes on the estimator fly on spawned graphs only "
+                          f"(an attached graph has no estimator); need {what} >= 1")
 
 
 def scheduler(address, attach: list, what: str = "scheduler") -> str:

@@ -41,7 +41,8 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
-from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
+from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATORS, POSITION_LOOP,
+                                loop_names)
 from quad_core.declare import declare
 from quad_core.params import Param
 from quad_core.qos import QOS_LATCHED
@@ -79,6 +80,9 @@ PARAMS = (
     Param("gain_high", 0.0, "upper bound of every gain (0: declared ranges)", 0.0, 1e6,
           read_only=True),
     Param("config", "tuned", "config the worker graphs load", read_only=True),
+    Param("estimator", "", "state estimator the spawned graphs fly on, the plant's sensors "
+          "on (docs/estimator.md): " + ", ".join(ESTIMATORS) + "; empty: the true state",
+          read_only=True),
     Param("compose", True, "each spawned worker graph in one process and executor (quad_bringup "
           "container); false: one process per node", read_only=True),
     Param("output_dir", "runs", "where the <time>-tune folder goes", read_only=True),
@@ -135,6 +139,8 @@ def validate(o: dict) -> None:
     attach = opt.attach_list(o["attach"])
     opt.scheduler(o["scheduler"], attach)
     opt.workers(o["workers"], attach or o["scheduler"])
+    est = opt.estimator(o["estimator"])
+    opt.estimator_graphs(bool(est), o["workers"], o["scheduler"])
     opt.episode_duration(o["episode_duration"])
     opt.episode_timeout(o["episode_timeout"])
     opt.output_dir(o["output_dir"])
@@ -253,7 +259,8 @@ def _jobs(o: dict, space: GeneSpace, batch: list, log_dir, attach: dict) -> list
     from quad_ga_tuner.fitness import FitnessSpec
     return [Job(o["position"], o["attitude"], o["config"], o["episode_duration"],
                 o["episode_timeout"], gains=tuple(float(v) for v in g), space=space,
-                spec=FitnessSpec(), log_dir=log_dir, attach=attach, compose=o["compose"])
+                spec=FitnessSpec(), log_dir=log_dir, attach=attach, compose=o["compose"],
+                estimator=o["estimator"])
             for g in batch]
 
 
@@ -273,7 +280,8 @@ def _run_ga(o, engine, space, log_dir, say, report, stop, out: Path, attached: d
 
     def fly(batch):
         return engine.map(_jobs(o, space, batch, log_dir, engine.attach),
-                          workers=lambda j: engine.where(pair, attached), stop=stop)
+                          workers=lambda j: engine.where(pair, attached, j.estimator),
+                          stop=stop)
     names = space.names()
     base_g = space.baseline()
     base = _flown(fly([base_g])[0])

@@ -59,6 +59,33 @@ def test_every_episode_sets_the_same_parameters_so_order_does_not_matter():
     assert nominal["plant"]["mass_scale"] == 1.0 and nominal["plant"]["gust_std"] == 0.0
 
 
+def test_the_sensors_condition_is_disturbed_on_the_estimator_without_white_state_noise():
+    from quad_core.contract import ESTIMATORS
+    assert C.estimator("sensors") in ESTIMATORS
+    assert [c for c in C.CONDITIONS if C.estimator(c)] == ["sensors"]
+    ep = lambda cond: C.episode_params(C.Episode("se3", "se3", "helix", cond, 4), 20.0)
+    sensors, disturbed = ep("sensors")["plant"], ep("disturbed")["plant"]
+    for k in ("wind_force", "gust_std", "gust_time_constant", "mass_scale",
+              "inertia_scale", "seed", "initial_position", "initial_euler"):
+        assert sensors[k] == disturbed[k], k
+    assert disturbed["mass_scale"] == 1.2 and disturbed["gust_std"] > 0.0
+    for k in ("position_noise", "velocity_noise", "attitude_noise", "rate_noise"):
+        assert disturbed[k] > 0.0 and sensors[k] == 0.0, k
+    # the plant's sensors are read-only: the graph is started with them (episode_task)
+    assert "sensors" not in sensors
+
+
+def test_a_graph_with_the_estimator_turns_the_plant_sensors_on_at_its_schedule():
+    from quad_bringup.preflight import ESTIMATOR_SHARES, estimator_overrides, merged_values
+    plant = {"autostart": "false", "pose_period": "0.04"}
+    est = estimator_overrides("tuned", plant)
+    assert plant["sensors"] == "true" and set(est) == set(ESTIMATOR_SHARES)
+    values = merged_values("plant", "tuned", overrides=plant)
+    assert {k: float(v) for k, v in est.items()} == {k: values[k] for k in ESTIMATOR_SHARES}
+    assert float(est["pose_period"]) == 0.04
+    merged_values("estimator", "tuned", overrides=est)
+
+
 def test_the_parameters_are_what_the_nodes_accept():
     from quad_bringup.preflight import merged_values
     for traj in C.TRAJECTORIES:

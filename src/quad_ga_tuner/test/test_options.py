@@ -43,6 +43,19 @@ def test_workers_timeouts_and_attach_lists():
         opt.domain_id(999)
 
 
+def test_the_estimator_is_one_of_the_contracts_and_flies_on_spawned_graphs():
+    from quad_core.contract import ESTIMATORS
+    assert opt.estimator(ESTIMATORS[0]) == ESTIMATORS[0] and opt.estimator("") == ""
+    with pytest.raises(opt.OptionError, match="--estimator 'ukf': one of ekf"):
+        opt.estimator("ukf", "--estimator")
+    opt.estimator_graphs(True, 1, "")
+    opt.estimator_graphs(True, 0, "tcp://10.0.0.1:8786")
+    opt.estimator_graphs(False, 0, "")
+    with pytest.raises(opt.OptionError, match="attached graph has no estimator"):
+        opt.estimator_graphs(True, 0, "")
+    assert {x.name: x for x in PARAMS}["estimator"].default == ""
+
+
 def test_the_tuner_declares_the_shared_ranges():
     p = {x.name: x for x in PARAMS}
     assert (p["workers"].low, p["workers"].high) == (0, opt.MAX_WORKERS)
