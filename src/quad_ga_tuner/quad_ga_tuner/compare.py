@@ -128,6 +128,13 @@ def attached_pairs(a) -> list:
     return [(d, graph_pair(d, timeout=opt.ATTACH_PROBE_S)) for d in a.attach_list]
 
 
+def logs_of(ep) -> str:
+    """The node logs' folder of an episode's graph: per pair, and per estimator (a graph
+    of its own)."""
+    est = C.estimator(ep.condition)
+    return f"{ep.pair}_{est}" if est else ep.pair
+
+
 def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, remote: list,
                engine) -> tuple:
     """Fly ``episodes`` on the engine (quad_ga_tuner.engine): its workers' own graphs and
@@ -146,7 +153,7 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
         keep = ep.condition == a.condition_list[0] and ep.seed == a.first_seed
         jobs.append(Job(ep.position, ep.attitude, a.config, a.duration, a.episode_timeout,
                         params, window=C.error_window(ep.trajectory), keep_table=keep,
-                        log_dir=str(log_dir / ep.pair) if log_dir else None,
+                        log_dir=str(log_dir / logs_of(ep)) if log_dir else None,
                         attach=engine.attach, tag=ep.key(), compose=a.compose,
                         estimator=C.estimator(ep.condition)))
     progress = Progress(len(jobs))
