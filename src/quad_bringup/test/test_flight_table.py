@@ -144,3 +144,30 @@ def test_the_tables_topics_and_the_records_sets_are_derived_from_the_contract():
     graph = tuple(t for t in C.STEPPED if not C.BY_NAME[t].sensors)
     assert bag.LOCKSTEP_TOPICS == graph + ("status", "imu")     # imu: with the estimator
     assert bag.GUARDED_TOPICS == graph + ("status", "ground_truth", "imu")
+
+
+def test_the_estimation_errors_of_an_episode_are_state_minus_truth_from_5_s_on():
+    from quad_bringup.flight_table import EstimationErrors
+    ft = FlightTable()
+    assert ft.estimation_errors(START) == {}
+    offset = np.array([1e-3, -2e-3, 3e-3])
+    first = EstimationErrors.AFTER_NS // PERIOD
+    for k in range(first + 10):
+        ns = START + k * PERIOD
+        truth = step_messages(ns)["state"]
+        state = stamp(Odometry(), ns)
+        state.header.frame_id, state.child_frame_id = "world", "base_link"
+        state.pose, state.twist = truth.pose, truth.twist
+        ft.handler("ground_truth")(serialize_message(truth))
+        p = state.pose.pose.position
+        # before 5 s a larger error, which is not counted
+        x, y, z = np.array([p.x, p.y, p.z]) + (offset if k >= first else 10 * offset)
+        p.x, p.y, p.z = x, y, z
+        ft.handler("state")(serialize_message(state))
+    e = ft.estimation_errors(START)
+    # positions within 5 m: the difference of two doubles is exact to eps * 5 m
+    for axis, want in zip("xyz", np.abs(offset)):
+        assert abs(e[f"estimation_max_abs_err_{axis}"] - want) <= 4 * 2.2e-16 * 5
+        assert abs(e[f"estimation_rms_err_{axis}"] - want) <= 4 * 2.2e-16 * 5
+    assert all(e[f"estimation_max_abs_err_{a}"] == 0.0
+               for a in ("vx", "vy", "vz", "roll", "pitch", "yaw"))
