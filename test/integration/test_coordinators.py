@@ -143,6 +143,11 @@ def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
     ("compare", ["--scheduler", "tcp://host:8786", "--attach", "{domain}"],
      "--scheduler: attach drives graphs from this machine's local workers"),
     ("tuner", ["--batch", "0"], "batch out of range. Min: 1"),
+    ("tuner", ["--estimator", "ukf"], "estimator 'ukf': one of ekf"),
+    ("tuner", ["--estimator", "ekf", "--workers", "0", "--attach", "{domain}"],
+     "workers 0: episodes on the estimator fly on spawned graphs only"),
+    ("compare", ["--conditions", "nominal,sensors", "--workers", "0", "--attach", "{domain}"],
+     "--workers 0: episodes on the estimator fly on spawned graphs only"),
 ])
 def test_a_setting_that_cannot_work_is_one_line_and_exit_2_for_every_coordinator(
         tmp_path, name, args, why):
