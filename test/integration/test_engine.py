@@ -42,6 +42,25 @@ def test_the_campaign_table_is_the_same_on_one_and_on_two_engine_workers(tmp_pat
         assert (two / f).read_bytes() == (one_worker / f).read_bytes(), f
 
 
+def test_laws_that_integrate_time_fly_the_same_bits_on_a_reused_graph(tmp_path):
+    """The SE(3) and PID laws take differences of the step's time (feed-forward rates,
+    derivatives): each episode on a long-lived worker graph starts later than the last, so
+    unless a law counts time from its episode's start, the same episode flown second on a
+    graph differs in its last bits from the one flown first on a fresh graph."""
+    args = ["--pairs", "se3+se3,pid+pid", "--trajectories", "hover", "--conditions",
+            "nominal", "--seeds", "3", "--duration", "6", "--no-plots", "--tune-episodes",
+            "0"]
+    tables = {}
+    for workers in ("1", "2"):
+        out = tmp_path / workers
+        p = run("compare", *args, "--workers", workers, "--output-dir", str(out),
+                timeout=900)
+        assert p.returncode == 0, p.stderr[-3000:]
+        tables[workers] = Path(p.stdout.strip())
+    for f in TABLES:
+        assert (tables["1"] / f).read_bytes() == (tables["2"] / f).read_bytes(), f
+
+
 def engine_workers_of(out: Path) -> set:
     """The engine worker processes flying under ``out``: the parents of its nodes."""
     out_pids = set()

@@ -16,8 +16,17 @@ estimates, warm starts -- for reproducible episodes), count refused input in
 /diagnostics, and keep their answers for recorders' replays (quad_core.replay).
 A parameter change rebuilds the law after ``build`` accepted the whole new set (and logs
 the loop's ``advice`` on the new set, if it has any).
+
+A law is given the time since the first step it answered since its start or its last
+reset, not the stamp's absolute time: laws use only differences of it, and counted from
+the episode's start their arithmetic does not depend on when the episode began on a
+long-lived graph (a tuner's or a campaign's worker flies episode after episode, each
+stamped after the last), so an episode flies to the same bits on a fresh graph and a
+reused one. A graph's first episode starts at 0, where nothing changes.
 """
 from __future__ import annotations
+
+from dataclasses import replace
 
 from geometry_msgs.msg import QuaternionStamped, WrenchStamped
 from nav_msgs.msg import Odometry
@@ -45,7 +54,14 @@ class _LoopNode(Node):
         self.law = None
         declare(self, declared(lp.params), lp.law, self._apply)
         self.replay = ReplayCache(self)
+        self.first_ns = None        # the stamp of the first step since the start or a reset
         self.create_service(Trigger, "~/reset", self._on_reset)
+
+    def since_first(self, stamp: int) -> int:
+        """ns from the first step since the start or the last reset to ``stamp``."""
+        if self.first_ns is None:
+            self.first_ns = stamp
+        return stamp - self.first_ns
 
     def _apply(self, values: dict) -> None:
         params = from_values(self.loop.params, values)
@@ -59,6 +75,7 @@ class _LoopNode(Node):
         if reset is not None:
             reset()
         self.inputs.reset()
+        self.first_ns = None
         response.success = True
         response.message = "state cleared" if reset is not None else "stateless"
         return response
@@ -80,7 +97,8 @@ class PositionLoopNode(_LoopNode):
         ], self._on_pair, self.replay)
 
     def _on_pair(self, stamp: int, m: dict) -> None:
-        cmd = self.law.update(m["state"], m["reference"])
+        t = W.seconds(self.since_first(stamp))
+        cmd = self.law.update(replace(m["state"], t=t), replace(m["reference"], t=t))
         att = W.encode_attitude(stamp, cmd.roll, cmd.pitch, cmd.yaw)
         thr = W.encode_wrench(stamp, force=(0.0, 0.0, cmd.thrust))
         self.inputs.publish((self.pub_att, att), (self.pub_thrust, thr))
@@ -108,7 +126,8 @@ class AttitudeLoopNode(_LoopNode):
         self._failures = 0              # a new law counts its failures from 0
 
     def _on_inputs(self, stamp: int, m: dict) -> None:
-        tau = self.law.torque(stamp * 1e-9, m["state"], m["setpoint"], omega_d(m["rotors"]))
+        t = self.since_first(stamp) * 1e-9
+        tau = self.law.torque(t, m["state"], m["setpoint"], omega_d(m["rotors"]))
         failures = getattr(self.law, "failures", 0)     # a law with a solver that can fail
         if failures > self._failures:
             self._failures = failures

@@ -288,6 +288,11 @@ def _after_string(c: _Codec, b, o: int) -> int:
     return o
 
 
+def seconds(ns: int) -> float:
+    """A stamp's ns as s, as a message's header is read (sec + nanosec 1e-9)."""
+    return ns // _NS + (ns % _NS) * 1e-9
+
+
 def _after_header(c: _Codec, b) -> tuple:
     """(stamp ns, stamp s as messages.from_stamp computes it, offset after the header)."""
     sec, nanosec = c.stamp(b, 4)
