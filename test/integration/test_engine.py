@@ -105,7 +105,8 @@ def test_a_killed_coordinator_leaves_no_node_running(tmp_path):
     p, lines, domain = start("compare", *CAMPAIGN, "--seeds", "50", "--workers", "2",
                              out=tmp_path)
     try:
-        wait_for(lambda: len(nodes_logging_under(tmp_path)) == 8, 300,
+        # Each engine worker's graph (composed: one container; separate: four nodes).
+        wait_for(lambda: len(engine_workers_of(tmp_path)) == 2, 300,
                  "two engine workers' graphs")
         p.send_signal(signal.SIGKILL)
         p.wait(10)

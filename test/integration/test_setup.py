@@ -46,5 +46,5 @@ def test_ros2_interface_show_and_pkg_work_after_the_readme_set_up():
     r = shell("ros2 pkg list")
     assert r.returncode == 0 and {"nav_msgs", "quad_sim"} <= set(r.stdout.split()), r.stderr
     r = shell("ros2 pkg executables quad_bringup")
-    assert r.stdout.split("\n")[:3] == ["quad_bringup fly", "quad_bringup plot",
-                                        "quad_bringup recover"], r.stdout
+    assert r.stdout.split("\n")[:4] == ["quad_bringup container", "quad_bringup fly",
+                                        "quad_bringup plot", "quad_bringup recover"], r.stdout
