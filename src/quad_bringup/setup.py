@@ -21,7 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'container = quad_bringup.container:main',
-            'fly = quad_bringup.launcher:main',
+            'fly = quad_bringup.launcher:entry',
             'plot = quad_bringup.plots:main',
             'recover = quad_bringup.recover:main',
         ],

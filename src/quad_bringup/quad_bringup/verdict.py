@@ -10,8 +10,7 @@ import numpy as np
 
 from quad_bringup.metrics import COLUMNS, FAR_OFF_M
 from quad_bringup.runfolder import disk_problem
-from quad_bringup.supervision import PLANT_SILENT
-from quad_core.lockstep import FINISHED
+from quad_core.lockstep import ENDED, FINISHED
 
 # What fly decides of a finished flight: the run folder lacks steps, or the flight ended
 # far off the reference.
@@ -103,9 +102,10 @@ def write_summary(f) -> None:
 
 
 def _steps_flown(f, steps: int) -> int:
-    """The plant's step count from its last status; a plant gone silent said it last
-    before the steps recorded since: the last row's step then."""
-    if f.status == PLANT_SILENT and len(f.table):
+    """The plant's step count from its last status. A flight that did not end on the
+    plant's own word (the plant silent, a node dead, fly's timeout) has its last status
+    from before the steps recorded since: the last row's step then."""
+    if f.status not in ENDED and len(f.table):
         return max(steps, int(round(f.table[-1, 0] * 1e9 / f.period_ns)))
     return steps
 
