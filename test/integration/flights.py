@@ -51,8 +51,10 @@ def launch(tmp_path, name, domain, *args, profile=None):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
 
 
-def node_pid(exe: bytes, domain: int) -> int | None:
-    """The pid of this project's node ``exe`` (e.g. b"/lib/quad_sim/plant") in ``domain``."""
+def processes_in_domain(domain: int, exe: bytes = b"/lib/quad_") -> list:
+    """Pids of this project's node processes (``exe`` in the command line, e.g.
+    b"/lib/quad_sim/plant") running with ROS_DOMAIN_ID=domain."""
+    out = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
             continue
@@ -62,8 +64,14 @@ def node_pid(exe: bytes, domain: int) -> int | None:
         except OSError:
             continue
         if f"ROS_DOMAIN_ID={domain}".encode() in env and exe in cmd:
-            return int(d.name)
-    return None
+            out.append(int(d.name))
+    return out
+
+
+def node_pid(exe: bytes, domain: int) -> int | None:
+    """The pid of this project's node ``exe`` (e.g. b"/lib/quad_sim/plant") in ``domain``."""
+    pids = processes_in_domain(domain, exe)
+    return pids[0] if pids else None
 
 
 def summary(tmp_path, name) -> dict:

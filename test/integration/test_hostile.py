@@ -18,28 +18,12 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from flights import fly
+from flights import fly, processes_in_domain
 from harness import wait_for
 from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
 from quad_bringup.recorder import read_csv
 
 TOOLS = Path(__file__).parent / "tools"
-
-
-def processes_in_domain(domain: int) -> list:
-    """Pids of this project's node processes running with ROS_DOMAIN_ID=domain."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            env = (d / "environ").read_bytes().split(b"\0")
-            cmd = (d / "cmdline").read_bytes()
-        except OSError:
-            continue
-        if f"ROS_DOMAIN_ID={domain}".encode() in env and b"/lib/quad_" in cmd:
-            out.append(int(d.name))
-    return out
 
 
 @contextmanager
