@@ -19,8 +19,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'tuner = quad_ga_tuner.tuner:main',
-            'compare = quad_ga_tuner.compare:main',
+            'tuner = quad_ga_tuner.tuner:entry',
+            'compare = quad_ga_tuner.compare:entry',
             'worker_graph = quad_ga_tuner.worker_graph:main',
         ],
     },

@@ -436,13 +436,9 @@ def rcl_text(v) -> str:
 
 def entry() -> None:
     """fly's process entry (its console script and ``python -m``): once the run folder is
-    written and flushed the process ends with os._exit, so the interpreter's teardown
-    never destroys rclpy objects after their context (a segfault seen there once a
-    composed graph had been killed)."""
-    code = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    written, the process ends on fly's verdict (:func:`quad_core.process.exit_process`)."""
+    from quad_core.process import exit_process
+    exit_process(main())
 
 
 if __name__ == "__main__":

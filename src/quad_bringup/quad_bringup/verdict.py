@@ -79,8 +79,16 @@ def write_summary(f) -> None:
     f.plant = plant = dict(rec.status) if rec is not None else {}
     f.summary = summarize(f.table)
     steps = _steps_flown(f, int(plant.get("steps", 0)))
-    f.record = record = check_record(f.table, steps, f.period_ns, f.stamp_counts, f.lockstep,
+    cut = _cut_off(f, steps)
+    f.record = record = check_record(f.table[:len(f.table) - cut], steps - cut, f.period_ns,
+                                     f.stamp_counts, f.lockstep,
                                      flown=int(plant.get("episode", "0") or 0) > 0)
+    if cut:
+        record["cut_off_step"] = (
+            f"step {steps} (t = {steps * f.period_ns * 1e-9:.2f} s): the plant stopped "
+            "inside it, so its row lacks what the plant had not yet been sent or published; "
+            "the record is checked up to the step before")
+        steps -= 1
     record["foreign_publishers_seen"] = plant.get("foreign_publishers_seen", "")
     record["refused_by_recorder"] = rec.refused() if rec is not None else {}
     record["table_conflicts"] = rec.conflicts if rec is not None else 0
@@ -108,6 +116,17 @@ def _steps_flown(f, steps: int) -> int:
     if f.status not in ENDED and len(f.table):
         return max(steps, int(round(f.table[-1, 0] * 1e9 / f.period_ns)))
     return steps
+
+
+def _cut_off(f, steps: int) -> int:
+    """1 when a lockstep flight that did not end on the plant's own word has a last row
+    with empty cells: the plant was stopped or killed inside that step, after it published
+    the step's state and before the step's commands came back (a step it never flew)."""
+    if (f.lockstep and f.status not in ENDED and len(f.table) > 1
+            and int(round(f.table[-1, 0] * 1e9 / f.period_ns)) == steps
+            and np.isnan(f.table[-1]).any()):
+        return 1
+    return 0
 
 
 def _judge(f) -> None:

@@ -115,6 +115,26 @@ def test_check_record_names_every_kind_of_hole():
     assert check_record(full[:0], 100, 10_000_000, {}, True, flown=False)["complete"]
 
 
+def test_a_step_the_plant_was_stopped_inside_is_not_a_lost_step():
+    """The plant stopped (plant_silent) after publishing a step's state, before that
+    step's commands came back: the last row has empty cells. That step was never flown,
+    so the record is checked up to the one before; a gap earlier still counts, and a
+    flight that ended on the plant's word gets no such allowance."""
+    from types import SimpleNamespace
+    from quad_bringup.verdict import _cut_off, _steps_flown
+    table = _table(224)
+    table[-1, 23] = np.nan
+    f = SimpleNamespace(lockstep=True, status="plant_silent", table=table,
+                        period_ns=10_000_000)
+    steps = _steps_flown(f, 200)                 # its last status is older than its rows
+    assert steps == 224 and _cut_off(f, steps) == 1
+    assert check_record(table[:-1], steps - 1, 10_000_000, {"/torque": 224}, True)["complete"]
+    assert _cut_off(SimpleNamespace(**{**vars(f), "status": "finished"}), 224) == 0
+    assert _cut_off(SimpleNamespace(**{**vars(f), "lockstep": False}), 224) == 0
+    table[-2, 23] = np.nan                       # two rows short: one is a real loss
+    assert not check_record(table[:-1], 223, 10_000_000, {}, True)["complete"]
+
+
 def test_check_record_of_a_realtime_flight_says_what_it_lost():
     """Real time steps at a fixed period too: every step t = k dt must have its row; what
     is lost is counted and its largest hole given in s. Empty cells (a late command) and

@@ -10,6 +10,8 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
+from quad_core.process import exit_process
+
 
 # -- main ------------------------------------------------------------------------------
 def make_executor(context=None):
@@ -139,17 +141,6 @@ def destroy_node(node) -> None:
     for n in getattr(node, "helper_nodes", lambda: [])():
         n.destroy_node()
     node.destroy_node()
-
-
-def exit_process(code: int) -> None:
-    """End a process that hosted nodes, with ``code``, once their endpoints are gone.
-
-    What is left is the participant, whose destruction can hang in the middleware while
-    holding the GIL, where no watchdog thread can run (seen in CI:
-    destroy_when_not_in_use). Peers drop it at its lease (3 s). So the process ends here."""
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
 
 
 def _user_error(e: Exception) -> bool:

@@ -17,5 +17,13 @@ def main(argv=None) -> int:
     return node_main(argv)
 
 
+def entry() -> None:
+    """tuner's process entry (its console script): the process ends on the tuning's
+    verdict once its run folder is written (:func:`quad_core.process.exit_process`), not
+    on what the teardown of the engine's local cluster or of rclpy does after it."""
+    from quad_core.process import exit_process
+    exit_process(main())
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    entry()
