@@ -7,7 +7,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-from quad_bringup.graph import graph_env
+from quad_bringup.graph import domain_claim_fds, graph_env
 from quad_core.dds import DDS_PROFILE_VAR
 
 
@@ -48,7 +48,8 @@ def launch(tmp_path, name, domain, *args, profile=None):
     return subprocess.Popen(
         [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
          name, "--no-plots", "--domain-id", str(domain), *args],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        pass_fds=domain_claim_fds(env))
 
 
 def processes_in_domain(domain: int, exe: bytes = b"/lib/quad_") -> list:

@@ -240,6 +240,20 @@ def _held_by_other_pid(fd: int) -> bool:
         return False
 
 
+def domain_claim_fds(env: dict) -> tuple:
+    """What a process started with ``env`` inherits so that this process's claim on its
+    ROS_DOMAIN_ID (:func:`pick_domain_id`) lasts until that process has exited too: the
+    lock file's descriptor (an flock belongs to the open file, which every inheriting
+    process shares; the kernel drops it when the last of them closes it). A node that
+    outlives its launcher by a moment (PR_SET_PDEATHSIG's SIGTERM still being handled)
+    then keeps the next graph out of its domain. () when this process claims no such id."""
+    try:
+        fd = _DOMAIN_LOCKS.get(int(env.get("ROS_DOMAIN_ID", "")))
+    except ValueError:
+        return ()
+    return () if fd is None else (fd,)
+
+
 def release_domain_id(i: int) -> None:
     fd = _DOMAIN_LOCKS.pop(i, None)
     if fd is not None:
@@ -434,7 +448,7 @@ class Process:
         try:
             self.proc = _SPAWNER.popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
                                        stdin=subprocess.DEVNULL, start_new_session=True,
-                                       preexec_fn=preexec)
+                                       preexec_fn=preexec, pass_fds=domain_claim_fds(env))
         finally:
             if log_dir is not None:
                 out.close()          # the child holds its own copy
