@@ -46,7 +46,7 @@ sys.path.insert(0, str(HERE.parent / "integration"))
 from quad_backstepping.backstepping import BacksteppingController  # noqa: E402
 from quad_sim.inprocess import fly as fly_inprocess  # noqa: E402
 from quad_mpc.config import MpcConfig  # noqa: E402
-from quad_mpc.mpc import LpvMpc  # noqa: E402
+from quad_mpc.mpc import LpvMpc, state_weights  # noqa: E402
 from quad_sim.plant import Plant  # noqa: E402
 from quad_sim.vehicle import PAPER  # noqa: E402
 from quad_trajectory.trajectories import Helix  # noqa: E402
@@ -81,8 +81,7 @@ def closed_form(m: LpvMpc, euler, rates, sp, om_d):
     Ad, Bd = m.model((rates[0], rates[1], rates[2], om_d))
     x0 = np.array([euler[0], rates[0], euler[1], rates[1], euler[2], rates[2]])
     xr = np.array([sp[0], 0.0, sp[1], 0.0, sp[2], 0.0])
-    ws = np.array([c.q[0], c.q_rate[0], c.q[1], c.q_rate[1], c.q[2], c.q_rate[2]])
-    wt = np.array([c.p[0], c.q_rate[0], c.p[1], c.q_rate[1], c.p[2], c.q_rate[2]])
+    ws, wt = state_weights(c)
     Phi = np.zeros((6 * N, 6))
     Gam = np.zeros((6 * N, 3 * Nu))
     A_pow = np.eye(6)
@@ -116,8 +115,10 @@ def bench_mpc(calls) -> dict:
                     closed_form(m, *a)
                 else:
                     if mode == "cold":
-                        m.solver.warm_start(x=np.zeros(m.nz), y=np.zeros(m.A.shape[0]))
-                        m.box.warm_start(x=np.zeros(3 * m.Nu), y=np.zeros(3 * m.Nu))
+                        qp = m.sparse_qp
+                        qp.solver.warm_start(x=np.zeros(qp.nz), y=np.zeros(qp.A.shape[0]))
+                        m.condensed_qp.box.warm_start(x=np.zeros(3 * m.Nu),
+                                                      y=np.zeros(3 * m.Nu))
                     r = m.update(*a)
                     paths[r.solver] = paths.get(r.solver, 0) + 1
                 times.append(time.perf_counter() - t0)

@@ -37,6 +37,7 @@ If OSQP does not return a solution, the controller answers with a fallback: the 
 plan shifted by one step if there is one, else a saturated PD law towards the setpoint. The
 status names which, and the failure is counted; it never raises.
 
+The sparse QP is :mod:`quad_mpc.qp`, the condensed problem :mod:`quad_mpc.condensed`.
 The problem against eqs. (35)-(40) as printed: docs/model.md §8.
 """
 from __future__ import annotations
@@ -44,12 +45,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import osqp
-from scipy import sparse
-from scipy.linalg.lapack import dposv
 
 from quad_mpc import lpv
+from quad_mpc.condensed import CondensedQp
 from quad_mpc.config import MpcConfig
+from quad_mpc.qp import SparseQp
 from quad_core.rotation import wrap_angle
 
 NX, NU = lpv.NX, lpv.NU
@@ -62,6 +62,14 @@ class MpcResult:
     iterations: int = 0      # OSQP iterations (0 when solved in closed form)
     plan: np.ndarray = field(default=None, repr=False)  # (Nu, 3) planned inputs
     solver: str = "osqp"     # path: "closed_form", "osqp_condensed" or "osqp" (sparse QP)
+
+
+def state_weights(c: MpcConfig) -> tuple:
+    """(stage, terminal) weights on x = (phi, phi_dot, theta, theta_dot, psi, psi_dot): the
+    diagonals of Q and P of eq. (37), with the rate weights ``q_rate`` in both."""
+    w_stage = np.array([c.q[0], c.q_rate[0], c.q[1], c.q_rate[1], c.q[2], c.q_rate[2]])
+    w_term = np.array([c.p[0], c.q_rate[0], c.p[1], c.q_rate[1], c.p[2], c.q_rate[2]])
+    return w_stage, w_term
 
 
 class LpvMpc:
@@ -77,167 +85,18 @@ class LpvMpc:
         self.cfg = config
         self._build()
 
-    # -- QP layout ---------------------------------------------------------------------
     def _build(self) -> None:
         c = self.cfg
-        N, Nu = c.horizon, c.control_horizon
-        self.N, self.Nu = N, Nu
-        nx_tot = NX * (N + 1)
-        self.ix = lambda k: k * NX                      # offset of x_k
-        self.iu = lambda j: nx_tot + j * NU             # offset of u_j
-        n_s = 2 * N
-        self.i_s = nx_tot + NU * Nu
-        nz = self.i_s + n_s
-        self.nz = nz
-
-        # Cost: 1/2 z' H z + g' z.
-        w_stage = np.array([c.q[0], c.q_rate[0], c.q[1], c.q_rate[1], c.q[2], c.q_rate[2]])
-        w_term = np.array([c.p[0], c.q_rate[0], c.p[1], c.q_rate[1], c.p[2], c.q_rate[2]])
-        diag = np.zeros(nz)
-        for k in range(1, N + 1):
-            diag[self.ix(k):self.ix(k) + NX] = 2.0 * (w_term if k == N else w_stage)
-        for j in range(Nu):
-            diag[self.iu(j):self.iu(j) + NU] = 2.0 * np.asarray(c.r)
-        diag[self.i_s:] = 2.0 * c.slack_weight
-        # OSQP needs every variable in P's pattern to keep its structure fixed; a zero
-        # weight is fine as an explicit entry.
-        self.H = sparse.diags(diag, format="csc")
-        self.w_x = np.zeros(nz)                     # linear cost weights for x_r
-        for k in range(1, N + 1):
-            self.w_x[self.ix(k):self.ix(k) + NX] = -(w_term if k == N else w_stage) * 2.0
-        self.g = np.zeros(nz)
-        self.g[self.i_s:] = c.slack_weight          # linear slack penalty (exact penalty)
-
-        # Constraints, as COO triplets with a tag per entry so A_d/B_d values can be found.
-        rows, cols, vals = [], [], []
-        self._ad_slots = []   # per k: list of coo indices for A_d (row-major 6x6)
-        self._bd_slots = []   # per k: list of coo indices for B_d (row-major 6x3)
-
-        def add(r, col, v):
-            rows.append(r)
-            cols.append(col)
-            vals.append(v)
-            return len(vals) - 1
-
-        r = 0
-        for i in range(NX):                         # x_0 = x(k)
-            add(r + i, self.ix(0) + i, 1.0)
-        r += NX
-        for k in range(N):                          # x_{k+1} - A_d x_k - B_d u = 0
-            j = min(k, Nu - 1)
-            for i in range(NX):
-                add(r + i, self.ix(k + 1) + i, 1.0)
-            self._ad_slots.append([add(r + a, self.ix(k) + b, 0.0)
-                                   for a in range(NX) for b in range(NX)])
-            self._bd_slots.append([add(r + a, self.iu(j) + b, 0.0)
-                                   for a in range(NX) for b in range(NU)])
-            r += NX
-        self.n_eq = r
-        for j in range(Nu):                         # input bounds
-            for b in range(NU):
-                add(r, self.iu(j) + b, 1.0)
-                r += 1
-        for k in range(1, N + 1):                   # soft angle bounds (roll, pitch)
-            for a, state_i in enumerate((0, 2)):
-                s_col = self.i_s + 2 * (k - 1) + a
-                add(r, self.ix(k) + state_i, 1.0)
-                add(r, s_col, -1.0)                 # angle - s <= angle_max
-                r += 1
-                add(r, self.ix(k) + state_i, 1.0)
-                add(r, s_col, 1.0)                  # angle + s >= -angle_max
-                r += 1
-        for i in range(n_s):                        # s >= 0
-            add(r, self.i_s + i, 1.0)
-            r += 1
-        m = r
-        # Tag entries with their COO index to find their place in CSC order after conversion.
-        tags = np.arange(1, len(vals) + 1, dtype=float)
-        A_tag = sparse.csc_matrix((tags, (rows, cols)), shape=(m, nz))
-        A_tag.sort_indices()
-        order = A_tag.data.astype(int) - 1          # csc position -> coo index
-        self._coo_vals = np.array(vals)
-        pos_of = np.empty_like(order)
-        pos_of[order] = np.arange(order.size)       # coo index -> csc position
-        self._order = order
-        self._ad_pos = pos_of[np.array(self._ad_slots)]    # (N, 36)
-        self._bd_pos = pos_of[np.array(self._bd_slots)]    # (N, 18)
-        self.A = sparse.csc_matrix((self._coo_vals[order], A_tag.indices.copy(),
-                                    A_tag.indptr.copy()), shape=(m, nz))
-        self._ax = self.A.data.copy()
-
-        inf = np.inf
-        self.l = np.zeros(m)
-        self.u = np.zeros(m)
-        rr = self.n_eq
-        umax = np.tile(np.asarray(c.u_max), Nu)
-        self.l[rr:rr + NU * Nu] = -umax
-        self.u[rr:rr + NU * Nu] = umax
-        rr += NU * Nu
-        for _ in range(2 * N):
-            self.l[rr], self.u[rr] = -inf, c.angle_max
-            self.l[rr + 1], self.u[rr + 1] = -c.angle_max, inf
-            rr += 2
-        self.l[rr:] = 0.0
-        self.u[rr:] = inf
-        self._build_condensed(w_stage, w_term)
+        self.N, self.Nu = c.horizon, c.control_horizon
+        w_stage, w_term = state_weights(c)
+        self.sparse_qp = SparseQp(c, w_stage, w_term)
+        self.condensed_qp = CondensedQp(c, w_stage, w_term, *self.model((0.0, 0.0, 0.0, 0.0)))
         self.reset()
-
-    def _build_condensed(self, w_stage, w_term) -> None:
-        """Tables and buffers of the condensed problem (paths 1 and 2).
-
-        With P_m = A_d^m B_d and u_j held from j = Nu-1 on, x_k (k = 1..N) is
-        A_d^k x_0 + sum_j G_kj u_j, where G_kj = P_(k-1-j) for j < Nu-1 (0 if k-1 < j) and
-        G_k,Nu-1 = P_0 + ... + P_(k-Nu): every block is a 0/1 combination of the P_m, the
-        rows of ``_sel``."""
-        c = self.cfg
-        N, Nu = self.N, self.Nu
-        sel = np.zeros((N * Nu, N))
-        for k in range(1, N + 1):
-            for j in range(Nu - 1):
-                if k - 1 >= j:
-                    sel[(k - 1) * Nu + j, k - 1 - j] = 1.0
-            sel[(k - 1) * Nu + Nu - 1, :max(0, k - Nu + 1)] = 1.0
-        self._sel = sel
-        n = NU * Nu
-        self._cw = np.concatenate([w_stage] * (N - 1) + [w_term])     # weights on x_1..x_N
-        self._r_u = np.tile(np.asarray(c.r, dtype=float), Nu)
-        self._umax_u = np.tile(np.asarray(c.u_max, dtype=float), Nu)
-        self._R = np.diag(self._r_u)
-        self._C = np.empty((N, NX, NU + 1))       # A_d^m [B_d, A_d x_0], m = 0..N-1
-        # Path 2: H's upper triangle as a dense CSC pattern (column by column), so every
-        # entry the scheduling can make nonzero is structural; values go in by _triu.
-        cols = np.repeat(np.arange(n), np.arange(1, n + 1))
-        rows = np.concatenate([np.arange(j + 1) for j in range(n)])
-        self._triu = rows * n + cols
-        self._box_pattern = (rows, np.concatenate(([0], np.cumsum(np.arange(1, n + 1)))))
-        # Set up (and scaled) once on the model at rest, a representative H.
-        Ad, Bd = self.model((0.0, 0.0, 0.0, 0.0))
-        _, _, H0, _ = self._condense(Ad, Bd, np.zeros(NX), np.zeros(NX))
-        self._box_H0 = H0.ravel()[self._triu]
 
     def reset(self) -> None:
         """Forget the warm start and the last plan (a new episode starts from scratch)."""
-        self.solver = osqp.OSQP()
-        # A private copy: OSQP's Python wrapper keeps the matrix it is given and rebinds its
-        # .data to every Ax passed to update(), which would make the next reset() set up (and
-        # scale) the solver from the last scheduled model instead of this fixed template.
-        self.solver.setup(P=sparse.triu(self.H, format="csc"), q=self.g.copy(),
-                          A=self.A.copy(),
-                          l=self.l, u=self.u, eps_abs=self.cfg.eps, eps_rel=self.cfg.eps,
-                          max_iter=self.cfg.max_iter, polishing=False, verbose=False,
-                          warm_starting=True, check_termination=10)
-        n = NU * self.Nu
-        self.box = osqp.OSQP()
-        self.box.setup(P=sparse.csc_matrix((self._box_H0.copy(), *self._box_pattern),
-                                           shape=(n, n)),
-                       q=np.zeros(n), A=sparse.identity(n, format="csc"),
-                       l=-self._umax_u, u=self._umax_u.copy(), eps_abs=self.cfg.eps,
-                       eps_rel=self.cfg.eps, max_iter=self.cfg.max_iter,
-                       # Polished: the exact optimum on the active set OSQP found, so this
-                       # path and the closed form agree (to ~1e-12) where a bound just
-                       # becomes active; without it the answer would jump by ~eps there.
-                       polishing=True, polish_refine_iter=3,
-                       verbose=False, warm_starting=True, check_termination=10)
+        self.sparse_qp.reset()
+        self.condensed_qp.reset()
         self._plan = None
         self._plan_age = 0
 
@@ -280,80 +139,19 @@ class LpvMpc:
         Ad, Bd = self.model((euler_rates[0], euler_rates[1], euler_rates[2], om_d))
         xr = np.array([setpoint[0], 0.0, setpoint[1], 0.0, setpoint[2], 0.0])
         if self.cfg.condensed:
-            res = self._solve_condensed(Ad, Bd, x0, xr)
-            if res is not None:
-                self._plan, self._plan_age = res.plan, 0
-                return res
-        ax = self._ax
-        ax[self._ad_pos] = -Ad.ravel()
-        ax[self._bd_pos] = -Bd.ravel()
-        q = self.g.copy()
-        nxt = NX * (self.N + 1)
-        q[:nxt] = self.w_x[:nxt] * np.tile(xr, self.N + 1)
-        self.l[:NX] = x0
-        self.u[:NX] = x0
-        self.solver.update(Ax=ax, q=q, l=self.l, u=self.u)
-        res = self.solver.solve(raise_error=False)
-        status = res.info.status
-        if status in ("solved", "solved inaccurate") and res.x is not None \
-                and np.all(np.isfinite(res.x)):
-            plan = res.x[self.iu(0):self.iu(0) + NU * self.Nu].reshape(self.Nu, NU)
-            # OSQP meets the bounds only to its tolerance (~eps); eq. (38) must hold exactly.
-            umax = np.asarray(self.cfg.u_max)
-            plan = np.clip(plan, -umax, umax)
-            self._plan, self._plan_age = plan, 0
-            return MpcResult(tuple(plan[0].tolist()), "solved", res.info.iter, plan)
-        return self._fallback(x0, xr, res.info.iter)
+            answer = self.condensed_qp.solve(Ad, Bd, x0, xr)
+            if answer is not None:
+                plan, iterations, path = answer
+                return self._planned(plan, iterations, path)
+        plan, iterations = self.sparse_qp.solve(Ad, Bd, x0, xr)
+        if plan is None:
+            return self._fallback(x0, xr, iterations)
+        return self._planned(plan, iterations, "osqp")
 
-    def _condense(self, Ad, Bd, x0, xr) -> tuple:
-        """(G, free response - reference, H, g) of the condensed problem: x_1..x_N stacked
-        are free + G U, and the cost (37) without slacks is U' H U + 2 g' U + const."""
-        N, Nu = self.N, self.Nu
-        C = self._C
-        C[0, :, :NU] = Bd
-        np.matmul(Ad, x0, out=C[0, :, NU])
-        # C[m] = A_d^m C[0] by doubling: C[n:2n] = A_d^n C[0:n] (log2 N batched products).
-        n, An = 1, Ad
-        while n < N:
-            k = min(n, N - n)
-            np.matmul(An, C[0:k], out=C[n:n + k])
-            n += k
-            if n < N:
-                An = An @ An
-        G = (self._sel @ C[:, :, :NU].reshape(N, NX * NU)).reshape(
-            N, Nu, NX, NU).transpose(0, 2, 1, 3).reshape(NX * N, NU * Nu)
-        err = (C[:, :, NU] - xr).reshape(-1)
-        GtW = G.T * self._cw
-        H = GtW @ G + self._R
-        return G, err, H, GtW @ err
-
-    def _angles_ok(self, G, U) -> bool:
-        """|phi_k|, |theta_k| <= angle_max for k = 1..N along the plan U."""
-        ang = self._C[:, 0:3:2, NU] + (G @ U).reshape(self.N, NX)[:, 0:3:2]
-        return bool(np.abs(ang).max() <= self.cfg.angle_max)
-
-    def _solve_condensed(self, Ad, Bd, x0, xr):
-        """Paths 1 and 2 of the module docstring: an MpcResult, or None for path 3."""
-        G, _, H, g = self._condense(Ad, Bd, x0, xr)
-        _, U, info = dposv(H, g)                  # Cholesky solve of H U = g
-        if info == 0:
-            U = -U
-            # NaN fails every comparison, so a non-finite U never passes.
-            if (np.abs(U) - self._umax_u).max() <= 0.0:
-                if not self._angles_ok(G, U):
-                    return None      # the box QP's answer would be this U: path 3
-                plan = U.reshape(self.Nu, NU)
-                return MpcResult(tuple(plan[0].tolist()), "solved", 0, plan, "closed_form")
-        self.box.update(Px=H.ravel()[self._triu], q=g)
-        res = self.box.solve(raise_error=False)
-        if res.info.status in ("solved", "solved inaccurate") and res.x is not None \
-                and np.all(np.isfinite(res.x)):
-            U = np.clip(res.x, -self._umax_u, self._umax_u)   # OSQP meets them to ~eps
-            if self._angles_ok(G, U):
-                plan = U.reshape(self.Nu, NU)
-                return MpcResult(tuple(plan[0].tolist()), "solved", res.info.iter, plan,
-                                 "osqp_condensed")
-        return None
+    def _planned(self, plan, iterations: int, path: str) -> MpcResult:
+        """A solved step: its plan is kept for the fallback, its first move applied."""
+        self._plan, self._plan_age = plan, 0
+        return MpcResult(tuple(plan[0].tolist()), "solved", iterations, plan, path)
 
     def _fallback(self, x0, xr, iters) -> MpcResult:
         self.failures += 1
