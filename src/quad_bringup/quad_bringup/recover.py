@@ -266,11 +266,7 @@ def recover(run, say=print) -> dict:
     """Recover ``run`` in place (see the module doc); returns what was done ({} when the
     folder needs nothing). BadRun for a folder that is not a run folder; OSError (disk)
     with the folder left as it was."""
-    from quad_bringup import bag
-    from quad_bringup.metrics import COLUMNS, csv_text, summarize
-    from quad_bringup.runfolder import write_json, write_text
-
-    import numpy as np
+    from quad_bringup.runfolder import write_json
 
     f = examine(run)
     run = f.run
@@ -283,63 +279,109 @@ def recover(run, say=print) -> dict:
     staging.mkdir()
     done: dict = {}
     try:
-        mcap = run / "flight.mcap"
-        source = mcap
-        if f.mcap_cut:
-            source = staging / "flight.mcap"
-            done["mcap"] = recover_mcap(mcap, source)
-            if bag.recording_state(source) is not None:
-                raise BadRun(f"the flight.mcap rebuilt from {mcap} does not read back")
-        from_mcap = None
-        if f.has_mcap:
-            try:
-                from_mcap, _ = bag.read_table(source)
-            except ValueError as e:
-                say(f"recover: flight.mcap gives no flight table ({e})")
-        table = f.csv if f.csv is not None else np.zeros((0, len(COLUMNS)))
-        new_csv = None
-        if from_mcap is not None and len(from_mcap) > len(table):
-            new_csv = from_mcap
-            done["flight_csv"] = {"rows_before": int(len(table)), "rows": int(len(from_mcap)),
-                                  "from": "flight.mcap"}
-        elif f.csv_cut:
-            new_csv = table
-            done["flight_csv"] = {"rows_before": int(len(table)), "rows": int(len(table)),
-                                  "from": "flight.csv", "dropped_cut_line": f.csv_cut[:200]}
-        if new_csv is not None:
-            write_text(staging / "flight.csv", csv_text(new_csv))
-            table = new_csv
-        out = dict(f.summary or {})
-        if len(table):
-            out.update(summarize(table))
-        out["recovered"] = done
-        if f.killed:
-            out["exit_status"] = "killed"
-            out["message"] = "the launcher ended without finishing the run folder; recovered"
-            out["record"] = {"rows": int(len(table)), "complete": False,
-                             "problem": "the launcher was killed: the flight stops at the "
-                                        "last step recorded"}
+        source = _stage_mcap(f, staging, done)
+        table = _stage_csv(f, _mcap_table(f, source, say), staging, done)
+        out = _recovered_summary(f, table, done)
         write_json(staging / "summary.json", out)
         # Everything is written and read back: rename it into place, the summary last (a
         # recover stopped in between leaves a folder the next recover finishes).
-        if f.mcap_cut:
-            kept = _put(staging / "flight.mcap", mcap)
-            m = done["mcap"]
-            say(f"recover: flight.mcap rebuilt from {m['messages']} complete messages "
-                f"(reading stopped at {m['stopped_at']}); the original is {kept.name}")
-        if new_csv is not None:
-            kept = _put(staging / "flight.csv", run / "flight.csv")
-            c = done["flight_csv"]
-            how = (f"its cut last line dropped ({len(f.csv_cut)} characters)"
-                   if c["from"] == "flight.csv" else "rebuilt from flight.mcap")
-            say(f"recover: flight.csv: {how}: {c['rows_before']} -> {c['rows']} steps" +
-                (f"; the original is {kept.name}" if kept else ""))
+        _put_in_place(f, staging, done, say)
         os.replace(staging / "summary.json", run / "summary.json")
         say(f"recover: summary.json says {out.get('exit_status')}; {len(table)} steps "
             f"recorded")
     finally:
         shutil.rmtree(staging, ignore_errors=True)
     return done
+
+
+def _stage_mcap(f: Folder, staging: Path, done: dict) -> Path:
+    """A cut flight.mcap's complete records into ``staging``, read back (``done["mcap"]``
+    says what was copied); returns the recording to take the flight from."""
+    from quad_bringup import bag
+
+    mcap = f.run / "flight.mcap"
+    if not f.mcap_cut:
+        return mcap
+    source = staging / "flight.mcap"
+    done["mcap"] = recover_mcap(mcap, source)
+    if bag.recording_state(source) is not None:
+        raise BadRun(f"the flight.mcap rebuilt from {mcap} does not read back")
+    return source
+
+
+def _mcap_table(f: Folder, source: Path, say):
+    """The flight table of the recording ``source``; None when there is no recording or it
+    gives no table (said)."""
+    from quad_bringup import bag
+
+    if not f.has_mcap:
+        return None
+    try:
+        table, _ = bag.read_table(source)
+    except ValueError as e:
+        say(f"recover: flight.mcap gives no flight table ({e})")
+        return None
+    return table
+
+
+def _stage_csv(f: Folder, from_mcap, staging: Path, done: dict):
+    """The flight table the run folder will hold: the recording's when it has more steps
+    than flight.csv, else flight.csv's complete rows. A new flight.csv goes into ``staging``
+    when that differs from the file (``done["flight_csv"]`` says how)."""
+    from quad_bringup.metrics import COLUMNS, csv_text
+    from quad_bringup.runfolder import write_text
+
+    import numpy as np
+
+    table = f.csv if f.csv is not None else np.zeros((0, len(COLUMNS)))
+    new_csv = None
+    if from_mcap is not None and len(from_mcap) > len(table):
+        new_csv = from_mcap
+        done["flight_csv"] = {"rows_before": int(len(table)), "rows": int(len(from_mcap)),
+                              "from": "flight.mcap"}
+    elif f.csv_cut:
+        new_csv = table
+        done["flight_csv"] = {"rows_before": int(len(table)), "rows": int(len(table)),
+                              "from": "flight.csv", "dropped_cut_line": f.csv_cut[:200]}
+    if new_csv is None:
+        return table
+    write_text(staging / "flight.csv", csv_text(new_csv))
+    return new_csv
+
+
+def _recovered_summary(f: Folder, table, done: dict) -> dict:
+    """The run's summary after recovery: the old one, the figures of ``table``, what was
+    done, and for a killed launcher's run ``exit_status: killed``."""
+    from quad_bringup.metrics import summarize
+
+    out = dict(f.summary or {})
+    if len(table):
+        out.update(summarize(table))
+    out["recovered"] = done
+    if f.killed:
+        out["exit_status"] = "killed"
+        out["message"] = "the launcher ended without finishing the run folder; recovered"
+        out["record"] = {"rows": int(len(table)), "complete": False,
+                         "problem": "the launcher was killed: the flight stops at the "
+                                    "last step recorded"}
+    return out
+
+
+def _put_in_place(f: Folder, staging: Path, done: dict, say) -> None:
+    """The staged flight.mcap and flight.csv renamed over the run folder's (each original
+    kept beside it), said."""
+    if f.mcap_cut:
+        kept = _put(staging / "flight.mcap", f.run / "flight.mcap")
+        m = done["mcap"]
+        say(f"recover: flight.mcap rebuilt from {m['messages']} complete messages "
+            f"(reading stopped at {m['stopped_at']}); the original is {kept.name}")
+    if "flight_csv" in done:
+        kept = _put(staging / "flight.csv", f.run / "flight.csv")
+        c = done["flight_csv"]
+        how = (f"its cut last line dropped ({len(f.csv_cut)} characters)"
+               if c["from"] == "flight.csv" else "rebuilt from flight.mcap")
+        say(f"recover: flight.csv: {how}: {c['rows_before']} -> {c['rows']} steps" +
+            (f"; the original is {kept.name}" if kept else ""))
 
 
 def main(argv=None) -> int:
