@@ -43,18 +43,23 @@ There is no daemon: each call spins a short-lived hidden node until the graph sh
 was asked (or --spin-time / --timeout passes)."""
 
 
+def _subparser(sub, name, help_text, description=None):
+    """A command's or verb's parser: its help, and as its description the same words (or
+    ``description``) with the note that this is the subset."""
+    return sub.add_parser(name, help=help_text,
+                          description=f"{description or help_text}\n\n({SUBSET}.)",
+                          formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
 def _verb(sub, name, help_text, add_arguments, main):
-    p = sub.add_parser(name, help=help_text, description=f"{help_text}\n\n({SUBSET}.)",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _subparser(sub, name, help_text)
     add_arguments(p)
     p.set_defaults(_main=main)
     return p
 
 
 def _command(sub, name, help_text, hidden_flag=None):
-    p = sub.add_parser(name, help=help_text,
-                       description=f"{help_text}\n\n({SUBSET}.)",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _subparser(sub, name, help_text)
     if hidden_flag:
         p.add_argument(hidden_flag[0], action="store_true", help=hidden_flag[1])
     p.set_defaults(_main=None, _parser=p)
@@ -63,18 +68,100 @@ def _command(sub, name, help_text, hidden_flag=None):
     return verbs
 
 
+def _joining(module, fn):
+    """The verb ``module.fn`` for a verb that joins the graph: the environment must let
+    rclpy start (`run` leaves that to the node it starts, pkg and interface read files
+    only). Verbs import rclpy only when they run: help, usage errors and `run` stay fast."""
+    def main(args):
+        check_ros_environment()
+        return getattr(module, fn)(args)
+    return main
+
+
+def _add_interface(sub) -> None:
+    from quad_ros2cli import interface
+    verbs = _command(sub, "interface", "Show information about ROS interfaces")
+    _verb(verbs, "show", "Output the interface definition.", interface.add_show_arguments,
+          interface.show_main)
+
+
+def _add_node(sub) -> None:
+    from quad_ros2cli import graph_lists, node
+    verbs = _command(sub, "node", "Various node related sub-commands")
+    _verb(verbs, "info", "Output information about a node.", node.add_info_arguments,
+          _joining(node, "info_main"))
+    _verb(verbs, "list", "Output a list of available nodes.",
+          graph_lists.add_node_list_arguments, _joining(graph_lists, "node_list_main"))
+
+
+def _add_param(sub) -> None:
+    from quad_ros2cli import param
+    verbs = _command(sub, "param", "Various param related sub-commands")
+    _verb(verbs, "describe", "Show descriptive information about declared parameters.",
+          param.add_describe_arguments, _joining(param, "describe_main"))
+    _verb(verbs, "dump", "Show all of the parameters of a node in a YAML file format.",
+          param.add_dump_arguments, _joining(param, "dump_main"))
+    _verb(verbs, "get", "Get parameter.", param.add_get_arguments,
+          _joining(param, "get_main"))
+    _verb(verbs, "list", "Output a list of available parameters.",
+          param.add_list_arguments, _joining(param, "list_main"))
+    _verb(verbs, "load", "Load parameter file for a node.", param.add_load_arguments,
+          _joining(param, "load_main"))
+    _verb(verbs, "set", "Set parameter.", param.add_set_arguments,
+          _joining(param, "set_main"))
+
+
+def _add_pkg(sub) -> None:
+    from quad_ros2cli import pkg
+    verbs = _command(sub, "pkg", "Various package related sub-commands")
+    _verb(verbs, "executables", "Output a list of package specific executables.",
+          pkg.add_executables_arguments, pkg.executables_main)
+    _verb(verbs, "list", "Output a list of available packages.", pkg.add_list_arguments,
+          pkg.list_main)
+
+
+def _add_run(sub) -> None:
+    from quad_ros2cli import run
+    p = _subparser(sub, "run", "Run a package specific executable",
+                   "Run a package specific executable.")
+    run.add_arguments(p)
+    p.set_defaults(_main=run.main)
+
+
+def _add_service(sub) -> None:
+    from quad_ros2cli import graph_lists, service
+    verbs = _command(sub, "service", "Various service related sub-commands",
+                     ("--include-hidden-services", "Consider hidden services as well"))
+    _verb(verbs, "call", "Call a service.", service.add_call_arguments,
+          _joining(service, "call_main"))
+    _verb(verbs, "list", "Output a list of available services.",
+          graph_lists.add_service_list_arguments, _joining(graph_lists, "service_list_main"))
+    _verb(verbs, "type", "Output a service's type.", service.add_type_arguments,
+          _joining(service, "type_main"))
+
+
+def _add_topic(sub) -> None:
+    from quad_ros2cli import topic
+    verbs = _command(sub, "topic", "Various topic related sub-commands",
+                     ("--include-hidden-topics", "Consider hidden topics as well"))
+    _verb(verbs, "bw", "Display bandwidth used by topic.", topic.add_bw_arguments,
+          _joining(topic, "bw_main"))
+    _verb(verbs, "echo", "Output messages from a topic.", topic.add_echo_arguments,
+          _joining(topic, "echo_main"))
+    _verb(verbs, "hz", "Print the average publishing rate to screen.",
+          topic.add_hz_arguments, _joining(topic, "hz_main"))
+    _verb(verbs, "info", "Print information about a topic.", topic.add_info_arguments,
+          _joining(topic, "info_main"))
+    _verb(verbs, "list", "Output a list of available topics.", topic.add_list_arguments,
+          _joining(topic, "list_main"))
+
+
+# The commands, in the order `ros2 --help` lists them.
+COMMANDS = (_add_interface, _add_node, _add_param, _add_pkg, _add_run, _add_service,
+            _add_topic)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    from quad_ros2cli import graph_lists, interface, node, param, pkg, run, service, topic
-
-    def lazy(module, fn):
-        # Verbs import rclpy only when they run: help, usage errors and `run` stay fast.
-        # These are the verbs that join the graph: the environment must let rclpy start
-        # (`run` leaves that to the node it starts, pkg and interface read files only).
-        def main(args):
-            check_ros_environment()
-            return getattr(module, fn)(args)
-        return main
-
     parser = argparse.ArgumentParser(prog="ros2", description=DESCRIPTION,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--use-python-default-buffering", action="store_true",
@@ -83,62 +170,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.set_defaults(_main=None, _parser=parser)
     sub = parser.add_subparsers(
         title="Commands", metavar="Call `ros2 <command> -h` for more detailed usage.")
-
-    verbs = _command(sub, "interface", "Show information about ROS interfaces")
-    _verb(verbs, "show", "Output the interface definition.", interface.add_show_arguments,
-          interface.show_main)
-
-    verbs = _command(sub, "node", "Various node related sub-commands")
-    _verb(verbs, "info", "Output information about a node.", node.add_info_arguments,
-          lazy(node, "info_main"))
-    _verb(verbs, "list", "Output a list of available nodes.",
-          graph_lists.add_node_list_arguments, lazy(graph_lists, "node_list_main"))
-
-    verbs = _command(sub, "param", "Various param related sub-commands")
-    _verb(verbs, "describe", "Show descriptive information about declared parameters.",
-          param.add_describe_arguments, lazy(param, "describe_main"))
-    _verb(verbs, "dump", "Show all of the parameters of a node in a YAML file format.",
-          param.add_dump_arguments, lazy(param, "dump_main"))
-    _verb(verbs, "get", "Get parameter.", param.add_get_arguments, lazy(param, "get_main"))
-    _verb(verbs, "list", "Output a list of available parameters.",
-          param.add_list_arguments, lazy(param, "list_main"))
-    _verb(verbs, "load", "Load parameter file for a node.", param.add_load_arguments,
-          lazy(param, "load_main"))
-    _verb(verbs, "set", "Set parameter.", param.add_set_arguments, lazy(param, "set_main"))
-
-    verbs = _command(sub, "pkg", "Various package related sub-commands")
-    _verb(verbs, "executables", "Output a list of package specific executables.",
-          pkg.add_executables_arguments, pkg.executables_main)
-    _verb(verbs, "list", "Output a list of available packages.", pkg.add_list_arguments,
-          pkg.list_main)
-
-    p = sub.add_parser("run", help="Run a package specific executable",
-                       description=f"Run a package specific executable.\n\n({SUBSET}.)",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    run.add_arguments(p)
-    p.set_defaults(_main=run.main)
-
-    verbs = _command(sub, "service", "Various service related sub-commands",
-                     ("--include-hidden-services", "Consider hidden services as well"))
-    _verb(verbs, "call", "Call a service.", service.add_call_arguments,
-          lazy(service, "call_main"))
-    _verb(verbs, "list", "Output a list of available services.",
-          graph_lists.add_service_list_arguments, lazy(graph_lists, "service_list_main"))
-    _verb(verbs, "type", "Output a service's type.", service.add_type_arguments,
-          lazy(service, "type_main"))
-
-    verbs = _command(sub, "topic", "Various topic related sub-commands",
-                     ("--include-hidden-topics", "Consider hidden topics as well"))
-    _verb(verbs, "bw", "Display bandwidth used by topic.", topic.add_bw_arguments,
-          lazy(topic, "bw_main"))
-    _verb(verbs, "echo", "Output messages from a topic.", topic.add_echo_arguments,
-          lazy(topic, "echo_main"))
-    _verb(verbs, "hz", "Print the average publishing rate to screen.",
-          topic.add_hz_arguments, lazy(topic, "hz_main"))
-    _verb(verbs, "info", "Print information about a topic.", topic.add_info_arguments,
-          lazy(topic, "info_main"))
-    _verb(verbs, "list", "Output a list of available topics.", topic.add_list_arguments,
-          lazy(topic, "list_main"))
+    for add in COMMANDS:
+        add(sub)
     return parser
 
 
