@@ -24,12 +24,9 @@ from quad_core.dds import DDS_PROFILE_VAR
 BUSY_PROBE_S = 3.0      # s of discovery before the domain counts as free
 
 
-def main(argv=None) -> int:
-    from quad_bringup.graph import graph_env, graph_nodes, start_graph, stop_all
+def parse_args(argv):
     from quad_bringup.launcher import OneLineParser
-    from quad_bringup.preflight import PreflightError, merged_values
     from quad_core.contract import ATTITUDE_LOOP, DEFAULT_LOOPS, POSITION_LOOP, loop_names
-    from quad_ga_tuner import options as opt
     ap = OneLineParser(prog="worker_graph", description=__doc__.splitlines()[0])
     ap.add_argument("--domain-id", type=int, required=True, help="ROS_DOMAIN_ID to serve in")
     ap.add_argument("--position", default=DEFAULT_LOOPS[POSITION_LOOP],
@@ -41,8 +38,14 @@ def main(argv=None) -> int:
     ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=True,
                     help="the nodes in one container process (--no-compose: one process "
                          "per node) [on]")
-    a = ap.parse_args(sys.argv[1:] if argv is None else argv)
-    nodes = graph_nodes(a.position, a.attitude)
+    return ap.parse_args(argv)
+
+
+def settings_problem(a, nodes) -> str | None:
+    """Why the options (environment, domain, log folder, the nodes' parameters of the
+    config) cannot work; None when they can."""
+    from quad_bringup.preflight import PreflightError, merged_values
+    from quad_ga_tuner import options as opt
     try:
         opt.environment()
         opt.domain_id(a.domain_id, "--domain-id")
@@ -51,31 +54,28 @@ def main(argv=None) -> int:
         for _, _, node in nodes:
             merged_values(node, a.config)
     except (opt.OptionError, PreflightError, LookupError) as e:
-        print(f"worker_graph: {e}", file=sys.stderr)
-        return 2
-    env = graph_env(a.domain_id, discovery=None)
+        return str(e)
+    return None
+
+
+def graph_in_domain(domain_id: int, env: dict):
+    """The (plant, controller) pair of a graph already in the domain, None when there is
+    none, discovered as the graph's nodes will be (``env``'s discovery settings)."""
     # A second graph in the domain would put a second publisher on every topic of the
     # first (whose nodes would refuse both): refuse to start one.
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE",
                                            "ROS_STATIC_PEERS", DDS_PROFILE_VAR) if k in env})
     from quad_ga_tuner.episodes import graph_pair
     try:
-        busy = graph_pair(a.domain_id, timeout=BUSY_PROBE_S)
+        return graph_pair(domain_id, timeout=BUSY_PROBE_S)
     except LookupError:
-        busy = None
-    if busy is not None:
-        print(f"worker_graph: ROS_DOMAIN_ID {a.domain_id} already has a graph "
-              f"({busy[0]}+{busy[1]}); pick another --domain-id", file=sys.stderr)
-        return 2
-    from pathlib import Path
-    logs = Path(a.log_dir) if a.log_dir else None
-    stop = threading.Event()
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    procs = start_graph(nodes, a.config, env, logs, {"plant": {"autostart": "false"}},
-                        a.compose)
-    print(f"worker_graph: {a.position}+{a.attitude} in ROS_DOMAIN_ID {a.domain_id} "
-          f"(pid {os.getpid()})", flush=True)
+        return None
+
+
+def serve(procs, stop: threading.Event) -> int:
+    """Keep the graph's processes until ``stop`` is set or one of them dies, then stop
+    them all; the exit code (1: a node died or did not exit cleanly)."""
+    from quad_bringup.graph import stop_all
     died = None
     while not stop.wait(0.2):
         dead = [p for p in procs if not p.alive()]
@@ -91,6 +91,32 @@ def main(argv=None) -> int:
     if bad:
         print(f"worker_graph: nodes that did not exit cleanly: {bad}", file=sys.stderr)
     return 0 if not bad else 1
+
+
+def main(argv=None) -> int:
+    from quad_bringup.graph import graph_env, graph_nodes, start_graph
+    a = parse_args(sys.argv[1:] if argv is None else argv)
+    nodes = graph_nodes(a.position, a.attitude)
+    problem = settings_problem(a, nodes)
+    if problem is not None:
+        print(f"worker_graph: {problem}", file=sys.stderr)
+        return 2
+    env = graph_env(a.domain_id, discovery=None)
+    busy = graph_in_domain(a.domain_id, env)
+    if busy is not None:
+        print(f"worker_graph: ROS_DOMAIN_ID {a.domain_id} already has a graph "
+              f"({busy[0]}+{busy[1]}); pick another --domain-id", file=sys.stderr)
+        return 2
+    from pathlib import Path
+    logs = Path(a.log_dir) if a.log_dir else None
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    procs = start_graph(nodes, a.config, env, logs, {"plant": {"autostart": "false"}},
+                        a.compose)
+    print(f"worker_graph: {a.position}+{a.attitude} in ROS_DOMAIN_ID {a.domain_id} "
+          f"(pid {os.getpid()})", flush=True)
+    return serve(procs, stop)
 
 
 if __name__ == "__main__":
