@@ -418,6 +418,80 @@ def foreign_publishers(node: Node, topics) -> dict:
     return found
 
 
+class PlantGraph:
+    """What the plant asks of the ROS graph: whether the controllers (and the recorder)
+    are there, and which lockstep topics have publishers other than the graph's own."""
+
+    def __init__(self, node: Node, record_ack: bool):
+        self.node = node
+        # quad_core.contract.Topic.watched, and the recorder's acknowledgements if taken.
+        self.watched = WATCHED + (("record_ack",) if record_ack else ())
+        self._foreign_checked = -math.inf
+
+    def controllers_there(self, min_subscribers: int) -> bool:
+        n = self.node
+        return bool(n.count_publishers("thrust") and n.count_publishers("torque")
+                    and n.count_subscribers("episode_time")
+                    and n.count_subscribers("state") >= min_subscribers)
+
+    def check_foreign(self, now: float, lock: L.Lockstep) -> str | None:
+        """Which lockstep topics have more than one publisher (every 0.1 s), into the
+        protocol's hold (``lock.foreign``); the status to publish when that changed."""
+        if now - self._foreign_checked < FOREIGN_CHECK_PERIOD:
+            return None
+        self._foreign_checked = now
+        found = foreign_publishers(self.node, self.watched)
+        hold = lock.foreign
+        if not hold.update(found, now):
+            return None
+        if found:
+            msg = f"held: foreign publishers on {hold.describe()}"
+            self.node.get_logger().warning(msg + " (their messages are refused)")
+        else:
+            ep = lock.ep
+            msg = "running" if ep.running else (ep.outcome or "waiting")
+            self.node.get_logger().info("no foreign publishers left")
+        return msg
+
+
+class CommandInputs:
+    """The plant's inputs: thrust and torque as serialized bytes (quad_core.wire), decoded
+    (a bad one is refused, counted, and handed on as None) and handed to ``on_command(key,
+    stamp, value)``; with ``record_ack`` the recorder's acknowledgements, handed to
+    ``on_ack(ns)``: the stamp up to which it holds every lockstep message of the episode.
+    Only the graph's own publishers are taken (quad_core.source_guard.SourceGuard).
+    ``max_thrust()``: N, the bound a thrust is checked against."""
+
+    def __init__(self, node: Node, refusals: Refusals, max_thrust, on_command, on_ack,
+                 record_ack: bool):
+        self.refusals = refusals
+        self.max_thrust = max_thrust
+        self.on_command = on_command
+        self.on_ack = on_ack
+        guarded_subscription(node, WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP,
+                             refusals, raw=True)
+        guarded_subscription(node, WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP,
+                             refusals, raw=True)
+        if record_ack:
+            guarded_subscription(node, Time, "record_ack", self._on_ack, QOS_LOCKSTEP,
+                                 refusals)
+
+    def _on_thrust(self, data: bytes) -> None:
+        stamp, u1, why = W.decode_thrust(data, self.max_thrust())
+        if why:
+            self.refusals.refuse(why)
+        self.on_command("thrust", stamp, u1)
+
+    def _on_torque(self, data: bytes) -> None:
+        stamp, tau, why = W.decode_torque(data)
+        if why:
+            self.refusals.refuse(why)
+        self.on_command("torque", stamp, tau)
+
+    def _on_ack(self, msg) -> None:
+        self.on_ack(msg.sec * 1_000_000_000 + msg.nanosec)
+
+
 class PlantNode(Node):
     """The ROS side of the plant: publishers, subscriptions, timers, graph queries. The
     lockstep protocol's decisions are quad_core.lockstep's; the vehicle is quad_sim.plant."""
@@ -429,7 +503,6 @@ class PlantNode(Node):
         self.plant = None
         self.failsafe = None
         self.last_cmd = None
-        self._foreign_checked = -math.inf
         self.exit_code = 0
         self.done = False
         self.lock = None
@@ -442,7 +515,9 @@ class PlantNode(Node):
         # The plant is the clock: its reports carry its own simulated time.
         self.refusals = Refusals(self, stamp=lambda: M.ns_to_stamp(self.lock.ep.t_ns))
         self._make_publishers()
-        self._make_subscriptions()
+        self.graph = PlantGraph(self, bool(self.values["record_window"]))
+        self.inputs = CommandInputs(self, self.refusals, self._max_thrust, self._on_command,
+                                    self._on_ack, bool(self.values["record_window"]))
         self.create_service(Trigger, "~/reset", self._on_reset)
         if self.lockstep:
             self.create_timer(WATCH_PERIOD, self._watchdog, clock=STEADY)
@@ -459,19 +534,6 @@ class PlantNode(Node):
             self.out.sensor_publishers()
         self.pub_status = self.create_publisher(DiagnosticStatus, "status", QOS_LATCHED)
         self.viz = PlantViz(self, self.values["path_length"])
-
-    def _make_subscriptions(self) -> None:
-        # Commands as serialized bytes (quad_core.wire); only the controllers' own
-        # publishers are taken (quad_core.source_guard.SourceGuard).
-        guarded_subscription(self, WrenchStamped, "thrust", self._on_thrust, QOS_LOCKSTEP,
-                             self.refusals, raw=True)
-        guarded_subscription(self, WrenchStamped, "torque", self._on_torque, QOS_LOCKSTEP,
-                             self.refusals, raw=True)
-        if self.values["record_window"]:
-            # The recorder's acknowledgements: the stamp up to which it holds every
-            # lockstep message of the episode.
-            guarded_subscription(self, Time, "record_ack", self._on_ack, QOS_LOCKSTEP,
-                                 self.refusals)
 
     def helper_nodes(self) -> list:
         return [self.viz.helper] if self.viz.helper is not None else []
@@ -582,34 +644,13 @@ class PlantNode(Node):
 
     def _watchdog(self) -> None:
         now = time.monotonic()
-        self._check_foreign(now)
+        msg = self.graph.check_foreign(now, self.lock)
+        if msg is not None:
+            self._publish_status(msg)
         ep = self.lock.ep
-        ready = ep.number == 0 and self.values["autostart"] and self._controllers_there()
+        ready = ep.number == 0 and self.values["autostart"] and \
+            self.graph.controllers_there(self.values["min_subscribers"])
         self._carry_out(self.lock.watch(now, ready))
-
-    def _controllers_there(self) -> bool:
-        return bool(self.count_publishers("thrust") and self.count_publishers("torque")
-                    and self.count_subscribers("episode_time")
-                    and self.count_subscribers("state") >= self.values["min_subscribers"])
-
-    def _check_foreign(self, now: float) -> None:
-        """Which lockstep topics have more than one publisher (every 0.1 s)."""
-        if now - self._foreign_checked < FOREIGN_CHECK_PERIOD:
-            return
-        self._foreign_checked = now
-        found = foreign_publishers(
-            self, WATCHED + (("record_ack",) if self.values["record_window"] else ()))
-        hold = self.lock.foreign
-        if not hold.update(found, now):
-            return
-        if found:
-            msg = f"held: foreign publishers on {hold.describe()}"
-            self.get_logger().warning(msg + " (their messages are refused)")
-        else:
-            ep = self.lock.ep
-            msg = "running" if ep.running else (ep.outcome or "waiting")
-            self.get_logger().info("no foreign publishers left")
-        self._publish_status(msg)
 
     # -- publishing ----------------------------------------------------------------------
     def _send_tick(self, episode_time: bool = True) -> None:
@@ -634,18 +675,8 @@ class PlantNode(Node):
             self.values, not self.lockstep))
 
     # -- commands ------------------------------------------------------------------------
-    def _on_thrust(self, data: bytes) -> None:
-        stamp, u1, why = W.decode_thrust(data, self.plant.params.max_thrust() if self.plant
-                                         else 1e3)
-        if why:
-            self.refusals.refuse(why)
-        self._on_command("thrust", stamp, u1)
-
-    def _on_torque(self, data: bytes) -> None:
-        stamp, tau, why = W.decode_torque(data)
-        if why:
-            self.refusals.refuse(why)
-        self._on_command("torque", stamp, tau)
+    def _max_thrust(self) -> float:
+        return self.plant.params.max_thrust() if self.plant else 1e3
 
     def _on_command(self, key: str, stamp, value) -> None:
         now = time.monotonic()
@@ -657,8 +688,7 @@ class PlantNode(Node):
             if why:
                 self.refusals.refuse(why)
 
-    def _on_ack(self, msg) -> None:
-        ns = msg.sec * 1_000_000_000 + msg.nanosec
+    def _on_ack(self, ns: int) -> None:
         self._carry_out(self.lock.ack(ns, time.monotonic()))
 
     # -- real-time mode ------------------------------------------------------------------
