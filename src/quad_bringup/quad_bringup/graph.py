@@ -255,9 +255,15 @@ def domain_claim_fds(env: dict) -> tuple:
 
 
 def release_domain_id(i: int) -> None:
+    """Let go of a claimed id: its lock file no longer names this process (which may go
+    on living and claiming other ids), and the flock goes with the last process holding
+    it (:func:`domain_claim_fds`)."""
     fd = _DOMAIN_LOCKS.pop(i, None)
     if fd is not None:
-        os.close(fd)
+        try:
+            os.ftruncate(fd, 0)
+        finally:
+            os.close(fd)
 
 
 def rss_mb(pid: int | None = None) -> float:

@@ -48,3 +48,13 @@ def test_two_claims_in_one_process_are_two_ids():
     finally:
         release_domain_id(a)
         release_domain_id(b)
+
+
+def test_a_released_id_can_be_claimed_while_its_first_claimer_lives_on():
+    """The lock file no longer names a process that let go of its id: one long-lived
+    process (a test session, a campaign) picking and releasing ids never takes them all."""
+    domain = pick_domain_id()
+    release_domain_id(domain)
+    assert _free(domain)
+    with open(f"/tmp/quad_domain_{domain}.lock") as f:
+        assert f.read() == ""
