@@ -21,10 +21,15 @@ Writes runs/bench-<time>/bench.json and bench.md:
      interleaved, with the graph's CPU per step (all processes);
   9. the floor: the graph's per-step message pattern (types, sizes, deliveries, read off a
      live flight) through bare rclpy with no control work (floor.py), all in one process,
-     laid out as a composed flight (graph | recorder) and as a separate one.
+     laid out as a composed flight (graph | recorder) and as a separate one;
+  peer. the peer: RotorPy (test/bench/peer.lock, in its own .venv-peer, made on first use;
+     skipped with the reason when it cannot be made) flying its SE3 controller on our
+     helix (peer.py), interleaved with composed flights and the in-process loop: the ratio
+     composed / RotorPy of real-time factors against issue 20's target (PEER_TARGET).
 Section 2 flies the graph three ways in one run, interleaved: separate processes (./quad
 fly), composed (./quad fly --compose: one container process), in-process (no ROS).
-Options: --quick (shorter runs), --paper (also the paper-preset study), --only N,N.
+Options: --quick (shorter runs), --paper (also the paper-preset study), --only N,N (or
+the sections as arguments: ``./quad bench peer``, ``./quad bench 2 peer``).
 """
 from __future__ import annotations
 
@@ -177,14 +182,19 @@ def stage_breakdown(duration) -> dict:
     return out
 
 
+def inprocess_flight(duration):
+    """(wall s, FlightLog) of the default flight's objects composed in one process."""
+    t0 = time.perf_counter()
+    log = fly_inprocess(Plant(PAPER), Helix(), BacksteppingController(1.8, 9.81, TUNED_GAINS),
+                        LpvMpc(tuned_mpc()), duration, 0.01)
+    return time.perf_counter() - t0, log
+
+
 def bench_cycle(duration, tmp) -> dict:
     walls = []
     for _ in range(3):                  # best of 3: the machine is shared
-        t0 = time.perf_counter()
-        log = fly_inprocess(Plant(PAPER), Helix(),
-                            BacksteppingController(1.8, 9.81, TUNED_GAINS),
-                            LpvMpc(tuned_mpc()), duration, 0.01)
-        walls.append(time.perf_counter() - t0)
+        wall, log = inprocess_flight(duration)
+        walls.append(wall)
     wall_in = min(walls)
     # Median of 3 flights each, interleaved: one flight on a shared machine is noise.
     full, bare, comp = [], [], []
@@ -265,6 +275,49 @@ def bench_floor(tmp, cycle: dict | None, steps=2000, runs=3) -> dict:
         out["composed_over_floor"] = cycle["composed_ms_per_step"] / out["ms_per_step"]["composed"]
         out["graph_over_floor"] = cycle["graph_ms_per_step"] / out["ms_per_step"]["separate"]
     return out
+
+
+# Issue 20's figure for the composed graph: this many times RotorPy's real-time factor.
+PEER_TARGET = 5.0
+
+
+def bench_peer(duration, tmp, runs=3) -> dict:
+    """RotorPy's SE3 loop on our helix (peer.py, in .venv-peer) against the composed graph
+    and the in-process loop, interleaved: ``runs`` of each in turn, medians. Skipped, with
+    the reason, when .venv-peer cannot be made (offline): never a figure without a run."""
+    import peer
+    py, why = peer.ensure_venv()
+    if py is None:
+        return {"skipped": why}
+    spec = peer.flight_spec(duration)
+    rotor, comp, inproc = [], [], []
+    for i in range(runs):
+        rotor.append(peer.fly(py, spec))
+        comp.append(fly_graph(duration, tmp, f"peer_composed{i}", extra=("--compose",)))
+        wall, log = inprocess_flight(duration)
+        inproc.append({"real_time_factor": duration / wall, "outcome": log.outcome})
+
+    def med(runs, key="real_time_factor"):
+        return float(np.median([f[key] for f in runs]))
+    rtf_peer, rtf_comp, rtf_in = med(rotor), med(comp), med(inproc)
+    first = rotor[0]
+    return {"spec": spec, "duration_s": duration,
+            "rotorpy_rtf": rtf_peer, "rotorpy_ms_per_step": med(rotor, "ms_per_step"),
+            "rotorpy_rtf_runs": [f["real_time_factor"] for f in rotor],
+            "rotorpy": {k: first[k] for k in ("rotorpy", "numpy", "scipy", "python", "vehicle",
+                                              "sim_rate_hz", "steps", "sim_s")},
+            "rotorpy_exits": [f["exit"] for f in rotor],
+            "rotorpy_max_error_after_5s_m": max(f["max_error_after_5s_m"] for f in rotor),
+            "composed_rtf": rtf_comp, "composed_ms_per_step": 10.0 / rtf_comp,
+            "composed_rtf_runs": [f["real_time_factor"] for f in comp],
+            "composed_cpu_ms_per_step": med(comp, "cpu_ms_per_step"),
+            "composed_outcomes": [f["exit_status"] for f in comp],
+            "inprocess_rtf": rtf_in, "inprocess_rtf_runs": [f["real_time_factor"] for f in inproc],
+            "inprocess_outcomes": [f["outcome"] for f in inproc],
+            "composed_over_rotorpy": rtf_comp / rtf_peer,
+            "inprocess_over_rotorpy": rtf_in / rtf_peer,
+            "target_composed_over_rotorpy": PEER_TARGET,
+            "target_met": rtf_comp / rtf_peer >= PEER_TARGET}
 
 
 def bench_dds(duration, tmp, runs=3) -> dict:
@@ -449,6 +502,10 @@ def bench_ga(tmp, episodes=6) -> dict:
 
 def markdown(r: dict) -> str:
     L = ["# ./quad bench", ""]
+    mc = r.get("machine", {})
+    if mc:
+        L += [f"Machine: {mc.get('cpus')} cores, {mc.get('cpu_model') or 'CPU model unknown'}.",
+              ""]
     if "mpc" in r:
         L += ["## MPC step (LPV update + solve), tuned weights, 100 Hz flight inputs", "",
               ("| Np | condensed, warm median / p99 / mean (us) | cold median / p99 (us) "
@@ -492,6 +549,36 @@ def markdown(r: dict) -> str:
                    "| total |"), "|---|---|---|---|---|---|",
                   (f"| {st['trajectory']:.1f} | {st['backstepping']:.1f} | {st['mpc']:.1f} | "
                    f"{st['plant']:.1f} | {st['rest_of_loop']:.1f} | {st['total']:.1f} |"), ""]
+    if "peer" in r:
+        pe = r["peer"]
+        L += ["## The peer: RotorPy's SE3 loop on the same helix", ""]
+        if "skipped" in pe:
+            L += [f"Skipped: {pe['skipped']}", ""]
+        else:
+            rp, sp = pe["rotorpy"], pe["spec"]
+
+            def runs(key):
+                return ", ".join(f"{v:.1f}" for v in pe[key])
+            L += [(f"{pe['duration_s']:g} s of our helix (radius {sp['helix']['radius']:g} m, "
+                   f"period {sp['helix']['period']:g} s, climb {sp['helix']['climb_rate']:g} "
+                   f"m/s) from {tuple(sp['initial_position'])}, control at "
+                   f"{1 / sp['control_period']:g} Hz; RotorPy {rp['rotorpy']} "
+                   f"({rp['vehicle']}, its SE3Control, {rp['steps']} steps at "
+                   f"{rp['sim_rate_hz']:g} Hz, exits {', '.join(sorted(set(pe['rotorpy_exits'])))}, "
+                   f"max position error after 5 s {pe['rotorpy_max_error_after_5s_m']:.3f} m). "
+                   "Medians of 3, interleaved."), "",
+                  "| | real-time factor (runs) | ms per step |", "|---|---|---|",
+                  (f"| RotorPy: Environment.run, SE3Control, solve_ivp | {pe['rotorpy_rtf']:.2f} "
+                   f"({runs('rotorpy_rtf_runs')}) | {pe['rotorpy_ms_per_step']:.2f} |"),
+                  (f"| composed graph (--compose) | {pe['composed_rtf']:.2f} "
+                   f"({runs('composed_rtf_runs')}) | {pe['composed_ms_per_step']:.2f} (CPU "
+                   f"{pe['composed_cpu_ms_per_step']:.2f}) |"),
+                  (f"| same objects in one process, no ROS | {pe['inprocess_rtf']:.1f} "
+                   f"({runs('inprocess_rtf_runs')}) | {10.0 / pe['inprocess_rtf']:.2f} |"), "",
+                  (f"Composed / RotorPy: **{pe['composed_over_rotorpy']:.2f}x** (target "
+                   f"{pe['target_composed_over_rotorpy']:g}x: "
+                   f"{'met' if pe['target_met'] else 'not met'}); in-process / RotorPy "
+                   f"{pe['inprocess_over_rotorpy']:.1f}x."), ""]
     if "executor" in r:
         e = r["executor"]
         L += ["## Profile-driven pass: executor", "",
@@ -563,18 +650,39 @@ def markdown(r: dict) -> str:
     return "\n".join(L)
 
 
+SECTIONS = ("1", "2", "3", "4", "5", "6", "7", "8", "9", "peer")
+
+
+def machine() -> dict:
+    """Cores and CPU model of this machine (the figures hold for it only)."""
+    model = ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpus": os.cpu_count(), "cpu_model": model}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--paper", action="store_true")
-    ap.add_argument("--only", default="1,2,3,4,5,6,7,8,9")
+    ap.add_argument("sections", nargs="*", metavar="SECTION",
+                    help=f"sections to run (as --only): {', '.join(SECTIONS)}")
+    ap.add_argument("--only", default=",".join(SECTIONS))
     ap.add_argument("--runs-dir", default="runs")
     a = ap.parse_args(argv)
-    only = set(a.only.split(","))
+    only = set(a.sections) if a.sections else set(a.only.split(","))
+    if only - set(SECTIONS):
+        ap.error(f"no section {', '.join(sorted(only - set(SECTIONS)))} "
+                 f"(the sections: {', '.join(SECTIONS)})")
     out = Path(a.runs_dir) / dt.datetime.now().strftime("bench-%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     dur = 10.0 if a.quick else 20.0
-    r: dict = {"machine": {"cpus": os.cpu_count()}}
+    r: dict = {"machine": machine()}
     say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
     if "1" in only:
         say("bench: MPC step")
@@ -600,6 +708,9 @@ def main(argv=None) -> int:
     if "9" in only:
         say("bench: bare-rclpy floor")
         r["floor"] = bench_floor(out, r.get("cycle"))
+    if "peer" in only:
+        say("bench: the peer (RotorPy)")
+        r["peer"] = bench_peer(dur, out)
     if "4" in only:
         say("bench: GA throughput")
         r["ga"] = bench_ga(out, 4 if a.quick else 6)
