@@ -290,6 +290,7 @@ def bench_peer(duration, tmp, runs=3) -> dict:
     if py is None:
         return {"skipped": why}
     spec = peer.flight_spec(duration)
+    load = [os.getloadavg()[0]]
     rotor, comp, inproc = [], [], []
     for i in range(runs):
         rotor.append(peer.fly(py, spec))
@@ -299,10 +300,13 @@ def bench_peer(duration, tmp, runs=3) -> dict:
 
     def med(runs, key="real_time_factor"):
         return float(np.median([f[key] for f in runs]))
+    load.append(os.getloadavg()[0])
     rtf_peer, rtf_comp, rtf_in = med(rotor), med(comp), med(inproc)
     first = rotor[0]
     return {"spec": spec, "duration_s": duration,
+            "load_average_1min": load,
             "rotorpy_rtf": rtf_peer, "rotorpy_ms_per_step": med(rotor, "ms_per_step"),
+            "rotorpy_cpu_ms_per_step": med(rotor, "cpu_ms_per_step"),
             "rotorpy_rtf_runs": [f["real_time_factor"] for f in rotor],
             "rotorpy": {k: first[k] for k in ("rotorpy", "numpy", "scipy", "python", "vehicle",
                                               "sim_rate_hz", "steps", "sim_s")},
@@ -316,6 +320,8 @@ def bench_peer(duration, tmp, runs=3) -> dict:
             "inprocess_outcomes": [f["outcome"] for f in inproc],
             "composed_over_rotorpy": rtf_comp / rtf_peer,
             "inprocess_over_rotorpy": rtf_in / rtf_peer,
+            "rotorpy_cpu_over_composed_cpu": med(rotor, "cpu_ms_per_step")
+            / med(comp, "cpu_ms_per_step"),
             "target_composed_over_rotorpy": PEER_TARGET,
             "target_met": rtf_comp / rtf_peer >= PEER_TARGET}
 
@@ -566,10 +572,13 @@ def markdown(r: dict) -> str:
                    f"({rp['vehicle']}, its SE3Control, {rp['steps']} steps at "
                    f"{rp['sim_rate_hz']:g} Hz, exits {', '.join(sorted(set(pe['rotorpy_exits'])))}, "
                    f"max position error after 5 s {pe['rotorpy_max_error_after_5s_m']:.3f} m). "
-                   "Medians of 3, interleaved."), "",
+                   "Medians of 3, interleaved; load average "
+                   f"{pe['load_average_1min'][0]:.1f} before, "
+                   f"{pe['load_average_1min'][1]:.1f} after."), "",
                   "| | real-time factor (runs) | ms per step |", "|---|---|---|",
                   (f"| RotorPy: Environment.run, SE3Control, solve_ivp | {pe['rotorpy_rtf']:.2f} "
-                   f"({runs('rotorpy_rtf_runs')}) | {pe['rotorpy_ms_per_step']:.2f} |"),
+                   f"({runs('rotorpy_rtf_runs')}) | {pe['rotorpy_ms_per_step']:.2f} (CPU "
+                   f"{pe['rotorpy_cpu_ms_per_step']:.2f}) |"),
                   (f"| composed graph (--compose) | {pe['composed_rtf']:.2f} "
                    f"({runs('composed_rtf_runs')}) | {pe['composed_ms_per_step']:.2f} (CPU "
                    f"{pe['composed_cpu_ms_per_step']:.2f}) |"),
@@ -578,7 +587,8 @@ def markdown(r: dict) -> str:
                   (f"Composed / RotorPy: **{pe['composed_over_rotorpy']:.2f}x** (target "
                    f"{pe['target_composed_over_rotorpy']:g}x: "
                    f"{'met' if pe['target_met'] else 'not met'}); in-process / RotorPy "
-                   f"{pe['inprocess_over_rotorpy']:.1f}x."), ""]
+                   f"{pe['inprocess_over_rotorpy']:.1f}x; CPU per step, RotorPy / composed "
+                   f"(all its processes): {pe['rotorpy_cpu_over_composed_cpu']:.2f}x."), ""]
     if "executor" in r:
         e = r["executor"]
         L += ["## Profile-driven pass: executor", "",

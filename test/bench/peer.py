@@ -51,6 +51,13 @@ def python_of(venv: Path) -> Path:
     return venv / "bin" / "python"
 
 
+def clean_env() -> dict:
+    """The environment without the stack's Python and ROS paths: nothing of the workspace
+    (install/ on PYTHONPATH, the ament index) reaches .venv-peer, its pip or RotorPy."""
+    return {k: v for k, v in os.environ.items()
+            if k not in ("PYTHONPATH", "VIRTUAL_ENV", "AMENT_PREFIX_PATH")}
+
+
 def ensure_venv(venv: Path = VENV, lock: Path = LOCK, timeout: float = 900.0):
     """(python of ``venv``, None) once ``venv`` holds exactly ``lock``'s packages, else
     (None, why not). Creates or re-installs it only when ``lock`` changed since."""
@@ -73,7 +80,7 @@ def ensure_venv(venv: Path = VENV, lock: Path = LOCK, timeout: float = 900.0):
     try:
         if not py.exists():
             p = subprocess.run([sys.executable, "-m", "venv", "--clear", str(venv)],
-                               capture_output=True, text=True, timeout=300)
+                               env=clean_env(), capture_output=True, text=True, timeout=300)
             if p.returncode:
                 shutil.rmtree(venv, ignore_errors=True)
                 return failed(f"python -m venv {venv}", p)
@@ -83,12 +90,12 @@ def ensure_venv(venv: Path = VENV, lock: Path = LOCK, timeout: float = 900.0):
         p = subprocess.run([str(py), "-m", "pip", "install", "--quiet",
                             "--disable-pip-version-check", "--no-deps", "--timeout", "30",
                             "--retries", "2", "-r", str(lock)],
-                           capture_output=True, text=True, timeout=timeout)
+                           env=clean_env(), capture_output=True, text=True, timeout=timeout)
         if p.returncode:
             return failed(f"pip install -r {lock.name}", p)
         p = subprocess.run([str(py), "-c", "import rotorpy.environments, "
                             "rotorpy.controllers.quadrotor_control"],
-                           capture_output=True, text=True, timeout=300)
+                           env=clean_env(), capture_output=True, text=True, timeout=300)
         if p.returncode:
             return failed("import rotorpy", p)
     except subprocess.TimeoutExpired as e:
@@ -123,9 +130,7 @@ def flight_spec(duration: float, config: str = "tuned", seed: int = 0) -> dict:
 
 def fly(python: Path, spec: dict, timeout: float = 1800.0) -> dict:
     """One RotorPy flight in ``python`` (.venv-peer's): the JSON peer_rotorpy.py prints."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "VIRTUAL_ENV", "AMENT_PREFIX_PATH")}
-    p = subprocess.run([str(python), str(RUNNER), json.dumps(spec)], env=env,
+    p = subprocess.run([str(python), str(RUNNER), json.dumps(spec)], env=clean_env(),
                        capture_output=True, text=True, timeout=timeout)
     if p.returncode:
         tail = " | ".join(p.stderr.strip().splitlines()[-3:])

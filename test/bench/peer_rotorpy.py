@@ -2,8 +2,8 @@
 
 ``python peer_rotorpy.py SPEC_JSON`` (bench.py's ``peer`` section, through peer.py) prints
 one JSON object: RotorPy's version, the simulated and wall seconds of one
-``Environment.run`` and their ratio (the real-time factor), the exit status and the
-tracking error. SPEC_JSON (peer.flight_spec): ``helix`` (our quad_trajectory Helix's fields,
+``Environment.run`` and their ratio (the real-time factor), its CPU time per step, the exit
+status and the tracking error. SPEC_JSON (peer.flight_spec): ``helix`` (our quad_trajectory Helix's fields,
 read from the default config), ``duration`` s, ``control_period`` s, ``initial_position``
 (the plant's), ``vehicle`` (a module of rotorpy.vehicles: ``crazyflie`` is RotorPy's own
 example vehicle), ``seed``.
@@ -68,10 +68,10 @@ def fly(spec: dict) -> dict:
     env = Environment(vehicle=Multirotor(params, initial_state=start),
                       controller=SE3Control(params), trajectory=traj,
                       sim_rate=1.0 / spec["control_period"])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = env.run(t_final=spec["duration"], terminate=False, plot=False, animate_bool=False,
                   verbose=False)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = res["time"]
     err = np.linalg.norm(res["state"]["x"] - res["flat"]["x"], axis=1)
     late = t >= min(5.0, float(t[-1]))
@@ -79,7 +79,8 @@ def fly(spec: dict) -> dict:
             "python": sys.version.split()[0], "vehicle": spec["vehicle"],
             "sim_rate_hz": env.sim_rate, "steps": int(len(t) - 1), "sim_s": float(t[-1]),
             "wall_s": wall, "real_time_factor": float(t[-1]) / wall,
-            "ms_per_step": 1e3 * wall / max(1, len(t) - 1), "exit": res["exit"].name,
+            "ms_per_step": 1e3 * wall / max(1, len(t) - 1),
+            "cpu_ms_per_step": 1e3 * cpu / max(1, len(t) - 1), "exit": res["exit"].name,
             "max_error_after_5s_m": float(err[late].max()), "final_error_m": float(err[-1])}
 
 
