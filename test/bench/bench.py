@@ -144,8 +144,12 @@ BARE = ("--no-record", "--set", "quad_sim.viz_period=0.0")
 def fly_graph(duration, tmp: Path, name: str, env=None, extra=()) -> dict:
     cmd = [sys.executable, "-m", "quad_bringup.launcher", "--duration", str(duration),
            "--runs-dir", str(tmp), "--name", name, "--no-plots", "--quiet", *extra]
-    subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1800)
-    return json.loads((tmp / name / "summary.json").read_text())
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=1800)
+    summary = tmp / name / "summary.json"
+    if not summary.exists():            # the launcher failed before its run folder was written
+        tail = [ln for ln in p.stderr.strip().splitlines() if ln.strip()][-1:] or ["no output"]
+        raise RuntimeError(f"fly {name} exited {p.returncode} with no summary.json: {tail[0]}")
+    return json.loads(summary.read_text())
 
 
 class _Timed:
