@@ -567,14 +567,15 @@ def markdown(r: dict) -> str:
         else:
             rp, sp = pe["rotorpy"], pe["spec"]
 
-            def runs(key):
-                return ", ".join(f"{v:.1f}" for v in pe[key])
+            def runs(key, digits=2):
+                return ", ".join(f"{v:.{digits}f}" for v in pe[key])
             L += [(f"{pe['duration_s']:g} s of our helix (radius {sp['helix']['radius']:g} m, "
                    f"period {sp['helix']['period']:g} s, climb {sp['helix']['climb_rate']:g} "
                    f"m/s) from {tuple(sp['initial_position'])}, control at "
                    f"{1 / sp['control_period']:g} Hz; RotorPy {rp['rotorpy']} "
                    f"({rp['vehicle']}, its SE3Control, {rp['steps']} steps at "
-                   f"{rp['sim_rate_hz']:g} Hz, exits {', '.join(sorted(set(pe['rotorpy_exits'])))}, "
+                   f"{rp['sim_rate_hz']:g} Hz, exits "
+                   f"{', '.join(sorted(set(pe['rotorpy_exits'])))}, "
                    f"max position error after 5 s {pe['rotorpy_max_error_after_5s_m']:.3f} m). "
                    "Medians of 3, interleaved; load average "
                    f"{pe['load_average_1min'][0]:.1f} before, "
@@ -587,7 +588,7 @@ def markdown(r: dict) -> str:
                    f"({runs('composed_rtf_runs')}) | {pe['composed_ms_per_step']:.2f} (CPU "
                    f"{pe['composed_cpu_ms_per_step']:.2f}) |"),
                   (f"| same objects in one process, no ROS | {pe['inprocess_rtf']:.1f} "
-                   f"({runs('inprocess_rtf_runs')}) | {10.0 / pe['inprocess_rtf']:.2f} |"), "",
+                   f"({runs('inprocess_rtf_runs', 1)}) | {10.0 / pe['inprocess_rtf']:.2f} |"), "",
                   (f"Composed / RotorPy: **{pe['composed_over_rotorpy']:.2f}x** (target "
                    f"{pe['target_composed_over_rotorpy']:g}x: "
                    f"{'met' if pe['target_met'] else 'not met'}); in-process / RotorPy "

@@ -3,10 +3,10 @@
 ``python peer_rotorpy.py SPEC_JSON`` (bench.py's ``peer`` section, through peer.py) prints
 one JSON object: RotorPy's version, the simulated and wall seconds of one
 ``Environment.run`` and their ratio (the real-time factor), its CPU time per step, the exit
-status and the tracking error. SPEC_JSON (peer.flight_spec): ``helix`` (our quad_trajectory Helix's fields,
-read from the default config), ``duration`` s, ``control_period`` s, ``initial_position``
-(the plant's), ``vehicle`` (a module of rotorpy.vehicles: ``crazyflie`` is RotorPy's own
-example vehicle), ``seed``.
+status and the tracking error. SPEC_JSON (peer.flight_spec): ``helix`` (our
+quad_trajectory Helix's fields, read from the default config), ``duration`` s,
+``control_period`` s, ``initial_position`` (the plant's), ``vehicle`` (a module of
+rotorpy.vehicles: ``crazyflie`` is RotorPy's own example vehicle), ``seed``.
 
 Only numpy and the standard library at import: :class:`HelixFlatOutputs` is unit-tested
 in the stack's venv (test_peer_helix.py), where RotorPy is not installed.
