@@ -2,6 +2,7 @@
 real run folders."""
 from __future__ import annotations
 
+from contextlib import contextmanager
 import json
 from pathlib import Path
 import subprocess
@@ -19,6 +20,18 @@ def _cmd(tmp_path, name, *args):
 def _result(p, tmp_path, name):
     run = tmp_path / name
     return p, run, json.loads((run / "summary.json").read_text())
+
+
+@contextmanager
+def cpu_hogs(n: int = 2):
+    """``n`` CPU-bound processes beside the test, for as long as the block runs."""
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
 
 
 def fly(tmp_path, name, *args, timeout=600):

@@ -10,7 +10,7 @@ import signal
 import subprocess
 
 from cli import ros2
-from flights import _cmd, fly
+from flights import _cmd, cpu_hogs, fly
 from harness import wait_for
 from quad_bringup.graph import NODES, ContainerProcess, node_args, stop_all
 
@@ -153,7 +153,7 @@ def test_a_composed_flight_under_two_cpu_hogs_and_an_intruder_is_the_separate_fl
     """The record contract holds composed: two CPU hogs beside the container and a foreign
     publisher on state, reference, thrust and torque for 2 s, and the flight is still the
     separate graph's unloaded flight, byte for byte, with every step recorded."""
-    from test_hostile import _fly_with_intruder, cpu_hogs
+    from test_hostile import _fly_with_intruder
     args = ("--duration", "20")
     p, clean, s = fly(tmp_path, "clean", *args, "--no-plots")
     assert p.returncode == 0 and s["record"]["complete"], p.stderr[-2000:]

@@ -1,11 +1,17 @@
 """The estimator in the loop over the graph (./quad fly --estimator ekf): the plant's IMU
 and motion capture, fused by quad_estimator's node, fly the helix; the record holds every
 step of every lockstep topic including imu; two flights at once fly identically; the
-figure of the estimate against the truth."""
+figure of the estimate against the truth; under two CPU hogs, in separate processes and
+composed, the record stays complete and the flight the unloaded one."""
 from __future__ import annotations
 
-from flights import fly_at_once
+import pytest
+
+from flights import cpu_hogs, fly, fly_at_once
+from quad_core.contract import ESTIMATOR, STEPPED, publishers
 from quad_sim.sensors import PRIMEX13
+
+HOGGED = ("--duration", "15", "--estimator", "ekf", "--no-plots")
 
 
 def test_helix_on_the_estimator_finishes_with_a_complete_record_and_small_errors(tmp_path):
@@ -34,3 +40,37 @@ def test_helix_on_the_estimator_finishes_with_a_complete_record_and_small_errors
     print({k: f"{v:.3g}" for k, v in s.items() if k.startswith("estimation_")})
     # The estimate against the truth with its +-3 sigma band, from the recording.
     assert (run_a / "fig8_estimation.png").stat().st_size > 10_000
+
+
+@pytest.fixture(scope="module")
+def unloaded_on_the_estimator(tmp_path_factory):
+    """The reference: the 15 s helix on the estimator with nothing else to do."""
+    tmp = tmp_path_factory.mktemp("unloaded")
+    p, run, s = fly(tmp, "unloaded", *HOGGED)
+    assert p.returncode == 0, p.stderr
+    assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
+    return run
+
+
+@pytest.mark.parametrize("compose", [False, True], ids=["separate", "composed"])
+def test_the_record_on_the_estimator_is_complete_under_two_cpu_hogs(
+        tmp_path, unloaded_on_the_estimator, compose):
+    """Two CPU-bound processes beside a lockstep flight on the estimator (2 cores): every
+    step of every lockstep topic of that graph, the estimator's state among them, is in
+    flight.mcap, and the flight is the unloaded one, byte for byte."""
+    with cpu_hogs(2):
+        p, run, s = fly(tmp_path, "loaded", *HOGGED, *(["--compose"] if compose else []))
+    assert p.returncode == 0, p.stderr[-3000:]
+    assert s["exit_status"] == "finished", s["message"]
+    assert set(s["node_exit_codes"].values()) == {0}, s["node_exit_codes"]
+    rec = s["record"]
+    assert rec["complete"], rec["problem"]
+    assert rec["rows"] == s["samples"] == 1501 and rec["missing_steps"] == 0
+    graph = publishers(estimator="ekf")
+    assert graph["state"] == ESTIMATOR
+    stepped = {f"/{t}" for t in STEPPED if t in graph} | {"/ground_truth"}
+    assert {"/imu", "/state"} <= stepped
+    assert set(rec["mcap_stamps"]) == stepped, rec["mcap_stamps"]
+    assert all(n == 1501 for n in rec["mcap_stamps"].values()), rec["mcap_stamps"]
+    assert (run / "flight.csv").read_bytes() == \
+        (unloaded_on_the_estimator / "flight.csv").read_bytes()

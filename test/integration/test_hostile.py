@@ -11,31 +11,18 @@ import signal
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from flights import fly, processes_in_domain
+from flights import cpu_hogs, fly, processes_in_domain
 from harness import wait_for
 from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
 from quad_bringup.recorder import read_csv
 
 TOOLS = Path(__file__).parent / "tools"
-
-
-@contextmanager
-def cpu_hogs(n: int = 2):
-    """``n`` CPU-bound processes beside the test, for as long as the block runs."""
-    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
-    try:
-        yield
-    finally:
-        for h in hogs:
-            h.kill()
-            h.wait()
 
 
 @pytest.fixture(scope="module")
