@@ -144,10 +144,8 @@ def test_two_tunes_started_together_get_a_run_folder_each(tmp_path):
      "--scheduler: attach drives graphs from this machine's local workers"),
     ("tuner", ["--batch", "0"], "batch out of range. Min: 1"),
     ("tuner", ["--estimator", "ukf"], "estimator 'ukf': one of ekf"),
-    ("tuner", ["--estimator", "ekf", "--workers", "0", "--attach", "{domain}"],
-     "workers 0: episodes on the estimator fly on spawned graphs only"),
-    ("compare", ["--conditions", "nominal,sensors", "--workers", "0", "--attach", "{domain}"],
-     "--workers 0: episodes on the estimator fly on spawned graphs only"),
+    ("worker_graph", ["--domain-id", "{domain}", "--estimator", "ukf"],
+     "--estimator 'ukf': one of ekf"),
 ])
 def test_a_setting_that_cannot_work_is_one_line_and_exit_2_for_every_coordinator(
         tmp_path, name, args, why):
@@ -203,6 +201,53 @@ def test_tune_and_compare_fly_on_one_attached_worker_graph(tmp_path):
         code = g.wait(60)
         release_domain_id(domain)
     assert code == 0, g.stderr.read()
+
+
+def test_an_attached_worker_graph_on_the_estimator_flies_the_sensors_condition(tmp_path):
+    """worker_graph --estimator ekf: compare --workers 0 --attach flies its sensors episode
+    on that graph (the estimation errors of the estimate it flew on); a tuning without the
+    estimator is refused that graph, and a campaign on the estimator a graph without it."""
+    domain, plain = pick_domain_id(), pick_domain_id()
+    graphs = [subprocess.Popen([exe("worker_graph"), "--domain-id", str(d), *args],
+                               env=graph_env(d), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+              for d, args in ((domain, ["--estimator", "ekf"]), (plain, []))]
+    try:
+        assert f"backstepping+mpc on the estimator ekf in ROS_DOMAIN_ID {domain}" in \
+            graphs[0].stdout.readline()
+        assert f"backstepping+mpc in ROS_DOMAIN_ID {plain}" in graphs[1].stdout.readline()
+        c = run("compare", "--pairs", "backstepping+mpc", "--trajectories", "hover",
+                "--conditions", "sensors", "--seeds", "1", "--duration", "6",
+                "--workers", "0", "--attach", str(domain), "--no-plots",
+                "--output-dir", str(tmp_path / "compare"), timeout=300)
+        assert c.returncode == 0, c.stderr[-2000:]
+        assert f"domain {domain} flies backstepping+mpc on the estimator ekf" in c.stderr
+        out = Path(c.stdout.strip())
+        sensors = json.loads((out / "episodes.json").read_text())[
+            "backstepping+mpc/hover/sensors/1"]
+        assert sensors["outcome"] == "finished" and sensors["steps"] == 600, sensors
+        where = json.loads((out / "timing.json").read_text())["episodes_per_worker"]
+        assert [w for w in where if w.endswith(f"domain {domain} (attached)")] == list(where)
+        est = [v for k, v in sensors.items() if k.startswith("estimation_max_abs_err_")]
+        assert len(est) == 9 and all(0.0 < v < 0.01 for v in est), sensors
+        t = run("tuner", *SMALL_TUNE, "--workers", "0", "--attach", str(domain),
+                "--output-dir", str(tmp_path / "tune"), timeout=REFUSAL_TIMEOUT)
+        assert_one_line_exit_2(t, f"the worker graph in domain {domain} flies "
+                                  f"backstepping+mpc on the estimator ekf, not the tuned "
+                                  f"backstepping+mpc without an estimator")
+        r = run("compare", "--conditions", "sensors", "--workers", "0", "--attach",
+                str(plain), "--output-dir", str(tmp_path / "refused"))
+        assert_one_line_exit_2(r, "--workers 0: episodes on the estimator ekf fly on "
+                                  "spawned graphs or on attached ones started with it")
+        assert not (tmp_path / "tune").exists() and not (tmp_path / "refused").exists()
+        assert all(g.poll() is None for g in graphs)
+    finally:
+        for g in graphs:
+            g.send_signal(signal.SIGINT)
+        codes = [g.wait(60) for g in graphs]
+        release_domain_id(domain)
+        release_domain_id(plain)
+    assert codes == [0, 0], [g.stderr.read()[-2000:] for g in graphs]
 
 
 def test_a_tuner_drops_an_attached_graph_it_lost_and_flies_its_candidate_again(tmp_path):

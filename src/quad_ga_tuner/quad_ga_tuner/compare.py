@@ -90,8 +90,6 @@ def options(argv=None):
         if a.workers == 0 and not a.attach_list and not a.scheduler:
             raise ValueError("need --workers >= 1 or --attach")
         opt.workers(a.workers, a.attach_list or a.scheduler, "--workers")
-        opt.estimator_graphs(any(C.estimator(c) for c in a.condition_list), a.workers,
-                             a.scheduler, "--workers")
         if a.name is not None:
             check_name(a.name)
         opt.output_dir(a.output_dir, "--output-dir")
@@ -106,7 +104,7 @@ def tune_pairs(a, out: Path, say, stop, engine, remote: list) -> dict:
     from quad_ga_tuner.tuner_node import DEFAULTS, tune
     gains = {}
     for pos, att in a.pair_list:
-        attach = ",".join(str(d) for d, p in remote if p == (pos, att))
+        attach = ",".join(str(d) for d, kind in remote if kind == (pos, att, ""))
         o = dict(DEFAULTS, position=pos, attitude=att, tune="both", mode="joint",
                  episodes=a.tune_episodes, workers=a.workers, attach=attach,
                  scheduler=a.scheduler, seed=a.tune_seed,
@@ -122,10 +120,16 @@ def tune_pairs(a, out: Path, say, stop, engine, remote: list) -> dict:
 
 
 def attached_pairs(a) -> list:
-    """[(domain, (position, attitude))] of the ``--attach`` graphs; LookupError naming a
-    domain where none shows up within options.ATTACH_PROBE_S s."""
-    from quad_ga_tuner.episodes import graph_pair
-    return [(d, graph_pair(d, timeout=opt.ATTACH_PROBE_S)) for d in a.attach_list]
+    """[(domain, (position, attitude, estimator))] of the ``--attach`` graphs
+    (episodes.graph_kind); LookupError naming a domain where none shows up within
+    options.ATTACH_PROBE_S s; OptionError when the conditions' estimator has no graph
+    (options.estimator_graphs)."""
+    from quad_ga_tuner.episodes import graph_kind
+    remote = [(d, graph_kind(d, timeout=opt.ATTACH_PROBE_S)) for d in a.attach_list]
+    for est in dict.fromkeys(C.estimator(c) for c in a.condition_list):
+        opt.estimator_graphs(est, a.workers, a.scheduler, [k[2] for _, k in remote],
+                             "--workers")
+    return remote
 
 
 def logs_of(ep) -> str:
@@ -138,7 +142,8 @@ def logs_of(ep) -> str:
 def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, remote: list,
                engine) -> tuple:
     """Fly ``episodes`` on the engine (quad_ga_tuner.engine): its workers' own graphs and
-    the ``remote`` ones ((domain, pair) of :func:`attached_pairs`); (results: key ->
+    the ``remote`` ones ((domain, (position, attitude, estimator)) of
+    :func:`attached_pairs`); (results: key ->
     metrics, kept tables, timing). The results are put together in the matrix's order."""
     from quad_ga_tuner.engine import Job, Progress
     attached = dict(remote)
@@ -205,11 +210,11 @@ def run(a, say, stop) -> int:
     from quad_bringup.runfolder import make_run_dir
     try:
         remote = attached_pairs(a)
-    except LookupError as e:
+    except (LookupError, opt.OptionError) as e:
         say(f"compare: {e}")
         return 2
-    for d, (p, t) in remote:
-        say(f"compare: domain {d} flies {p}+{t}")
+    for d, (p, t, est) in remote:
+        say(f"compare: domain {d} flies {p}+{t}" + (f" on the estimator {est}" if est else ""))
     try:
         out = make_run_dir(a.output_dir, a.name, "compare")
     except FileExistsError:

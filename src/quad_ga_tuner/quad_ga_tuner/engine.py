@@ -77,14 +77,15 @@ class Engine:
     def names(self) -> set:
         return {w["name"] for w in self.client.scheduler_info()["workers"].values()}
 
-    def where(self, pair: tuple, attached_pairs: dict, estimator: str = "") -> list | None:
-        """The engine workers that may fly ``pair`` (with ``estimator``): the spawning ones
-        and the attached graphs of that pair (an attached graph has no estimator); None
-        (any) when nothing is attached."""
+    def where(self, pair: tuple, attached: dict, estimator: str = "") -> list | None:
+        """The engine workers that may fly ``pair`` with ``estimator`` ("" for none): the
+        spawning ones and the attached graphs of that pair and estimator (``attached``:
+        domain -> (position, attitude, estimator), episodes.graph_kind); None (any) when
+        nothing is attached."""
         if not self.attach:
             return None
         return self.spawned + [n for n, d in self.attach.items()
-                               if attached_pairs.get(d) == pair and not estimator]
+                               if attached.get(d) == (*pair, estimator)]
 
     def map(self, jobs: list, on_done=None, workers=None, stop=lambda: False) -> list:
         """Run ``jobs`` (Job), return their results in the jobs' order. A job that could

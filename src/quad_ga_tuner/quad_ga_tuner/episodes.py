@@ -32,13 +32,15 @@ from quad_ga_tuner.space import GeneSpace
 from quad_bringup.graph import (graph_env, graph_nodes, pick_domain_id, release_domain_id,
                                 start_graph, stop_all)
 from quad_bringup.preflight import estimator_overrides
-from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, POSITION_LOOP,
-                                loop_of_node)
+from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, ESTIMATORS,
+                                POSITION_LOOP, loop_of_node)
 from quad_core.lockstep import ENDED
 from quad_core.node_tools import make_executor, spin
 from quad_bringup.recorder import FlightRecorder
 
 FINAL = ENDED            # the plant's outcomes that end an episode (quad_core.lockstep)
+# s an attached graph's estimator node has to show up once its plant and loops have
+ESTIMATOR_SETTLE_S = 3.0
 
 
 def _value(v) -> ParameterValue:
@@ -59,18 +61,32 @@ def _value(v) -> ParameterValue:
 def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
     """(position, attitude) of the worker graph running in ``domain``, from its node names;
     LookupError if none shows up within ``timeout``."""
+    return graph_kind(domain, timeout, settle=0.0)[:2]
+
+
+def graph_kind(domain: int, timeout: float = 30.0, settle: float = ESTIMATOR_SETTLE_S) -> tuple:
+    """(position, attitude, estimator) of the worker graph running in ``domain``, from its
+    node names: estimator the one of quad_core.contract.ESTIMATORS whose node
+    (quad_bringup.graph.graph_nodes) is in the graph, "" for none. Once the plant and its
+    loops show up, the estimator's node has ``settle`` s more to show up (its own process
+    may be discovered later). LookupError if no graph shows up within ``timeout``."""
+    estimators = {graph_nodes(estimator=e)[-1][2]: e for e in ESTIMATORS}
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("graph_probe", context=ctx)
     try:
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
+        settled = None           # when the estimator's node has had its time
+        while time.monotonic() < max(deadline, settled or deadline):
             names = set(node.get_node_names())
             loops = [lp for lp in map(loop_of_node, names) if lp is not None]
             pos = [lp.name for lp in loops if lp.role == POSITION_LOOP]
             att = [lp.name for lp in loops if lp.role == ATTITUDE_LOOP]
             if "plant" in names and len(pos) == 1 and len(att) == 1:
-                return pos[0], att[0]
+                found = [e for n, e in estimators.items() if n in names]
+                settled = time.monotonic() + settle if settled is None else settled
+                if found or time.monotonic() >= settled:
+                    return pos[0], att[0], (found[0] if found else "")
             time.sleep(0.1)
         raise LookupError(f"no worker graph in domain {domain} within {timeout:g} s (no "
                           f"plant with one loop of each role answered)")

@@ -90,12 +90,17 @@ def estimator(name, what: str = "estimator") -> str:
     return v
 
 
-def estimator_graphs(needed: bool, n: int, address, what: str = "workers") -> None:
-    """Episodes on the estimator need graphs that start it (spawned here or by a
-    scheduler's workers): an attached graph flies without it."""
-    if needed and n == 0 and not str(address or "").strip():
-        raise OptionError(f"{what} 0: episodes on the estimator fly on spawned graphs only "
-                          f"(an attached graph has no estimator); need {what} >= 1")
+def estimator_graphs(needed: str, n: int, address, attached=(),
+                     what: str = "workers") -> None:
+    """Episodes on the estimator ``needed`` (one of ESTIMATORS; "" for none) need graphs
+    that start it: spawned here or by a scheduler's workers, or ``attached`` ones (the
+    estimators of the attached graphs, "" for one without: ``worker_graph --estimator``
+    starts it)."""
+    if needed and n == 0 and not str(address or "").strip() and needed not in attached:
+        raise OptionError(f"{what} 0: episodes on the estimator {needed} fly on spawned "
+                          f"graphs or on attached ones started with it (worker_graph "
+                          f"--estimator {needed}), and no attached graph has it; need "
+                          f"{what} >= 1")
 
 
 def scheduler(address, attach: list, what: str = "scheduler") -> str:

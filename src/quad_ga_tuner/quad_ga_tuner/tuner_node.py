@@ -80,7 +80,8 @@ PARAMS = (
     Param("gain_high", 0.0, "upper bound of every gain (0: declared ranges)", 0.0, 1e6,
           read_only=True),
     Param("config", "tuned", "config the worker graphs load", read_only=True),
-    Param("estimator", "", "state estimator the spawned graphs fly on, the plant's sensors "
+    Param("estimator", "", "state estimator the graphs fly on (an attached one must have "
+          "it: worker_graph --estimator), the plant's sensors "
           "on (docs/estimator.md): " + ", ".join(ESTIMATORS) + "; empty: the true state",
           read_only=True),
     Param("compose", True, "each spawned worker graph in one process and executor (quad_bringup "
@@ -139,8 +140,7 @@ def validate(o: dict) -> None:
     attach = opt.attach_list(o["attach"])
     opt.scheduler(o["scheduler"], attach)
     opt.workers(o["workers"], attach or o["scheduler"])
-    est = opt.estimator(o["estimator"])
-    opt.estimator_graphs(bool(est), o["workers"], o["scheduler"])
+    opt.estimator(o["estimator"])
     opt.episode_duration(o["episode_duration"])
     opt.episode_timeout(o["episode_timeout"])
     opt.output_dir(o["output_dir"])
@@ -241,17 +241,26 @@ def plot_history(path: Path, rows: list, base: float) -> None:
 
 
 def check_attached(o: dict) -> dict:
-    """domain -> pair of every ``attach`` domain, each a worker graph of the tuned pair
-    (LookupError: none within ATTACH_PROBE_S s; ValueError: another pair)."""
-    from quad_ga_tuner.episodes import graph_pair
+    """domain -> (position, attitude, estimator) of every ``attach`` domain, each a worker
+    graph of the tuned pair on the tuning's estimator (LookupError: none within
+    ATTACH_PROBE_S s; ValueError: another pair or estimator; OptionError: episodes on the
+    estimator and no graph for them, options.estimator_graphs)."""
+    from quad_ga_tuner.episodes import graph_kind
     out = {}
     for d in opt.attach_list(o["attach"]):
-        pair = graph_pair(d, timeout=opt.ATTACH_PROBE_S)
-        if pair != (o["position"], o["attitude"]):
-            raise ValueError(f"the worker graph in domain {d} flies {pair[0]}+{pair[1]}, "
-                             f"not the tuned pair {o['position']}+{o['attitude']}")
-        out[d] = pair
+        kind = graph_kind(d, timeout=opt.ATTACH_PROBE_S)
+        if kind != (o["position"], o["attitude"], o["estimator"]):
+            raise ValueError(f"the worker graph in domain {d} flies {_kind(*kind)}, not "
+                             f"the tuned {_kind(o['position'], o['attitude'], o['estimator'])}")
+        out[d] = kind
+    opt.estimator_graphs(o["estimator"], o["workers"], o["scheduler"],
+                         [k[2] for k in out.values()])
     return out
+
+
+def _kind(position: str, attitude: str, estimator: str) -> str:
+    return f"{position}+{attitude} " + (f"on the estimator {estimator}" if estimator
+                                        else "without an estimator")
 
 
 def _jobs(o: dict, space: GeneSpace, batch: list, log_dir, attach: dict) -> list:

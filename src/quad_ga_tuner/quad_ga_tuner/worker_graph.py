@@ -4,7 +4,10 @@ running for coordinators to attach to (``./quad compare --attach N``,
 
     ros2 run quad_ga_tuner worker_graph --domain-id 42 --position se3 --attitude se3
 
-The plant waits for episodes (autostart false); a coordinator drives it through the
+``--estimator ekf``: the plant's sensors on and the estimator node in the graph
+(docs/estimator.md), as the graphs tune and compare spawn for episodes on the estimator;
+a coordinator sends such a graph its episodes on that estimator only (and the others to
+graphs without one). The plant waits for episodes (autostart false); a coordinator drives it through the
 nodes' services. Discovery: the environment's ROS_AUTOMATIC_DISCOVERY_RANGE /
 ROS_STATIC_PEERS when set (across machines: ROS_STATIC_PEERS=<the coordinator's address>
 on either side), else localhost only. Ctrl-C (or SIGTERM) stops the nodes with SIGINT;
@@ -33,6 +36,9 @@ def parse_args(argv):
                     choices=loop_names(POSITION_LOOP))
     ap.add_argument("--attitude", default=DEFAULT_LOOPS[ATTITUDE_LOOP],
                     choices=loop_names(ATTITUDE_LOOP))
+    ap.add_argument("--estimator", default="",
+                    help="fly on estimated state: the plant's IMU and motion capture, fused "
+                         "by the quad_estimator node (docs/estimator.md) [off: true state]")
     ap.add_argument("--config", default="tuned")
     ap.add_argument("--log-dir", help="node logs (default: none)")
     ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=True,
@@ -41,18 +47,37 @@ def parse_args(argv):
     return ap.parse_args(argv)
 
 
-def settings_problem(a, nodes) -> str | None:
-    """Why the options (environment, domain, log folder, the nodes' parameters of the
-    config) cannot work; None when they can."""
-    from quad_bringup.preflight import PreflightError, merged_values
+def graph_of(position: str, attitude: str, estimator: str, config: str) -> tuple:
+    """(nodes, node -> {parameter: -p text}) of a worker graph: the plant waits for
+    episodes; with ``estimator`` its sensors are on and the estimator node has the values
+    it shares with the plant (quad_bringup.preflight.estimator_overrides). Every node's
+    values are checked (PreflightError, LookupError)."""
+    from quad_bringup.graph import graph_nodes
+    from quad_bringup.preflight import estimator_overrides, merged_values
+    from quad_core.contract import ESTIMATOR, PLANT
+    nodes = graph_nodes(position, attitude, estimator)
+    plant = {"autostart": "false"}
+    params = {PLANT: plant}
+    if estimator:
+        params[ESTIMATOR] = estimator_overrides(config, plant)
+    for _, _, node in nodes:
+        merged_values(node, config, (), params.get(node))
+    return nodes, params
+
+
+def settings_problem(a) -> str | None:
+    """Why the options (environment, estimator, domain, log folder, the nodes' parameters
+    of the config) cannot work; None when they can (``a.estimator`` then the one
+    options.estimator accepted)."""
+    from quad_bringup.preflight import PreflightError
     from quad_ga_tuner import options as opt
     try:
         opt.environment()
+        a.estimator = opt.estimator(a.estimator, "--estimator")
         opt.domain_id(a.domain_id, "--domain-id")
         if a.log_dir is not None:
             opt.output_dir(a.log_dir, "--log-dir")
-        for _, _, node in nodes:
-            merged_values(node, a.config)
+        graph_of(a.position, a.attitude, a.estimator, a.config)
     except (opt.OptionError, PreflightError, LookupError) as e:
         return str(e)
     return None
@@ -94,13 +119,13 @@ def serve(procs, stop: threading.Event) -> int:
 
 
 def main(argv=None) -> int:
-    from quad_bringup.graph import graph_env, graph_nodes, start_graph
+    from quad_bringup.graph import graph_env, start_graph
     a = parse_args(sys.argv[1:] if argv is None else argv)
-    nodes = graph_nodes(a.position, a.attitude)
-    problem = settings_problem(a, nodes)
+    problem = settings_problem(a)
     if problem is not None:
         print(f"worker_graph: {problem}", file=sys.stderr)
         return 2
+    nodes, params = graph_of(a.position, a.attitude, a.estimator, a.config)
     env = graph_env(a.domain_id, discovery=None)
     busy = graph_in_domain(a.domain_id, env)
     if busy is not None:
@@ -112,9 +137,9 @@ def main(argv=None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    procs = start_graph(nodes, a.config, env, logs, {"plant": {"autostart": "false"}},
-                        a.compose)
-    print(f"worker_graph: {a.position}+{a.attitude} in ROS_DOMAIN_ID {a.domain_id} "
+    procs = start_graph(nodes, a.config, env, logs, params, a.compose)
+    on = f" on the estimator {a.estimator}" if a.estimator else ""
+    print(f"worker_graph: {a.position}+{a.attitude}{on} in ROS_DOMAIN_ID {a.domain_id} "
           f"(pid {os.getpid()})", flush=True)
     return serve(procs, stop)
 

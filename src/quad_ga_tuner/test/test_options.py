@@ -43,17 +43,57 @@ def test_workers_timeouts_and_attach_lists():
         opt.domain_id(999)
 
 
-def test_the_estimator_is_one_of_the_contracts_and_flies_on_spawned_graphs():
+def test_the_estimator_is_one_of_the_contracts_and_flies_on_graphs_that_start_it():
     from quad_core.contract import ESTIMATORS
-    assert opt.estimator(ESTIMATORS[0]) == ESTIMATORS[0] and opt.estimator("") == ""
+    ekf = ESTIMATORS[0]
+    assert opt.estimator(ekf) == ekf and opt.estimator(" ") == "" and opt.estimator(None) == ""
     with pytest.raises(opt.OptionError, match="--estimator 'ukf': one of ekf"):
         opt.estimator("ukf", "--estimator")
-    opt.estimator_graphs(True, 1, "")
-    opt.estimator_graphs(True, 0, "tcp://10.0.0.1:8786")
-    opt.estimator_graphs(False, 0, "")
-    with pytest.raises(opt.OptionError, match="attached graph has no estimator"):
-        opt.estimator_graphs(True, 0, "")
+    opt.estimator_graphs(ekf, 1, "")
+    opt.estimator_graphs(ekf, 0, "tcp://10.0.0.1:8786")
+    opt.estimator_graphs("", 0, "")
+    opt.estimator_graphs(ekf, 0, "", ["", ekf])         # an attached graph has it
+    for attached in ((), [""]):
+        with pytest.raises(opt.OptionError, match="--workers 0: episodes on the estimator "
+                                                  "ekf fly on spawned graphs or on attached "
+                                                  "ones started with it"):
+            opt.estimator_graphs(ekf, 0, "", attached, "--workers")
     assert {x.name: x for x in PARAMS}["estimator"].default == ""
+
+
+def test_a_worker_graph_on_the_estimator_is_the_graph_the_coordinators_spawn():
+    """worker_graph --estimator ekf: the estimator node, the plant's sensors on, and the
+    estimator given the plant's schedule, as quad_ga_tuner.episodes.Worker spawns it."""
+    from quad_bringup.preflight import estimator_overrides
+    from quad_core.contract import ESTIMATOR, ESTIMATORS, PLANT
+    from quad_ga_tuner.worker_graph import graph_of
+    nodes, params = graph_of("se3", "pid", ESTIMATORS[0], "tuned")
+    assert [n for _, _, n in nodes][-1] == ESTIMATOR
+    assert ("quad_estimator", "estimator", ESTIMATOR) in nodes
+    assert params[PLANT] == {"autostart": "false", "sensors": "true"}
+    assert params[ESTIMATOR] == estimator_overrides("tuned", {})
+    assert set(params[ESTIMATOR]) == {"control_period", "pose_period", "pose_latency"}
+    plain, params = graph_of("se3", "pid", "", "tuned")
+    assert plain == nodes[:-1] and params == {PLANT: {"autostart": "false"}}
+
+
+def test_worker_graph_refuses_an_estimator_with_the_options_reason(capsys):
+    from quad_ga_tuner.worker_graph import main
+    assert main(["--domain-id", "5", "--estimator", "ukf"]) == 2
+    err = capsys.readouterr().err
+    assert err.strip() == "worker_graph: --estimator 'ukf': one of ekf, or empty for none"
+
+
+def test_an_attached_graph_flies_the_episodes_of_its_pair_and_estimator_only():
+    from types import SimpleNamespace
+    from quad_ga_tuner.engine import Engine
+    eng = SimpleNamespace(spawned=[0], attach={1: 40, 2: 41, 3: 42})
+    attached = {40: ("se3", "pid", ""), 41: ("se3", "pid", "ekf"), 42: ("pid", "pid", "ekf")}
+    assert Engine.where(eng, ("se3", "pid"), attached, "") == [0, 1]
+    assert Engine.where(eng, ("se3", "pid"), attached, "ekf") == [0, 2]
+    assert Engine.where(eng, ("pid", "pid"), attached, "") == [0]
+    assert Engine.where(SimpleNamespace(spawned=[0], attach={}), ("se3", "pid"), {}, "ekf") \
+        is None
 
 
 def test_the_tuner_declares_the_shared_ranges():
