@@ -713,7 +713,9 @@ def read_estimation(path, namespace: str = "") -> dict:
     """The estimator's state against the truth, from a recording of a flight on the estimate
     (``--estimator``): arrays by stamp of both in ``state`` and ``ground_truth``, t (s from
     the first), err (estimate - truth: position m, Euler angles rad, wrapped) and sigma (the
-    standard deviations of the state's pose covariance: position, rotation about x, y, z)."""
+    standard deviations of the state's pose covariance: position, rotation about x, y, z),
+    and nees (n, 3): the normalised estimation error squared of position, velocity and
+    attitude, 3 dof each (:func:`nees`)."""
     import numpy as np
     from mcap_ros2.decoder import DecoderFactory
     from quad_core.rotation import quat_to_euler
@@ -727,15 +729,50 @@ def read_estimation(path, namespace: str = "") -> dict:
                                                                schema)
         m = dec(message.data)
         p, o = m.pose.pose.position, m.pose.pose.orientation
+        v = m.twist.twist.linear
         ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
         cov = m.pose.covariance
         got[channel.topic][ns] = ((p.x, p.y, p.z, *quat_to_euler(o.w, o.x, o.y, o.z)),
-                                  [cov[7 * i] for i in range(6)])
+                                  [cov[7 * i] for i in range(6)],
+                                  ((p.x, p.y, p.z), (o.w, o.x, o.y, o.z), (v.x, v.y, v.z),
+                                   tuple(cov), tuple(m.twist.covariance)))
     stamps = sorted(set(got[state]) & set(got[truth]))
     if not stamps:
-        return {"t": np.zeros(0), "err": np.zeros((0, 6)), "sigma": np.zeros((0, 6))}
+        return {"t": np.zeros(0), "err": np.zeros((0, 6)), "sigma": np.zeros((0, 6)),
+                "nees": np.zeros((0, 3))}
     est = np.array([got[state][ns][0] for ns in stamps])
     err = est - np.array([got[truth][ns][0] for ns in stamps])
     err[:, 3:] = (err[:, 3:] + np.pi) % (2.0 * np.pi) - np.pi
     sigma = np.sqrt(np.maximum(np.array([got[state][ns][1] for ns in stamps]), 0.0))
-    return {"t": (np.array(stamps) - stamps[0]) * 1e-9, "err": err, "sigma": sigma}
+    return {"t": (np.array(stamps) - stamps[0]) * 1e-9, "err": err, "sigma": sigma,
+            "nees": np.array([nees(got[state][ns][2], got[truth][ns][2]) for ns in stamps])}
+
+
+def nees(estimate: tuple, truth: tuple) -> tuple:
+    """(position, velocity, attitude) NEES of one Odometry ``estimate`` against ``truth``,
+    each (position, quaternion w x y z, body velocity, pose covariance, twist covariance)
+    as nav_msgs/Odometry holds them (docs/model.md frames): e^T S^-1 e with the position
+    error against the pose covariance's position block, the attitude error as a rotation
+    about the world axes, Log(R R_hat^T), against its rotation block, and the velocity
+    error in world, R_hat v_hat - R v, against the twist covariance turned to world,
+    R_hat S_v R_hat^T. Each is chi-square with 3 dof for a consistent estimator."""
+    import numpy as np
+    from quad_core.rotation import quat_to_matrix
+
+    def rot(q):
+        return np.array(quat_to_matrix(*q), dtype=float).reshape(3, 3)
+
+    def log(R):
+        a = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+        w = 0.5 * np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+        return w if a < 1e-9 else w * a / np.sin(a)
+
+    (pe, qe, ve, pose_e, twist_e), (pt, qt, vt, _, _) = estimate, truth
+    Re, Rt = rot(qe), rot(qt)
+    P, T = np.array(pose_e, dtype=float).reshape(6, 6), np.array(twist_e).reshape(6, 6)
+    ep = np.subtract(pe, pt)
+    ev = Re @ np.asarray(ve, dtype=float) - Rt @ np.asarray(vt, dtype=float)
+    et = log(Rt @ Re.T)
+    return (float(ep @ np.linalg.solve(P[:3, :3], ep)),
+            float(ev @ np.linalg.solve(Re @ T[:3, :3] @ Re.T, ev)),
+            float(et @ np.linalg.solve(P[3:, 3:], et)))

@@ -319,3 +319,38 @@ def test_flight_table_from_a_recording(tmp_path):
             w2.add_topic(topic, "nav_msgs/msg/Odometry")
         w2.close()
         bag.read_table(tmp_path / "two.mcap")
+
+
+def test_the_estimate_against_the_truth_with_its_nees(tmp_path):
+    """read_estimation: err, sigma and NEES of state (with its covariances) against
+    ground_truth, by stamp. The estimate is off by (10, 20, 0) mm, 20 mrad of yaw and, in
+    its own body frame, 0.1 m/s forward; the covariances make each NEES known."""
+    def odom(ns, pos, yaw, vx, pose_diag, twist_diag):
+        c, s = math.cos(yaw / 2), math.sin(yaw / 2)
+        diag = lambda d: [d[i] if i == j else 0.0 for i in range(6) for j in range(6)]  # noqa: E731
+        return {"header": {"stamp": stamp(ns), "frame_id": "world"},
+                "child_frame_id": "base_link",
+                "pose": {"pose": {"position": dict(zip("xyz", pos)),
+                                  "orientation": {"w": c, "z": s}},
+                         "covariance": diag(pose_diag)},
+                "twist": {"twist": {"linear": {"x": vx}}, "covariance": diag(twist_diag)}}
+    path = tmp_path / "flight.mcap"
+    w = bag.BagWriter(path)
+    T = "nav_msgs/msg/Odometry"
+    for t in ("/state", "/ground_truth"):
+        w.add_topic(t, T)
+    for k in range(3):
+        ns = 10_000_000 * k
+        w.write("/ground_truth", encode(T, [odom(ns, (0.0, 0.0, 1.0), 0.0, 0.0, [1.0] * 6,
+                                                 [1.0] * 6)])[0])
+        w.write("/state", encode(T, [odom(ns, (0.01, 0.02, 1.0), 0.02, 0.1,
+                                          [1e-4, 4e-4, 1.0, 1e-4, 1e-4, 4e-4],
+                                          [0.01, 0.04, 0.04, 1.0, 1.0, 1.0])])[0])
+    w.close()
+    est = bag.read_estimation(path)
+    assert est["t"].tolist() == pytest.approx([0.0, 0.01, 0.02])
+    assert est["err"][0].tolist() == pytest.approx([0.01, 0.02, 0.0, 0.0, 0.0, 0.02])
+    assert est["sigma"][0].tolist() == pytest.approx([0.01, 0.02, 1.0, 0.01, 0.01, 0.02])
+    # position 1 + 1; velocity (the twist's body frame turned by the estimate's yaw) 1;
+    # attitude 1.
+    assert est["nees"].tolist() == [pytest.approx([2.0, 1.0, 1.0])] * 3
