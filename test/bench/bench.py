@@ -9,7 +9,9 @@ Writes runs/bench-<time>/bench.json and bench.md:
      one process, and the in-process step broken down by stage (trajectory, backstepping,
      MPC, plant, the rest of the loop);
   3. 1, 2, 4, 8 vehicles in one graph (namespaces /quadN): wall time per simulated second;
-  4. GA throughput: episodes per minute with 1 and 2 workers;
+  4. engine throughput, with the machine's core count: a campaign on 1 and 2 workers
+     (episodes per minute, where an episode's wall time and CPU go: timing.json's
+     breakdown), and the GA: episodes per minute with 1 and 2 workers;
   5. the profile-driven executor choice, before/after in the same run: rclpy's
      SingleThreadedExecutor against the EventsExecutor the nodes use;
   6. message conversions, before/after in the same run: rclpy message objects
@@ -447,6 +449,48 @@ def bench_ga(tmp, episodes=6) -> dict:
     return out
 
 
+THROUGHPUT_CAMPAIGN = ["--pairs", "backstepping+mpc", "--trajectories", "hover",
+                       "--conditions", "nominal", "--duration", "10", "--no-plots"]
+TABLES = ("comparison.md", "comparison.json", "episodes.json")
+
+
+def bench_campaign(tmp, seeds=8, cmd=None) -> dict:
+    """A campaign of ``seeds`` 10 s hover episodes (composed graphs, the default) on 1 and
+    on 2 engine workers, one after the other: episodes per minute, the breakdown of its
+    timing.json (wall s per phase, CPU s per episode of the graph, the engine worker and
+    the coordinator), and whether both wrote the same table. ``cmd``: the compare command
+    (default: this checkout's)."""
+    cmd = cmd or [sys.executable, "-m", "quad_ga_tuner.compare"]
+    out: dict = {"cpus": os.cpu_count(), "seeds": seeds}
+    runs = {}
+    for w in (1, 2):
+        d = tmp / f"campaign{w}"
+        p = subprocess.run([*cmd, *THROUGHPUT_CAMPAIGN, "--seeds", str(seeds), "--workers",
+                            str(w), "--output-dir", str(d)], capture_output=True, text=True,
+                           timeout=1800)
+        run = Path(p.stdout.strip().splitlines()[-1]) if p.stdout.strip() else None
+        if p.returncode != 0 or run is None:
+            out[f"{w}_workers"] = {"error": p.stderr[-2000:]}
+            continue
+        runs[w] = run
+        t = json.loads((run / "timing.json").read_text())
+        b = t.get("breakdown", {})
+        cpu = b.get("cpu_per_episode_s", {})
+        total = sum(v for v in cpu.values() if v is not None) if cpu else None
+        out[f"{w}_workers"] = {
+            "episodes_per_minute": t["episodes_per_minute"], "campaign_s": t["campaign_s"],
+            "breakdown": b, "cpu_per_episode_s": total,
+            # CPU-bound ceiling of this machine: all its cores at that CPU per episode
+            "cpu_bound_episodes_per_minute": (60.0 * os.cpu_count() / total
+                                              if total else None)}
+    if len(runs) == 2:
+        one, two = out["1_workers"], out["2_workers"]
+        out["two_over_one"] = two["episodes_per_minute"] / one["episodes_per_minute"]
+        out["same_tables"] = all((runs[1] / f).read_bytes() == (runs[2] / f).read_bytes()
+                                 for f in TABLES)
+    return out
+
+
 def markdown(r: dict) -> str:
     L = ["# ./quad bench", ""]
     if "mpc" in r:
@@ -558,6 +602,32 @@ def markdown(r: dict) -> str:
             same = str(v["same_gains"]) if "same_gains" in v else ""
             L.append(f"| {w} | {how} | {v['episodes_per_minute']:.1f} | {ratio} | {same} |")
         L.append("")
+    if "campaign" in r:
+        c = r["campaign"]
+        L += [f"## Campaign throughput ({c['seeds']} x 10 s hover episodes, composed graphs; "
+              f"{c['cpus']} cores)", "",
+              ("| workers | episodes/min | graph start (s) | wall s per episode: setup / "
+               "flight / record + table + score / other | CPU s per episode: graph / "
+               "engine worker / coordinator | CPU-bound ceiling (episodes/min) |"),
+              "|---|---|---|---|---|---|"]
+        for w in (1, 2):
+            v = c.get(f"{w}_workers", {})
+            if "error" in v or not v:
+                L.append(f"| {w} | failed | | | | |")
+                continue
+            b, m = v["breakdown"], v["breakdown"].get("mean_s", {})
+            cpu = b.get("cpu_per_episode_s", {})
+            rest = sum(m.get(k, 0.0) for k in ("record_s", "table_s", "score_s"))
+            L.append(f"| {w} | {v['episodes_per_minute']:.1f} | {b.get('graph_start_s') or 0:.2f} "
+                     f"| {m.get('setup_s', 0):.3f} / {m.get('flight_s', 0):.3f} / {rest:.3f} / "
+                     f"{m.get('other_s', 0):.3f} | {cpu.get('graph') or 0:.2f} / "
+                     f"{cpu.get('engine_worker') or 0:.2f} / {cpu.get('coordinator') or 0:.2f} "
+                     f"| {v['cpu_bound_episodes_per_minute'] or 0:.0f} |")
+        if "two_over_one" in c:
+            L += ["", (f"2 workers / 1 worker: {c['two_over_one']:.2f}; the same table on both: "
+                       f"{c['same_tables']}. The ceiling is the cores times 60 over the CPU s "
+                       f"per episode (docs/cluster.md).")]
+        L.append("")
     if "paper" in r:
         L += ["## Paper preset (in-process, 200 s)", "", r["paper"], ""]
     return "\n".join(L)
@@ -601,6 +671,8 @@ def main(argv=None) -> int:
         say("bench: bare-rclpy floor")
         r["floor"] = bench_floor(out, r.get("cycle"))
     if "4" in only:
+        say("bench: campaign throughput")
+        r["campaign"] = bench_campaign(out, 4 if a.quick else 8)
         say("bench: GA throughput")
         r["ga"] = bench_ga(out, 4 if a.quick else 6)
     if a.paper:

@@ -40,6 +40,7 @@ class FlightTable:
         self.lock = threading.Lock()
         self.status = {}
         self.status_seq = 0
+        self.status_changed = threading.Event()     # set at each status (a waiter clears it)
         self.on_filed = _nothing
         self.on_started = _nothing
         self.clear()
@@ -161,6 +162,7 @@ class FlightTable:
             self.status = {kv.key: kv.value for kv in msg.values}
             self.status["message"] = msg.message
             self.status_seq += 1
+        self.status_changed.set()
 
     def table(self, episode_start_ns: int | None = None) -> np.ndarray:
         """Rows (COLUMNS) for every stamp with a state and a reference; t is episode time

@@ -140,7 +140,8 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
     """Fly ``episodes`` on the engine (quad_ga_tuner.engine): its workers' own graphs and
     the ``remote`` ones ((domain, pair) of :func:`attached_pairs`); (results: key ->
     metrics, kept tables, timing). The results are put together in the matrix's order."""
-    from quad_ga_tuner.engine import Job, Progress
+    from quad_bringup.graph import cpu_s
+    from quad_ga_tuner.engine import Job, Progress, breakdown
     attached = dict(remote)
     # A graph flies one pair with or without the estimator (episode_task): the episodes
     # go out grouped so, for fewer graph restarts; the results are keyed by episode.
@@ -157,7 +158,8 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
                         attach=engine.attach, tag=ep.key(), compose=a.compose,
                         estimator=C.estimator(ep.condition)))
     progress = Progress(len(jobs))
-    say(f"compare: {len(jobs)} episodes on {engine.n_workers()} engine worker(s)")
+    n_workers = engine.n_workers()
+    say(f"compare: {len(jobs)} episodes on {n_workers} engine worker(s)")
 
     def done(i, m):
         err = m.get("max_error")
@@ -165,15 +167,19 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
             else "       — mm"
         say(f"  {progress.add()}  {jobs[i].tag:40s} {m['outcome']:10s} max error {err}  "
             f"({m.get('worker', m.get('reason', ''))})")
+    t0, cpu0 = time.monotonic(), cpu_s()
     out = engine.map(jobs, done, lambda j: engine.where((j.position, j.attitude), attached,
                                                         j.estimator), stop)
-    results, tables, per_worker = {}, {}, {}
+    wall, cpu = time.monotonic() - t0, cpu_s() - cpu0
+    results, tables, per_worker, timings = {}, {}, {}, []
     for ep, job, m in zip(episodes, jobs, out):
         if m is None:
             continue                            # interrupted before it was flown
         m = dict(m)
         where = m.pop("worker", None)
         m.pop("wall_s", None)
+        if "timing" in m:
+            timings.append(m.pop("timing"))
         table = m.pop("table", None)
         if table is not None:
             tables[(ep.pair, ep.trajectory)] = table        # for paths.png
@@ -181,7 +187,8 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
             per_worker[where] = per_worker.get(where, 0) + 1
         results[ep.key()] = m
     return results, tables, {"episodes_per_worker": per_worker,
-                             "lost_attached_graphs": engine.lost_attached()}
+                             "lost_attached_graphs": engine.lost_attached(),
+                             "breakdown": breakdown(timings, wall, n_workers, cpu)}
 
 
 def on_engine(a, out: Path, say, stop, remote: list) -> tuple:

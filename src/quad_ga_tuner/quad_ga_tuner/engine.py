@@ -11,11 +11,13 @@ does not depend on the number of workers.
 """
 from __future__ import annotations
 
+import math
 import time
 
 from quad_ga_tuner.episode_task import Job, close_graph, run
 
 NOT_FLOWN = "not_flown"
+STOP_CHECK_S = 0.2       # s between two looks at map()'s stop() while episodes fly
 
 
 def fmt_duration(s: float) -> str:
@@ -44,6 +46,38 @@ class Progress:
         eta_s = fmt_duration(eta) if eta != float("inf") else "?"
         return (f"{self.done}/{self.total} episodes  {r:5.1f} episodes/min  "
                 f"ETA {eta_s}")
+
+
+def breakdown(timings: list, wall_s: float, workers: int, coordinator_cpu_s: float) -> dict:
+    """Where a run's time went, from its episode tasks' ``timing``
+    (quad_ga_tuner.episode_task.timing) over ``wall_s`` s on ``workers`` engine workers:
+    the mean wall s per episode of each phase, the graphs started and their mean start (wall
+    s, and CPU s of their processes), the CPU s per episode of the graph, of the engine
+    worker process and of the coordinator (``coordinator_cpu_s`` in all: the client, and a
+    local cluster's scheduler and nannies), and ``busy_share``, the share of the workers'
+    time spent in episode tasks (the rest is the engine's: queueing, sending, results)."""
+    n = len(timings)
+    if not n:
+        return {"episodes": 0}
+
+    def mean(key, among=timings):
+        vals = [t[key] for t in among if key in t and math.isfinite(t[key])]
+        return sum(vals) / len(vals) if vals else None
+    phases = [k for k in dict.fromkeys(k for t in timings for k in t)
+              if k.endswith("_s") and not k.endswith("cpu_s") and k != "graph_start_s"]
+    starts = [t for t in timings if t.get("graph_start_s")]
+    return {
+        "episodes": n,
+        "mean_s": {k: mean(k) for k in phases},
+        "graph_starts": len(starts),
+        "graph_start_s": mean("graph_start_s", starts),
+        "graph_start_cpu_s": mean("graph_start_cpu_s"),
+        "cpu_per_episode_s": {"graph": mean("graph_cpu_s"),
+                              "engine_worker": mean("worker_cpu_s"),
+                              "coordinator": coordinator_cpu_s / n},
+        "busy_share": sum(t.get("wall_s", 0.0) for t in timings)
+        / max(1e-9, wall_s * max(1, workers)),
+    }
 
 
 class Engine:
@@ -108,9 +142,8 @@ class Engine:
             if stop():
                 self.client.cancel(list(pending.values()))
                 break
+            self._first_done(list(pending.values()))
             done = [i for i, f in pending.items() if f.done()]
-            if not done:
-                time.sleep(0.1)
             for i in done:
                 f = pending.pop(i)
                 try:
@@ -120,6 +153,16 @@ class Engine:
                 if on_done is not None:
                     on_done(i, out[i])
         return out
+
+    def _first_done(self, futures: list) -> None:
+        """Until one of ``futures`` is done, or STOP_CHECK_S passed (``stop`` is looked at
+        that often): a result is taken as it comes, not at the next look."""
+        from distributed import wait
+        from distributed.client import FuturesCancelledError
+        try:
+            wait(futures, timeout=STOP_CHECK_S, return_when="FIRST_COMPLETED")
+        except (TimeoutError, FuturesCancelledError):
+            pass
 
     def lost_attached(self) -> list:
         """Domains of attached graphs whose engine worker is gone."""
@@ -140,4 +183,4 @@ class Engine:
             self.cluster.close()
 
 
-__all__ = ["Engine", "Job", "Progress", "NOT_FLOWN", "fmt_duration"]
+__all__ = ["Engine", "Job", "Progress", "NOT_FLOWN", "breakdown", "fmt_duration"]

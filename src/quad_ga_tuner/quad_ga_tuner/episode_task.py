@@ -67,13 +67,16 @@ class _Graph:
         self.last = time.monotonic()
         self.lost: set = set()
         self._watch = None
+        self.started_s = 0.0     # s the last get() took to start a graph (0: reused one)
 
     def get(self, job: Job, domain: int | None):
-        from quad_ga_tuner.episodes import Worker
+        t0 = time.monotonic()
+        from quad_ga_tuner.episodes import Worker     # rclpy's import: part of the start
         key = (job.position, job.attitude, job.config, domain, job.log_dir, job.compose,
                job.estimator)
         if self.worker is not None and self.key != key:
             self.close()
+        self.started_s = 0.0
         if self.worker is None:
             log = Path(job.log_dir) if job.log_dir else None
             # The engine worker's name in the node's name and log folder: ROS names
@@ -85,6 +88,7 @@ class _Graph:
                                  attitude=job.attitude, space=job.space,
                                  compose=job.compose, estimator=job.estimator)
             self.key = key
+            self.started_s = time.monotonic() - t0
         w = self.worker
         w.duration, w.timeout = job.duration, job.timeout
         if job.space is not None:
@@ -141,8 +145,8 @@ def _lose(domain) -> None:
 
 def run(job: Job) -> dict:
     """Fly ``job`` on this process's graph: the tuner's scores (``gains`` given) or the
-    campaign's metrics, with ``worker`` (this process's graph: host, ROS domain) and
-    ``wall_s``. GraphLost when the graph broke under a campaign episode or an attached
+    campaign's metrics, with ``worker`` (this process's graph: host, ROS domain),
+    ``wall_s`` and ``timing`` (where the time went: :func:`timing`). GraphLost when the graph broke under a campaign episode or an attached
     graph was lost (the engine retries it); a refused or failed episode is a record."""
     domain = _attached_domain(job)
     if domain in _GRAPH.lost:
@@ -151,11 +155,27 @@ def run(job: Job) -> dict:
         t0 = time.monotonic()
         try:
             w = _GRAPH.get(job, domain)
+            w.timing = {}
             out = _tune(w, job) if job.gains is not None else _campaign(w, job)
         finally:
             _GRAPH.last = time.monotonic()
         out["wall_s"] = time.monotonic() - t0
+        out["timing"] = timing(w.timing, _GRAPH.started_s, out["wall_s"])
         return out
+
+
+def timing(episode: dict, started_s: float, wall_s: float) -> dict:
+    """An episode task's time: the graph's start when this task started one
+    (``graph_start_s``: the Worker, its processes; the wait for its topics is the
+    episode's ``connect_s``), the episode's phases (quad_ga_tuner.episodes.Worker:
+    ``connect_s``, ``setup_s`` (parameters and resets), ``flight_s``, ``record_s`` (every
+    step recorded), ``table_s``), the scoring and what is left (``other_s``), and the
+    CPU s of the graph and of the engine worker process over the episode."""
+    out = {"graph_start_s": started_s, **episode}
+    phases = [k for k in out if k.endswith("_s") and not k.endswith("cpu_s")]
+    out["other_s"] = max(0.0, wall_s - sum(out[k] for k in phases))
+    out["wall_s"] = wall_s
+    return out
 
 
 def _where(w) -> str:
@@ -194,9 +214,11 @@ def _campaign(w, job: Job) -> dict:
             return {"outcome": "not_flown", "reason": str(e), "worker": where}
         _broken(w, e)
         raise GraphLost(f"{where}: {e}") from None
+    t0 = time.monotonic()
     out = C.episode_metrics(table, st, job.window)
     if job.estimator:
         out.update(w.estimation_errors())
+    w.timing["score_s"] = time.monotonic() - t0
     out["worker"] = where
     if job.keep_table:
         out["table"] = table

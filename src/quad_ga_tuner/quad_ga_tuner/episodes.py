@@ -16,6 +16,7 @@ carries it): ``Worker(domain=N, spawn=False)``.
 """
 from __future__ import annotations
 
+import math
 import re
 import threading
 import time
@@ -29,7 +30,7 @@ from std_srvs.srv import Trigger
 
 from quad_ga_tuner.fitness import FitnessSpec, failed, score
 from quad_ga_tuner.space import GeneSpace
-from quad_bringup.graph import (graph_env, graph_nodes, pick_domain_id, release_domain_id,
+from quad_bringup.graph import (cpu_s, graph_env, graph_nodes, pick_domain_id, release_domain_id,
                                 start_graph, stop_all)
 from quad_bringup.preflight import estimator_overrides
 from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, POSITION_LOOP,
@@ -39,6 +40,8 @@ from quad_core.node_tools import make_executor, spin
 from quad_bringup.recorder import FlightRecorder
 
 FINAL = ENDED            # the plant's outcomes that end an episode (quad_core.lockstep)
+POLL_S = 0.005           # s between two checks of a condition nothing signals
+WATCH_S = 0.05           # s between two looks for a dead node while waiting on an event
 
 
 def _value(v) -> ParameterValue:
@@ -77,6 +80,38 @@ def graph_pair(domain: int, timeout: float = 30.0) -> tuple:
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+class _Clock:
+    """Where one episode's time goes: wall s per phase (``lap``) and, from the graph
+    connected on (``connected``) to the end (``cpu``), the CPU s of the graph's processes
+    (spawned graphs only) and of this process. A graph's first episode also gives the
+    CPU its processes took to start (``graph_start_cpu_s``)."""
+
+    def __init__(self, worker):
+        self.w = worker
+        self.out: dict = {}
+        self.t = time.monotonic()
+        self.cpu0 = (math.nan, math.nan)
+
+    def _cpu(self) -> tuple:
+        graph = sum(p.cpu_s() for p in self.w.procs) if self.w.spawn else math.nan
+        return graph, cpu_s()
+
+    def lap(self, phase: str) -> None:
+        now = time.monotonic()
+        self.out[phase] = now - self.t
+        self.t = now
+
+    def connected(self) -> None:
+        self.cpu0 = self._cpu()
+        if not self.w.timed_start:
+            self.w.timed_start = True
+            self.out["graph_start_cpu_s"] = self.cpu0[0]
+
+    def cpu(self) -> None:
+        (g0, s0), (g1, s1) = self.cpu0, self._cpu()
+        self.out["graph_cpu_s"], self.out["worker_cpu_s"] = g1 - g0, s1 - s0
 
 
 class EpisodeError(Exception):
@@ -125,6 +160,8 @@ class Worker:
         self.procs: list = []
         self.episodes = 0
         self.episode_start_ns = 0
+        self.timing: dict = {}      # the last episode's (run_episode)
+        self.timed_start = False    # whether an episode has given the graph's start CPU
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=self.domain,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -171,9 +208,14 @@ class Worker:
     def dead(self) -> list:
         return [p.name for p in self.procs if not p.alive()]
 
-    def _wait(self, predicate, timeout: float, what: str):
+    def _wait(self, predicate, timeout: float, what: str, wake: threading.Event | None = None):
+        """``predicate()``'s first true value. With ``wake`` (an event set whenever the
+        predicate may have turned true: an answer, a status) it is checked at each wake-up,
+        and every WATCH_S for a dead node or the deadline; without, every POLL_S."""
         deadline = time.monotonic() + timeout
         while True:
+            if wake is not None:
+                wake.clear()          # before the check: a later set() ends the wait below
             v = predicate()
             if v:
                 return v
@@ -182,16 +224,22 @@ class Worker:
                 raise EpisodeError(f"node died: {', '.join(dead)}", broken=True)
             if time.monotonic() > deadline:
                 raise EpisodeError(f"timeout: {what} within {timeout:.0f} s", broken=True)
-            time.sleep(0.005)
+            if wake is None:
+                time.sleep(POLL_S)
+            else:
+                wake.wait(WATCH_S)
 
     def _call(self, client, request, what: str, attempts: int = 3):
         """Call a service; send the request again if no answer comes (a client can see a
         server before the server can answer it: DDS matches the two directions apart)."""
-        self._wait(client.service_is_ready, 30.0, f"service {what}")
+        if not client.service_is_ready():
+            self._wait(client.service_is_ready, 30.0, f"service {what}")
         for i in range(attempts):
+            answered = threading.Event()
             fut = client.call_async(request)
+            fut.add_done_callback(lambda _: answered.set())
             try:
-                self._wait(fut.done, 5.0, f"answer of {what}")
+                self._wait(fut.done, 5.0, f"answer of {what}", answered)
                 return fut.result()
             except EpisodeError:
                 client.remove_pending_request(fut)
@@ -213,8 +261,10 @@ class Worker:
 
     def _episode(self, gains) -> dict:
         st, table = self.run_episode(gains)
+        t0 = time.monotonic()
         out = score(table, st["outcome"], self.duration, int(st.get("saturated_steps", 0)),
                     self.spec)
+        self.timing["score_s"] = time.monotonic() - t0
         out["reason"] = st.get("message", "")
         return out
 
@@ -234,8 +284,13 @@ class Worker:
         """Fly one episode of ``episode_duration`` s with ``gains`` (a vector of ``space``;
         None: as the graph is) and ``params`` (node -> {parameter: value}, e.g. the plant's
         seed or the reference's trajectory): (the plant's final status, the flight table).
-        EpisodeError when it could not be flown (``broken``: the graph failed)."""
+        EpisodeError when it could not be flown (``broken``: the graph failed).
+        ``timing`` says afterwards where the episode's wall time and CPU went."""
+        clock = _Clock(self)
+        self.timing = clock.out
         self._wait(self.rec.connected, 60.0, "graph connected")
+        clock.lap("connect_s")
+        clock.connected()
         if gains is not None:
             try:
                 values = self.space.values(gains)
@@ -255,10 +310,12 @@ class Worker:
         if not (r.success and m):
             raise EpisodeError(f"plant reset failed: {r.message}")
         episode = m.group(1)
+        clock.lap("setup_s")
         st = self._wait(lambda: (self.rec.status.get("episode") == episode
                                  and self.rec.status.get("outcome") in FINAL
                                  and dict(self.rec.status)),
-                        self.timeout, "episode end")
+                        self.timeout, "episode end", self.rec.status_changed)
+        clock.lap("flight_s")
         final_ns = int(round(float(st["sim_time"]) * 1e9))
         start_ns = int(round(float(st["episode_start"]) * 1e9))
         period_ns = int(round(float(st.get("control_period", "0.01")) * 1e9))
@@ -281,8 +338,12 @@ class Worker:
         except EpisodeError as e:
             what = {k: f"{len(v)} from t={v[0] * 1e-9:.2f} s" for k, v in gaps[0].items()}
             raise EpisodeError(f"{e}: missing {what}") from None
+        clock.lap("record_s")
         self.episode_start_ns = start_ns
-        return st, self.rec.table(start_ns)
+        table = self.rec.table(start_ns)
+        clock.lap("table_s")
+        clock.cpu()
+        return st, table
 
     def estimation_errors(self) -> dict:
         """The last episode's estimation errors (flight_table.EstimationErrors: the
