@@ -146,8 +146,9 @@ def _lose(domain) -> None:
 def run(job: Job) -> dict:
     """Fly ``job`` on this process's graph: the tuner's scores (``gains`` given) or the
     campaign's metrics, with ``worker`` (this process's graph: host, ROS domain),
-    ``wall_s`` and ``timing`` (where the time went: :func:`timing`). GraphLost when the graph broke under a campaign episode or an attached
-    graph was lost (the engine retries it); a refused or failed episode is a record."""
+    ``wall_s`` and ``timing`` (where the time went: :func:`timing`). GraphLost when the
+    graph broke under a campaign episode or an attached graph was lost (the engine retries
+    it); a refused or failed episode is a record."""
     domain = _attached_domain(job)
     if domain in _GRAPH.lost:
         raise GraphLost(f"attached graph in domain {domain} is lost")
@@ -166,12 +167,16 @@ def run(job: Job) -> dict:
 
 def timing(episode: dict, started_s: float, wall_s: float) -> dict:
     """An episode task's time: the graph's start when this task started one
-    (``graph_start_s``: the Worker, its processes; the wait for its topics is the
-    episode's ``connect_s``), the episode's phases (quad_ga_tuner.episodes.Worker:
-    ``connect_s``, ``setup_s`` (parameters and resets), ``flight_s``, ``record_s`` (every
-    step recorded), ``table_s``), the scoring and what is left (``other_s``), and the
-    CPU s of the graph and of the engine worker process over the episode."""
+    (``graph_start_s``: rclpy's import, the processes, until the graph's topics are
+    matched; with the stop of a graph it replaced), the episode's phases
+    (quad_ga_tuner.episodes.Worker: ``connect_s`` (on a reused graph), ``setup_s``
+    (parameters and resets), ``flight_s``, ``record_s`` (every step recorded),
+    ``table_s``), the scoring (``score_s``) and what is left (``other_s``), and the CPU s
+    of the graph and of the engine worker process over the episode."""
     out = {"graph_start_s": started_s, **episode}
+    if started_s:            # a new graph: the wait for its topics is part of its start
+        out["graph_start_s"] += out.get("connect_s", 0.0)
+        out["connect_s"] = 0.0
     phases = [k for k in out if k.endswith("_s") and not k.endswith("cpu_s")]
     out["other_s"] = max(0.0, wall_s - sum(out[k] for k in phases))
     out["wall_s"] = wall_s

@@ -12,9 +12,15 @@ def test_a_task_s_time_is_its_phases_and_the_rest():
     t = timing({"connect_s": 0.5, "setup_s": 0.1, "flight_s": 2.0, "record_s": 0.1,
                 "table_s": 0.05, "score_s": 0.05, "graph_cpu_s": 1.5, "worker_cpu_s": 0.4},
                started_s=1.0, wall_s=4.0)
-    assert t["graph_start_s"] == 1.0 and t["wall_s"] == 4.0
+    assert t["graph_start_s"] == 1.5 and t["connect_s"] == 0.0    # its topics matched
+    assert t["wall_s"] == 4.0
     assert t["other_s"] == pytest.approx(0.2)      # CPU figures are not phases
     assert t["graph_cpu_s"] == 1.5
+
+
+def test_on_a_reused_graph_the_wait_for_its_topics_is_the_episode_s():
+    t = timing({"connect_s": 0.25, "flight_s": 1.0}, started_s=0.0, wall_s=1.25)
+    assert t["graph_start_s"] == 0.0 and t["connect_s"] == 0.25 and t["other_s"] == 0.0
 
 
 def test_a_task_that_took_less_than_its_phases_leaves_no_negative_rest():
