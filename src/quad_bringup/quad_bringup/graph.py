@@ -69,7 +69,8 @@ def node_spec(package: str, config: str | None, params: dict | None = None,
     values = {k: str(v) for k, v in (params or {}).items()}
     # Every node runs on the plant's clock. The plant is that clock: it stamps what it sends
     # with its own simulated time and does not take its own /clock back (one callback per
-    # step saved on the lockstep's critical path).
+    # step saved on the lockstep's critical path); the others' clocks follow the stamps of
+    # the steps they take (quad_core.step_clock), without a /clock subscription either.
     values["use_sim_time"] = "false" if package == "quad_sim" else "true"
     # /clock is global in ROS; vehicles sharing a graph each get their own clock
     # (<ns>/clock, for the node itself and any use_sim_time node in that namespace).

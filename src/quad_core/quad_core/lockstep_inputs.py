@@ -5,6 +5,7 @@ from quad_core.qos import QOS_LOCKSTEP
 from quad_core.replay import ReplayCache
 from quad_core.source_guard import guarded_subscription
 from quad_core.stamp_sync import StampSync
+from quad_core.step_clock import StepClock
 
 
 class LockstepInputs:
@@ -16,13 +17,16 @@ class LockstepInputs:
     (stamp_ns, value, reason), so no message object is built; a refused message is
     counted in ``refusals``. When the plant re-sends a tick this node already answered,
     the last answer is published again (it may have been lost while the graph was still
-    connecting).
+    connecting). The node's clock is the stamp of the latest step handed on
+    (quad_core.step_clock: no /clock subscription).
     """
 
     def __init__(self, node, refusals, inputs, on_inputs, replay: ReplayCache | None = None):
         self.refusals = refusals
         self.replay = replay
-        self.sync = StampSync([i[0] for i in inputs], on_inputs)
+        self.clock = StepClock(node)
+        self.sync = StampSync([i[0] for i in inputs], self._step)
+        self._on_inputs = on_inputs
         self.last = ()
         for key, msg_type, topic, decode in inputs:
             guarded_subscription(
@@ -40,6 +44,10 @@ class LockstepInputs:
                     pub.publish(out)
             else:
                 self.refusals.refuse(f"{key}: stale or out-of-order stamp")
+
+    def _step(self, stamp: int, values: dict) -> None:
+        self.clock.reached(stamp)
+        self._on_inputs(stamp, values)
 
     def publish(self, *pairs) -> None:
         """Publish the answer to the current stamp: (publisher, bytes) pairs (kept for

@@ -7,7 +7,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 # Timers that pace I/O or watch for silence run on the steady clock, also under
 # use_sim_time: they must fire while simulated time stands still (before the first step, a
 # plant waiting for its controllers, a flight that ended). What the nodes stamp
-# (/diagnostics) uses the node's clock: the plant's /clock under use_sim_time.
+# (/diagnostics) uses the node's clock: simulated time under use_sim_time (the plant's own,
+# or the latest step's stamp, quad_core.step_clock).
 STEADY = Clock(clock_type=ClockType.STEADY_TIME)
 
 # Lockstep traffic: nothing may be lost, one message per topic is in flight at a time.

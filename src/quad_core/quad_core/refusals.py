@@ -20,7 +20,7 @@ class Refusals:
 
     def __init__(self, node, period: float = 2.0, stamp=None):
         """``stamp()``: the builtin_interfaces/Time the reports carry (default: the
-        node's clock, the plant's /clock under use_sim_time)."""
+        node's clock: simulated time under use_sim_time, quad_core.step_clock)."""
         self.node = node
         self._stamp = stamp or (lambda: node.get_clock().now().to_msg())
         self.counts: dict = {}

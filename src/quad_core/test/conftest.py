@@ -55,11 +55,23 @@ class FakeSubscription:
         self.event_callbacks.matched(SimpleNamespace(current_count=count))
 
 
+class FakeRosClock:
+    """A node's ROS clock: the time a StepClock set last (ns), None before."""
+
+    def __init__(self):
+        self.ns = None
+
+    def set_ros_time_override(self, time) -> None:
+        self.ns = time.nanoseconds
+
+
 class FakeNode:
     def __init__(self):
         self.graph: dict = {}          # fully qualified topic -> [publishing node names]
         self.publishers, self.subscriptions, self.timers = [], [], []
         self.logger = FakeLogger()
+        self.clock = FakeRosClock()
+        self.post_set_callbacks = []
 
     # -- what a node creates ------------------------------------------------------------
     def create_publisher(self, msg_type, topic, qos):
@@ -77,12 +89,25 @@ class FakeNode:
         self.timers.append((period, callback))
         return callback
 
+    def destroy_subscription(self, sub) -> bool:
+        self.subscriptions.remove(sub)
+        return True
+
+    def add_post_set_parameters_callback(self, callback) -> None:
+        self.post_set_callbacks.append(callback)
+
     # -- what a node asks the graph -----------------------------------------------------
     def get_logger(self):
         return self.logger
 
     def get_fully_qualified_name(self) -> str:
         return "/fake"
+
+    def get_clock(self):
+        return self.clock
+
+    def resolve_topic_name(self, topic: str) -> str:
+        return qualified(topic)
 
     def count_publishers(self, topic: str) -> int:
         return len(self.graph.get(qualified(topic), []))

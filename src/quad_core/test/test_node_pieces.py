@@ -1,7 +1,8 @@
 """The pieces every node is made of, each alone on a stand-in node (conftest.FakeNode): no
 DDS, no processes, no sleeps. StampSync pairs inputs by stamp, SourceGuard takes a topic
 only from its one publisher, ReplayCache re-sends what a recorder missed, LockstepInputs
-answers a re-sent tick again, Refusals counts and reports what was refused."""
+answers a re-sent tick again and moves the node's clock to each step (StepClock), Refusals
+counts and reports what was refused."""
 from __future__ import annotations
 
 from builtin_interfaces.msg import Time
@@ -184,6 +185,20 @@ def test_paired_inputs_are_answered_once_and_a_re_sent_tick_gets_the_answer_agai
     assert out.sent == [b"u10", b"u10"]
     ref.callback((10, "r"))
     assert out.sent[-1] == b"u10" and len(answers) == 2
+
+
+def test_the_node_clock_follows_the_steps_answered_never_going_back(node, monkeypatch):
+    monkeypatch.delenv("QUAD_CLOCK", raising=False)
+    li, _, answers, _ = inputs_of(node)
+    assert node.clock.ns is None
+    node.subscription("state").callback((10, "x"))
+    assert node.clock.ns is None             # a step is taken once all its inputs are in
+    node.subscription("reference").callback((10, "r"))
+    assert node.clock.ns == 10 and len(answers) == 1
+    li.reset()                               # a reset, then an older stamp: still 10
+    node.subscription("state").callback((5, "x"))
+    node.subscription("reference").callback((5, "r"))
+    assert node.clock.ns == 10 and len(answers) == 2
 
 
 def test_answers_are_kept_for_replays_by_stamp(node):

@@ -25,6 +25,7 @@ from quad_core.qos import QOS_LATCHED, QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
 from quad_core.refusals import Refusals
 from quad_core.replay import ReplayCache
 from quad_core.source_guard import guarded_subscription
+from quad_core.step_clock import StepClock
 from quad_trajectory.trajectories import KINDS, make_trajectory
 
 PARAMS = [
@@ -72,6 +73,8 @@ class TrajectoryNode(Node):
         self.traj = None
         declare(self, PARAMS, build, self._apply)
         self.replay = ReplayCache(self)
+        # Its clock follows the ticks it takes (quad_core.step_clock: no /clock delivery).
+        self.clock = StepClock(self)
         self.pub = self.replay.add(self.create_publisher(MultiDOFJointTrajectory, "reference",
                                                          QOS_LOCKSTEP_PUB))
         self.pub_path = self.create_publisher(Path, "reference_path", QOS_LATCHED)
@@ -112,6 +115,7 @@ class TrajectoryNode(Node):
         if not (math.isfinite(tau) and tau >= -1e-9):
             self.refusals.refuse("episode_time: tick before its episode start")
             return
+        self.clock.reached(stamp_ns)
         ref = self.traj.sample(max(0.0, tau))
         ref.t = t
         # The tick's own stamp; kept for a recorder's replay requests.
