@@ -22,6 +22,10 @@ Writes runs/bench-<time>/bench.json and bench.md:
   9. the floor: the graph's per-step message pattern (types, sizes, deliveries, read off a
      live flight) through bare rclpy with no control work (floor.py), all in one process,
      laid out as a composed flight (graph | recorder) and as a separate one;
+ 10. the sim-time nodes' clocks, before/after in the same run: rclpy's /clock subscription
+     in the reference and the loops (QUAD_CLOCK=topic) against their step clocks
+     (quad_core.step_clock, the default): graph flights separate and composed, in-process,
+     and the floor of each mode's own message pattern;
   peer. the peer: RotorPy (test/bench/peer.lock, in its own .venv-peer, made on first use;
      skipped with the reason when it cannot be made) flying its SE3 controller on our
      helix (peer.py), interleaved with composed flights and the in-process loop: the ratio
@@ -247,18 +251,19 @@ def bench_executor(duration, tmp) -> dict:
             "composed_outcomes": [c_before["exit_status"], c_after["exit_status"]]}
 
 
-def bench_floor(tmp, cycle: dict | None, steps=2000, runs=3) -> dict:
-    """The bare-rclpy floor of the graph's per-step message pattern (floor.py), read off
-    a live flight, in three process layouts; medians of ``runs``, interleaved."""
+def floor_pattern(tmp, name: str, env=None) -> dict:
+    """The graph's per-step message pattern (floor.pattern), read off a live flight run
+    with ``env``."""
     import floor
-    from quad_bringup.graph import graph_nodes, pick_domain_id, release_domain_id
+    from quad_bringup.graph import pick_domain_id, release_domain_id
     domain = pick_domain_id()
     fly_cmd = [sys.executable, "-m", "quad_bringup.launcher", "--duration", "600",
-               "--runs-dir", str(tmp), "--name", "floor_pattern", "--no-plots", "--quiet",
+               "--runs-dir", str(tmp), "--name", name, "--no-plots", "--quiet",
                "--domain-id", str(domain)]
-    flier = subprocess.Popen(fly_cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    flier = subprocess.Popen(fly_cmd, env=env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.DEVNULL)
     try:
-        pat = floor.pattern(domain)
+        return floor.pattern(domain)
     finally:
         flier.send_signal(2)
         try:
@@ -267,6 +272,14 @@ def bench_floor(tmp, cycle: dict | None, steps=2000, runs=3) -> dict:
             flier.kill()
             flier.wait(10)
         release_domain_id(domain)
+
+
+def bench_floor(tmp, cycle: dict | None, steps=2000, runs=3) -> dict:
+    """The bare-rclpy floor of the graph's per-step message pattern (floor.py), read off
+    a live flight, in three process layouts; medians of ``runs``, interleaved."""
+    import floor
+    from quad_bringup.graph import graph_nodes
+    pat = floor_pattern(tmp, "floor_pattern")
     lays = floor.layouts(pat, [n for _, _, n in graph_nodes()])
     got: dict = {k: [] for k in lays}
     for _ in range(runs):
@@ -329,6 +342,63 @@ def bench_peer(duration, tmp, runs=3) -> dict:
             / med(comp, "cpu_ms_per_step"),
             "target_composed_over_rotorpy": PEER_TARGET,
             "target_met": rtf_comp / rtf_peer >= PEER_TARGET}
+
+
+CLOCK_MODES = ("topic", "steps")      # quad_core.step_clock: QUAD_CLOCK, before -> after
+
+
+def bench_clock(duration, tmp, runs=3, steps=2000) -> dict:
+    """The sim-time nodes' clocks, before/after in one run: rclpy's /clock subscription in
+    the reference and the two loops (QUAD_CLOCK=topic) against their clocks set from the
+    steps they take (quad_core.step_clock, the default). Graph flights as ./quad fly runs
+    them, separate and composed, interleaved, medians of ``runs``; the same objects in one
+    process (best of ``runs``); the floor of each mode's own message pattern (read off a
+    live flight of that mode), in the composed and the separate layout, medians of
+    ``runs``."""
+    import floor
+    from quad_bringup.graph import graph_nodes
+    base = {k: v for k, v in os.environ.items() if k != "QUAD_CLOCK"}
+    envs = {m: dict(base, QUAD_CLOCK=m) for m in CLOCK_MODES}
+    kinds = {"separate": (), "composed": ("--compose",)}
+    flights = {(k, m): [] for k in kinds for m in CLOCK_MODES}
+    for i in range(runs):
+        for k, extra in kinds.items():
+            for m in CLOCK_MODES:
+                flights[k, m].append(fly_graph(duration, tmp, f"clock_{m}_{k}{i}", envs[m],
+                                               extra))
+    walls = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fly_inprocess(Plant(PAPER), Helix(), BacksteppingController(1.8, 9.81, TUNED_GAINS),
+                      LpvMpc(tuned_mpc()), duration, 0.01)
+        walls.append(time.perf_counter() - t0)
+    rtf_in = duration / min(walls)
+    pats = {m: floor_pattern(tmp, f"clock_pattern_{m}", envs[m]) for m in CLOCK_MODES}
+    names = [n for _, _, n in graph_nodes()]
+    lays = {m: floor.layouts(pats[m], names) for m in CLOCK_MODES}
+    got = {(k, m): [] for k in kinds for m in CLOCK_MODES}
+    for _ in range(runs):
+        for k in kinds:
+            for m in CLOCK_MODES:
+                got[k, m].append(floor.run(pats[m], lays[m][k], steps))
+    csvs = {(tmp / f"clock_{m}_{k}{i}" / "flight.csv").read_bytes()
+            for k in kinds for m in CLOCK_MODES for i in range(runs)}
+    out = {"duration_s": duration, "inprocess_rtf": rtf_in,
+           "inprocess_ms_per_step": 10.0 / rtf_in, "flight_csv_identical": len(csvs) == 1,
+           "outcomes": sorted({f["exit_status"] for v in flights.values() for f in v})}
+    for m in CLOCK_MODES:
+        o = out[m] = {"deliveries_per_step": floor.deliveries(pats[m]),
+                      "clock_subscribers": pats[m][floor.CLOCK]["subscribers"]}
+        for k in kinds:
+            rtf = float(np.median([f["real_time_factor"] for f in flights[k, m]]))
+            fl = float(np.median(got[k, m]))
+            o[k] = {"rtf": rtf, "ms_per_step": 10.0 / rtf,
+                    "rtf_runs": [f["real_time_factor"] for f in flights[k, m]],
+                    "cpu_ms_per_step": float(np.median(
+                        [f["cpu_ms_per_step"] for f in flights[k, m]])),
+                    "floor_ms_per_step": fl, "floor_ms_per_step_runs": got[k, m],
+                    "over_floor": 10.0 / rtf / fl, "over_inprocess": rtf / rtf_in}
+    return out
 
 
 def bench_dds(duration, tmp, runs=3) -> dict:
@@ -645,6 +715,25 @@ def markdown(r: dict) -> str:
             L += ["", (f"Graph / floor of the same layout (ms per step): composed "
                        f"{f['composed_over_floor']:.2f}, separate {f['graph_over_floor']:.2f}.")]
         L.append("")
+    if "clock" in r:
+        c = r["clock"]
+        L += [("## Sim-time clocks: rclpy's /clock subscription (QUAD_CLOCK=topic) -> the "
+               "step clock (default), one run, medians of 3"), "",
+              ("| | /clock subscribers | deliveries per step | separate: RTF, ms per step "
+               "(CPU) | floor ms | / floor | composed: RTF, ms per step (CPU) | floor ms "
+               "| / floor | composed / in-process |"),
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        for m in CLOCK_MODES:
+            o, s_, k_ = c[m], c[m]["separate"], c[m]["composed"]
+            L.append(f"| {m} | {', '.join(o['clock_subscribers'])} | "
+                     f"{o['deliveries_per_step']} | {s_['rtf']:.2f}, {s_['ms_per_step']:.2f} "
+                     f"({s_['cpu_ms_per_step']:.2f}) | {s_['floor_ms_per_step']:.3f} | "
+                     f"{s_['over_floor']:.2f} | {k_['rtf']:.2f}, {k_['ms_per_step']:.2f} "
+                     f"({k_['cpu_ms_per_step']:.2f}) | {k_['floor_ms_per_step']:.3f} | "
+                     f"{k_['over_floor']:.2f} | {k_['over_inprocess']:.3f} |")
+        L += ["", (f"In-process: RTF {c['inprocess_rtf']:.1f}, "
+                   f"{c['inprocess_ms_per_step']:.3f} ms per step. Every flight.csv "
+                   f"identical: {c['flight_csv_identical']}; outcomes {c['outcomes']}."), ""]
     if "scale" in r:
         L += ["## Vehicles in one graph", "", "| vehicles | wall s per sim s | per vehicle |",
               "|---|---|---|"]
@@ -666,7 +755,7 @@ def markdown(r: dict) -> str:
     return "\n".join(L)
 
 
-SECTIONS = ("1", "2", "3", "4", "5", "6", "7", "8", "9", "peer")
+SECTIONS = ("1", "2", "3", "4", "5", "6", "7", "8", "9", "10", "peer")
 
 
 def machine() -> dict:
@@ -727,6 +816,9 @@ def main(argv=None) -> int:
     if "peer" in only:
         say("bench: the peer (RotorPy)")
         r["peer"] = bench_peer(dur, out)
+    if "10" in only:
+        say("bench: sim-time clocks (/clock subscriptions against step clocks)")
+        r["clock"] = bench_clock(dur, out)
     if "4" in only:
         say("bench: GA throughput")
         r["ga"] = bench_ga(out, 4 if a.quick else 6)
