@@ -32,12 +32,13 @@ def pattern(domain: int, timeout: float = 60.0) -> dict:
     of the graph flying in ``domain`` (fully qualified names, no namespace)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
-    from quad_core.contract import BY_NAME, STEPPED
-    from quad_core.node_tools import QOS_LOCKSTEP
+    from quad_core.contract import BY_NAME, STEPPED, publishers
+    from quad_core.qos import QOS_LOCKSTEP
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("floor_probe", context=ctx)
-    topics = [BY_NAME[t] for t in STEPPED]
+    in_graph = publishers()          # the default graph's topics (no sensors: no imu)
+    topics = [BY_NAME[t] for t in STEPPED if t in in_graph]
     sizes: dict = {}
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor(context=ctx)
@@ -56,7 +57,7 @@ def pattern(domain: int, timeout: float = 60.0) -> dict:
                     and not any(n.startswith("_NODE_NAME_UNKNOWN") for n in names):
                 return out
         raise RuntimeError(f"the graph in domain {domain} was not all discovered in "
-                           f"{timeout:g} s")
+                           f"{timeout:g} s: {out}")
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
@@ -89,7 +90,7 @@ class FloorNode:
 
     def __init__(self, name: str, pat: dict, ctx, payload: dict, first: str):
         import rclpy
-        from quad_core.node_tools import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
+        from quad_core.qos import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
         self.node = rclpy.create_node(name, context=ctx, enable_rosout=False,
                                       start_parameter_services=False)
         self.pubs = [(self.node.create_publisher(message_type(t), "/" + t,
