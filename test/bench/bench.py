@@ -397,7 +397,11 @@ def bench_clock(duration, tmp, runs=3, steps=2000) -> dict:
                     "cpu_ms_per_step": float(np.median(
                         [f["cpu_ms_per_step"] for f in flights[k, m]])),
                     "floor_ms_per_step": fl, "floor_ms_per_step_runs": got[k, m],
-                    "over_floor": 10.0 / rtf / fl, "over_inprocess": rtf / rtf_in}
+                    "over_floor": 10.0 / rtf / fl, "over_inprocess": rtf / rtf_in,
+                    # CPU s of each process over the flight (the steadiest figure on a
+                    # loaded machine), median of the runs.
+                    "cpu_s": {p: float(np.median([f["cpu_s"][p] for f in flights[k, m]]))
+                              for p in flights[k, m][0]["cpu_s"]}}
     return out
 
 
@@ -731,6 +735,9 @@ def markdown(r: dict) -> str:
                      f"{s_['over_floor']:.2f} | {k_['rtf']:.2f}, {k_['ms_per_step']:.2f} "
                      f"({k_['cpu_ms_per_step']:.2f}) | {k_['floor_ms_per_step']:.3f} | "
                      f"{k_['over_floor']:.2f} | {k_['over_inprocess']:.3f} |")
+        L += ["", "CPU s per process over one flight (median): " + "; ".join(
+            f"{m} {k}: " + ", ".join(f"{p} {v:.2f}" for p, v in c[m][k]["cpu_s"].items())
+            for k in ("separate", "composed") for m in CLOCK_MODES)]
         L += ["", (f"In-process: RTF {c['inprocess_rtf']:.1f}, "
                    f"{c['inprocess_ms_per_step']:.3f} ms per step. Every flight.csv "
                    f"identical: {c['flight_csv_identical']}; outcomes {c['outcomes']}."), ""]

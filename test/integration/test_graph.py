@@ -227,7 +227,8 @@ def test_with_use_sim_time_a_node_stamps_its_diagnostics_on_the_plants_clock(gra
     """The graph's nodes run with use_sim_time:=true (graph.node_spec): a controller's
     /diagnostics carry the plant's simulated time (seconds into the flight), not the wall
     clock's ~1.8e9 s. Here a refusal makes the position loop report: a second publisher
-    on its ``reference`` input."""
+    on its ``reference`` input. Their clocks follow the steps they take
+    (quad_core.step_clock): none of them subscribes to /clock."""
     from diagnostic_msgs.msg import DiagnosticArray
     from quad_core.qos import QOS_LOCKSTEP_PUB
     from quad_core.types import Reference
@@ -237,6 +238,11 @@ def test_with_use_sim_time_a_node_stamps_its_diagnostics_on_the_plants_clock(gra
         M.stamp_ns(m.clock)), QOS_OBSERVE)
     graph.start_stack(plant={"duration": 600.0})
     wait_for(lambda: clocks and clocks[-1] > 2_000_000_000, 60, "2 s of simulated flight")
+    assert [i.node_name for i in graph.node.get_subscriptions_info_by_topic("/clock")] \
+        == ["probe"]                                   # this test's own
+    got = call(graph, GetParameters, "/backstepping/get_parameters",
+               GetParameters.Request(names=["use_sim_time"]))
+    assert [v.bool_value for v in got.values] == [True]
     foreign = graph.node.create_publisher(MultiDOFJointTrajectory, "reference",
                                           QOS_LOCKSTEP_PUB)
     try:
