@@ -40,6 +40,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from quad_core.disturbance import (BANDWIDTH, BANDWIDTH_RANGE, MAX_ACCEL, MAX_ACCEL_RANGE,
+                                   MAX_DT, DisturbanceObserver, ObserverConfig,
+                                   thrust_direction)
 from quad_core.types import AttitudeCommand, Reference, VehicleState
 
 PAPER_GAINS = (13.24, 12.54, 14.02, 13.30, 16.43, 15.98)  # k1..k6, Table 1
@@ -72,43 +75,11 @@ def validate_gains(gains) -> tuple:
     return tuple(float(k) for k in gains)
 
 
-OBSERVER_BANDWIDTH = 15.0     # rad/s, default L of the disturbance observer
-OBSERVER_BANDWIDTH_RANGE = (0.1, 100.0)
-OBSERVER_MAX_ACCEL = 5.0      # m/s^2, default bound on each component of d_hat
-OBSERVER_MAX_ACCEL_RANGE = (0.1, 50.0)
-OBSERVER_MAX_DT = 0.5         # s: a longer gap between two steps restarts the difference
-
-
-@dataclass
-class ObserverConfig:
-    """Settings of the disturbance observer of the offset-free option (docs/offset_free.md).
-
-    enabled: subtract the estimate in the law (False: the paper's law, the observer idle);
-    bandwidth: L, rad/s, in [0.1, 100]: d_hat follows d as 1/(1 + s/L)^2;
-    max_accel: m/s^2, in [0.1, 50]: each component of d_hat is clipped to +-max_accel.
-    """
-
-    enabled: bool = False
-    bandwidth: float = OBSERVER_BANDWIDTH
-    max_accel: float = OBSERVER_MAX_ACCEL
-
-    def validate(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"disturbance_observer must be true or false, got "
-                             f"{self.enabled!r}")
-        for name, v, (lo, hi), unit in (
-                ("observer_bandwidth", self.bandwidth, OBSERVER_BANDWIDTH_RANGE, "rad/s"),
-                ("observer_max_accel", self.max_accel, OBSERVER_MAX_ACCEL_RANGE, "m/s^2")):
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
-                    and math.isfinite(v) and lo <= v <= hi):
-                raise ValueError(f"{name} must be a number in [{lo}, {hi}] {unit}, "
-                                 f"got {v!r}")
-
-
-def thrust_direction(quat) -> tuple:
-    """R e_z in the world frame for the unit quaternion (w, x, y, z) (body to world)."""
-    w, x, y, z = quat
-    return (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+# The disturbance observer is quad_core.disturbance's (shared with quad_se3); its names
+# as this module has always exported them.
+OBSERVER_BANDWIDTH, OBSERVER_BANDWIDTH_RANGE = BANDWIDTH, BANDWIDTH_RANGE
+OBSERVER_MAX_ACCEL, OBSERVER_MAX_ACCEL_RANGE = MAX_ACCEL, MAX_ACCEL_RANGE
+OBSERVER_MAX_DT = MAX_DT
 
 
 def axis_accel(ka: float, kb: float, r: float, rd: float, rdd: float, p: float,
@@ -134,11 +105,14 @@ class BacksteppingController:
         self.gravity = gravity
         self.set_gains(gains)
         self.set_limits(limits or BacksteppingLimits())
-        obs = ObserverConfig(disturbance_observer, observer_bandwidth, observer_max_accel)
-        obs.validate()
-        obs.bandwidth, obs.max_accel = float(obs.bandwidth), float(obs.max_accel)
-        self.observer = obs
-        self.reset()
+        self.observer = ObserverConfig.checked(disturbance_observer, observer_bandwidth,
+                                               observer_max_accel)
+        self._dob = DisturbanceObserver(self.observer, gravity)
+
+    @property
+    def d_hat(self) -> tuple:
+        """The disturbance estimate, m/s^2, world (0 with the option off)."""
+        return self._dob.d_hat
 
     def reset(self) -> None:
         """Forget the disturbance estimate and the observer's last sample (a new episode).
@@ -146,9 +120,7 @@ class BacksteppingController:
         With the option off there is nothing to forget: the law is memoryless. The
         observer also resets itself when the reference time goes backwards.
         """
-        self.d_hat = (0.0, 0.0, 0.0)   # m/s^2, world: estimated unmodelled acceleration
-        self._d1 = (0.0, 0.0, 0.0)     # m/s^2: the first of the two lags
-        self._last = None              # (t, v, R e_z, U1/m, limited) of the previous step
+        self._dob.reset()
 
     def set_gains(self, gains) -> None:
         self.gains = validate_gains(gains)
@@ -182,57 +154,11 @@ class BacksteppingController:
         if not self.observer.enabled:
             return self.attitude_from_accel(ax, ay, az, ref.yaw, ref.t)
         n = thrust_direction(state.quat)
-        dx, dy, dz = self._observe(state, ref.t, n)
+        dx, dy, dz = self._dob.estimate(ref.t, state.velocity, n)
         cmd = self.attitude_from_accel(ax - dx, ay - dy, az - dz, ref.yaw, ref.t)
-        self._last = (ref.t, tuple(state.velocity), n, cmd.thrust / self.mass,
-                      bool(cmd.saturated))
+        self._dob.record(ref.t, state.velocity, n, cmd.thrust / self.mass,
+                         bool(cmd.saturated))
         return cmd
-
-    def _observe(self, state: VehicleState, t: float, n1: tuple) -> tuple:
-        """Advance the disturbance observer over [t0, t]; return d_hat (m/s^2, world).
-        ``n1``: R e_z of ``state``.
-
-        The specific force applied over the interval is U1(t0)/m times the mean of the
-        thrust directions measured at t0 and t (the attitude measured, not commanded: the
-        attitude loop's lag is then no disturbance). The residual
-        r = (v - v0)/dt - (that - g e_z), held over the interval, drives the two lags,
-        integrated exactly: with x1 = d1 - r, x2 = d_hat - r and k = exp(-L dt),
-        x1 <- k x1 and x2 <- k (x2 + L dt x1). Both are clipped to +-max_accel.
-        After a step at a limit of the law (tilt, thrust, descent) the interval's residual
-        is not used: r = 0, so the estimate decays towards 0 at the same rate. The commands
-        at a limit jump, and the rotors' unmodelled lag would show up as a spurious force.
-        The second lag keeps the velocity noise, differentiated, out of the command (one
-        lag passes it through with gain L).
-        """
-        last = self._last
-        if last is None:
-            return self.d_hat
-        t0, v0, n0, f0, limited = last
-        dt = t - t0
-        if dt < 0.0:                          # the episode restarted
-            self.reset()
-            return self.d_hat
-        if dt == 0.0 or dt > OBSERVER_MAX_DT:  # a repeated stamp, or a gap: hold
-            return self.d_hat
-        cfg = self.observer
-        keep = math.exp(-cfg.bandwidth * dt)
-        ldt = cfg.bandwidth * dt
-        lim = cfg.max_accel
-        if limited:
-            r_in = (0.0, 0.0, 0.0)
-        else:
-            v = state.velocity
-            r_in = tuple((v[i] - v0[i]) / dt - 0.5 * f0 * (n0[i] + n1[i])
-                         + (self.gravity if i == 2 else 0.0) for i in range(3))
-        d1, d_hat = [], []
-        for i in range(3):
-            r = r_in[i]
-            x1, x2 = self._d1[i] - r, self.d_hat[i] - r
-            d1.append(max(-lim, min(lim, r + keep * x1)))
-            d_hat.append(max(-lim, min(lim, r + keep * (x2 + ldt * x1))))
-        self._d1 = tuple(d1)
-        self.d_hat = tuple(d_hat)
-        return self.d_hat
 
     def attitude_from_accel(self, ax: float, ay: float, az: float, yaw: float,
                             t: float = 0.0) -> AttitudeCommand:
