@@ -13,6 +13,11 @@ U1), with e_x = p - p_d, e_v = v - v_d:
 The tilt of F is limited to ``max_tilt`` by scaling its horizontal part (altitude keeps
 priority) and |F| to ``max_thrust``, as the backstepping loop does.
 
+Offset-free (``disturbance_observer``, on by default): F gains -m d_hat, the estimate of
+the unmodelled acceleration (wind over the true mass, a wrong model mass) by the stack's
+disturbance observer (quad_core.disturbance, docs/offset_free.md), so a constant force or
+mass error leaves no steady error (docs/se3.md derives it). Off: Lee et al.'s law exactly.
+
 Attitude loop (what the study's LPV-MPC does: attitude setpoint -> torques U2..U4):
 
     e_R = vee(R_d^T R - R^T R_d) / 2
@@ -32,6 +37,8 @@ import math
 
 import numpy as np
 
+from quad_core.disturbance import (BANDWIDTH, MAX_ACCEL, DisturbanceObserver, ObserverConfig,
+                                   thrust_direction)
 from quad_core.rotation import quat_to_matrix
 from quad_core.so3 import euler_zyx, matrix_zyx, rotation_rate, vee
 from quad_core.types import AttitudeCommand, Reference, VehicleState
@@ -64,7 +71,9 @@ class SE3PositionController:
     position loop, so it flies with any attitude loop of the graph."""
 
     def __init__(self, mass: float, gravity: float, gains: SE3PositionGains | None = None,
-                 max_tilt: float = math.radians(35.0), max_thrust: float = 33.9):
+                 max_tilt: float = math.radians(35.0), max_thrust: float = 33.9, *,
+                 disturbance_observer: bool = True, observer_bandwidth: float = BANDWIDTH,
+                 observer_max_accel: float = MAX_ACCEL):
         if not (mass > 0.0 and gravity > 0.0):
             raise ValueError("mass and gravity must be positive")
         if not 0.0 < max_tilt < math.pi / 2:
@@ -77,14 +86,30 @@ class SE3PositionController:
         self.kv = _positive3("kv", g.kv)
         self.mass, self.gravity = mass, gravity
         self.max_tilt, self.max_thrust = max_tilt, max_thrust
+        self.observer = ObserverConfig.checked(disturbance_observer, observer_bandwidth,
+                                               observer_max_accel)
+        self._dob = DisturbanceObserver(self.observer, gravity)
 
-    def desired_force(self, state: VehicleState, ref: Reference) -> tuple:
-        """(F, saturated): the limited desired force in the world frame."""
+    @property
+    def d_hat(self) -> tuple:
+        """The disturbance estimate, m/s^2, world (0 with the option off)."""
+        return self._dob.d_hat
+
+    def reset(self) -> None:
+        """Forget the disturbance estimate and its last sample (a new episode); with the
+        option off the law is memoryless."""
+        self._dob.reset()
+
+    def desired_force(self, state: VehicleState, ref: Reference, d_hat=None) -> tuple:
+        """(F, saturated): the limited desired force in the world frame; ``d_hat``: the
+        disturbance estimate to cancel (m/s^2, world; None: Lee et al.'s law)."""
         m = self.mass
         ex = np.subtract(state.position, ref.position)
         ev = np.subtract(state.velocity, ref.velocity)
-        F = m * (-self.kx * ex - self.kv * ev + np.asarray(ref.acceleration)) \
-            + m * self.gravity * E3
+        a = -self.kx * ex - self.kv * ev + np.asarray(ref.acceleration)
+        if d_hat is not None:
+            a = a - np.asarray(d_hat)
+        F = m * a + m * self.gravity * E3
         sat = []
         fz = max(F[2], 0.05 * m * self.gravity)
         if fz != F[2]:
@@ -102,7 +127,16 @@ class SE3PositionController:
         return np.array([fx, fy, fz]), tuple(sat)
 
     def update(self, state: VehicleState, ref: Reference) -> AttitudeCommand:
-        F, sat = self.desired_force(state, ref)
+        if not self.observer.enabled:
+            return self._command(state, ref, None)
+        n = thrust_direction(state.quat)
+        cmd = self._command(state, ref, self._dob.estimate(ref.t, state.velocity, n))
+        self._dob.record(ref.t, state.velocity, n, cmd.thrust / self.mass,
+                         bool(cmd.saturated))
+        return cmd
+
+    def _command(self, state: VehicleState, ref: Reference, d_hat) -> AttitudeCommand:
+        F, sat = self.desired_force(state, ref, d_hat)
         b3d = F / np.linalg.norm(F)
         b1c = np.array([math.cos(ref.yaw), math.sin(ref.yaw), 0.0])
         b2d = np.cross(b3d, b1c)

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import math
 
 from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, Loop
+from quad_core.disturbance import BANDWIDTH, BANDWIDTH_RANGE, MAX_ACCEL, MAX_ACCEL_RANGE
 from quad_core.params import Gain, param
 from quad_se3.geometric import (SE3AttitudeController, SE3AttitudeGains, SE3PositionController,
                                 SE3PositionGains)
@@ -38,13 +39,25 @@ class SE3PositionParams:
     gravity: float = param(9.81, "m/s^2", 0.1, 100.0)
     max_tilt_deg: float = param(35.0, "deg, tilt limit of the commanded attitude", 1.0, 89.0)
     max_thrust: float = param(33.9, "N, thrust limit (0.9 of the rotors' maximum)", 0.01, 1e4)
+    disturbance_observer: bool = param(
+        True, "offset-free: subtract the disturbance observer's estimate of the unmodelled "
+        "acceleration (wind, mass error) from the desired force (docs/se3.md)")
+    observer_bandwidth: float = param(
+        BANDWIDTH, "rad/s, bandwidth L of the disturbance observer (two first-order lags "
+        "in series)", *BANDWIDTH_RANGE)
+    observer_max_accel: float = param(
+        MAX_ACCEL, "m/s^2, bound on each component of the estimated disturbance "
+        "acceleration", *MAX_ACCEL_RANGE)
 
 
 def build_position(p: SE3PositionParams) -> SE3PositionController:
     gains = SE3PositionGains(kx=(p.kx_x, p.kx_y, p.kx_z), kv=(p.kv_x, p.kv_y, p.kv_z))
     return SE3PositionController(p.mass, p.gravity, gains,
                                  max_tilt=math.radians(p.max_tilt_deg),
-                                 max_thrust=p.max_thrust)
+                                 max_thrust=p.max_thrust,
+                                 disturbance_observer=p.disturbance_observer,
+                                 observer_bandwidth=p.observer_bandwidth,
+                                 observer_max_accel=p.observer_max_accel)
 
 
 AXES = ("roll", "pitch", "yaw")
