@@ -39,6 +39,8 @@ _PLANT_BASE = {"vehicle": "paper", "mass_scale": 1.0, "inertia_scale": 1.0,
                "motor_time_constant": 0.0, "wind_force": [0.0, 0.0, 0.0], "gust_std": 0.0,
                "gust_time_constant": 2.0, "position_noise": 0.0, "velocity_noise": 0.0,
                "attitude_noise": 0.0, "rate_noise": 0.0}
+# The white noise the plant adds to the state it publishes (without the sensors).
+STATE_NOISE = ("position_noise", "velocity_noise", "attitude_noise", "rate_noise")
 CONDITIONS = {
     "nominal": {},
     # docs/disturbances.md: wind and gusts, sensor noise, true mass and inertia +20 %
@@ -50,16 +52,18 @@ CONDITIONS = {
     # 20 ms first-order rotor lag; on the realistic drag factor (with the study's d = 1 a
     # lag between rotors is a yaw torque of thousands of N m: docs/disturbances.md)
     "motor_lag": {"motor_time_constant": 0.02, "vehicle": "realistic"},
-    # docs/estimator.md: the IMU and the motion capture with the state estimator in the
-    # loop (the plant's sensors on), under the disturbed condition's wind, gusts and +20 %
-    # mass and inertia; the white state noise is left out: the controllers fly on the
-    # estimate, whose errors come from the sensors' own noise (docs/compare.md)
-    "sensors": {"wind_force": [1.0, 0.5, 0.0], "gust_std": 0.5, "mass_scale": 1.2,
-                "inertia_scale": 1.2},
 }
+# docs/estimator.md: the IMU and the motion capture with the state estimator in the loop
+# (the plant's sensors on). "sensors": the disturbed condition's wind, gusts and +20 % mass
+# and inertia without its white state noise (the controllers fly on the estimate, whose
+# errors come from the sensors' own noise: docs/compare.md); "sensors_nominal": the
+# nominal condition on the estimator.
+CONDITIONS["sensors"] = {k: v for k, v in CONDITIONS["disturbed"].items()
+                         if k not in STATE_NOISE}
+CONDITIONS["sensors_nominal"] = dict(CONDITIONS["nominal"])
 # The conditions flown with a state estimator between the sensors and the controllers
 # (the plant's read-only ``sensors`` on: a graph of its own, episode_task).
-ESTIMATED = {"sensors": ESTIMATORS[0]}
+ESTIMATED = {"sensors": ESTIMATORS[0], "sensors_nominal": ESTIMATORS[0]}
 
 
 def estimator(condition: str) -> str:

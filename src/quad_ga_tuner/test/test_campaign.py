@@ -62,7 +62,7 @@ def test_every_episode_sets_the_same_parameters_so_order_does_not_matter():
 def test_the_sensors_condition_is_disturbed_on_the_estimator_without_white_state_noise():
     from quad_core.contract import ESTIMATORS
     assert C.estimator("sensors") in ESTIMATORS
-    assert [c for c in C.CONDITIONS if C.estimator(c)] == ["sensors"]
+    assert [c for c in C.CONDITIONS if C.estimator(c)] == ["sensors", "sensors_nominal"]
     ep = lambda cond: C.episode_params(C.Episode("se3", "se3", "helix", cond, 4), 20.0)
     sensors, disturbed = ep("sensors")["plant"], ep("disturbed")["plant"]
     for k in ("wind_force", "gust_std", "gust_time_constant", "mass_scale",
@@ -73,6 +73,20 @@ def test_the_sensors_condition_is_disturbed_on_the_estimator_without_white_state
         assert disturbed[k] > 0.0 and sensors[k] == 0.0, k
     # the plant's sensors are read-only: the graph is started with them (episode_task)
     assert "sensors" not in sensors
+
+
+def test_the_sensors_nominal_condition_is_nominal_on_the_estimator():
+    """The issue's "1 cm nominal" on the estimator: every plant parameter as nominal (no
+    wind, gusts, mass error or white state noise), the estimator between the sensors and
+    the loops; and "sensors" is "disturbed" without its white state noise, nothing else."""
+    ep = lambda cond: C.episode_params(C.Episode("pid", "pid", "figure8", cond, 6), 20.0)
+    assert ep("sensors_nominal") == ep("nominal")
+    assert C.estimator("sensors_nominal") == C.estimator("sensors") != ""
+    assert C.estimator("nominal") == ""
+    disturbed = C.CONDITIONS["disturbed"]
+    assert C.CONDITIONS["sensors"] == {k: v for k, v in disturbed.items()
+                                       if k not in C.STATE_NOISE}
+    assert set(C.STATE_NOISE) <= set(disturbed)
 
 
 def test_a_graph_with_the_estimator_turns_the_plant_sensors_on_at_its_schedule():
