@@ -131,3 +131,16 @@ def test_the_node_parameters_are_typed_with_the_observers_ranges():
     assert isinstance(decl["disturbance_observer"].default, bool)
     assert (decl["observer_bandwidth"].low, decl["observer_bandwidth"].high) == BANDWIDTH_RANGE
     assert (decl["observer_max_accel"].low, decl["observer_max_accel"].high) == MAX_ACCEL_RANGE
+
+
+def test_a_wrong_mass_keeps_the_loop_stable_per_axis():
+    """One axis, ideal attitude, beta = model mass / true mass: the polynomial of
+    docs/se3.md, s^4 + (2L + b kv) s^3 + b (kx + 2 L kv + L^2) s^2 + b (2 L kx + L^2 kv) s
+    + b L^2 kx, has its roots in the left half-plane for true masses from half to twice
+    the model's, on every axis of the default gains and for L from 1 to 100 rad/s."""
+    for kx, kv in ((6.0, 4.0), (8.0, 5.0)):
+        for L in (1.0, 15.0, 100.0):
+            for beta in np.linspace(0.5, 2.0, 16):
+                poly = [1.0, 2 * L + beta * kv, beta * (kx + 2 * L * kv + L * L),
+                        beta * (2 * L * kx + L * L * kv), beta * L * L * kx]
+                assert np.roots(poly).real.max() < 0.0, (kx, kv, L, beta)
