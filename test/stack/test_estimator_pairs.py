@@ -30,7 +30,8 @@ def test_every_pair_flies_the_helix_on_the_estimate_within_a_centimetre(position
                                                 ("pid", "pid")])
 def test_under_wind_and_mass_error_the_estimate_flies_as_the_truth(position, attitude):
     """Wind 1.1 N with 0.5 N gusts, mass and inertia +20 %: the tracking error is the
-    controllers' (no integral action in backstepping or SE(3)); the estimator adds what
+    controllers' (no integral action in the study's backstepping; SE(3)'s disturbance
+    observer removes most of it); the estimator adds what
     its own error (~0.3 mm) can, well within ten pose-noise sigmas."""
     from quad_sim.plant import Disturbances
     from quad_sim.sensors import PRIMEX13
