@@ -268,9 +268,16 @@ class GraphRecorder:
                 self.subs[rt] = self._subscribe(cls, rt, topic, check, QOS_RECORD, True,
                                                 replay=True)
 
+    def publisher_of(self, topic: str) -> str:
+        """The fully qualified name of the graph's node that publishes ``topic`` (one of
+        ours, or its replay topic)."""
+        ns = "/" + self.namespace.strip("/") if self.namespace.strip("/") else ""
+        return f"{ns}/{self.publishers[topic.rsplit('/', 1)[-1]]}"
+
     def _subscribe(self, cls, name: str, channel: str, check, qos, guarded: bool,
                    replay: bool = False):
-        guard = SourceGuard(self.node, name) if guarded else None
+        guard = SourceGuard(self.node, name, expected=self.publisher_of(channel)) \
+            if guarded else None
         sub = self.node.create_subscription(
             cls, name, self._writer(channel, check, guard, replay), qos, raw=True,
             event_callbacks=guard.event_callbacks() if guard else None)
@@ -339,14 +346,13 @@ class GraphRecorder:
         publishes on its topics."""
         subs = dict(self.subs)
         out = []
-        ns = "/" + self.namespace.strip("/") if self.namespace.strip("/") else ""
         for t in self.lockstep:
             if t in self.skipped:
                 continue
             if not (t in subs and subs[t].get_publisher_count() == 1):
                 out.append(t)
                 continue
-            want = f"{ns}/{self.publishers[t.rsplit('/', 1)[-1]]}"
+            want = self.publisher_of(t)
             names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
                      for i in self.node.get_publishers_info_by_topic(t)]
             if names != [want]:

@@ -17,16 +17,21 @@ class SourceGuard:
     messages are taken, so the flight holds instead of flying someone else's values (the
     lockstep plant re-sends its tick until the topic is clean again; see plant_node).
 
-    This is not authentication: a node that replaces the graph's publisher (the genuine
-    one gone, the other alone) is taken like a restarted one. SROS2 is what authenticates
-    (docs/faults.md)."""
+    ``expected``: the fully qualified name of the node that publishes the topic in this
+    graph (quad_core.contract.publishers), when the subscriber knows it: a lone publisher
+    of another name (the graph's own one dropped from discovery on a starved machine, a
+    foreign node left alone on the topic) is refused too. This is not authentication: a
+    node of the expected name that replaces the graph's publisher is taken like a
+    restarted one. SROS2 is what authenticates (docs/faults.md)."""
 
-    def __init__(self, node, topic: str, refusals=None):
+    def __init__(self, node, topic: str, refusals=None, expected: str | None = None):
         self.node = node
         self.topic = topic
         self.refusals = refusals
+        self.expected = expected
         self.publishers = None        # matched publishers, from the events (None: not yet)
-        self.in_graph = None          # publishers the graph knows, at the latest event
+        self.in_graph = None          # publishers the graph knows, at the latest look
+        self.strangers = False        # a publisher the graph knows is not ``expected``
         self._graph_checked = 0.0
         self.refused = 0
         self.sub = None
@@ -37,20 +42,32 @@ class SourceGuard:
 
     def attach(self, sub) -> None:
         self.sub = sub
-        self.in_graph = self._graph_count()
+        self._look()
 
-    def _graph_count(self):
+    def _look(self) -> None:
+        """The graph's publishers now: their count, and whether one is not ``expected``."""
+        name = self.sub.topic_name if self.sub else self.topic
         try:
-            return self.node.count_publishers(self.sub.topic_name if self.sub else self.topic)
+            if self.expected is None:
+                self.in_graph, self.strangers = self.node.count_publishers(name), False
+                return
+            nodes = self._names(self.node.get_publishers_info_by_topic(name))
         except Exception:            # noqa: BLE001 (a graph query must not end a callback)
-            return None
+            self.in_graph, self.strangers = None, False
+            return
+        self.in_graph = len(nodes)
+        self.strangers = any(n != self.expected for n in nodes)
+
+    @staticmethod
+    def _names(infos) -> list:
+        return [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
 
     def _on_matched(self, info) -> None:
         before = self.publishers
         self.publishers = info.current_count
         # A new subscription on a topic that already has two publishers may match one of
         # them first: the graph's own count says there are two.
-        self.in_graph = self._graph_count()
+        self._look()
         if max(self.publishers, self.in_graph or 0) > 1 and (before or 0) <= 1:
             self.node.get_logger().warning(
                 f"{self.sub.topic_name if self.sub else self.topic}: {self.publishers} "
@@ -64,10 +81,9 @@ class SourceGuard:
     def publisher_nodes(self) -> list:
         name = self.sub.topic_name if self.sub is not None else self.topic
         try:
-            infos = self.node.get_publishers_info_by_topic(name)
+            return self._names(self.node.get_publishers_info_by_topic(name))
         except Exception:            # noqa: BLE001 (a graph query must not end a callback)
             return []
-        return [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos]
 
     def ok(self) -> bool:
         """True when a message handled now comes from the topic's only publisher.
@@ -79,26 +95,33 @@ class SourceGuard:
         live = self.sub.get_publisher_count() if self.sub is not None else 1
         n = live if self.publishers is None else self.publishers
         if n == 1 and live == 1:
-            if self.in_graph in (None, 1):
+            if self._graph_says_one():
                 return True
-            # The graph's count may lag the events (a publisher that has left): look
-            # again, at most every 10 ms.
+            # The graph may lag the events (a publisher that has left, or the graph's own
+            # one back after a lapse): look again, at most every 10 ms.
             now = time.monotonic()
             if now - self._graph_checked > 0.01:
                 self._graph_checked = now
-                self.in_graph = self._graph_count()
-                if self.in_graph in (None, 1):
+                self._look()
+                if self._graph_says_one():
                     return True
         self.refused += 1
         if self.refusals is not None:
-            self.refusals.refuse(f"{self.topic}: foreign publisher ({n} publishers)")
+            why = (f"{n} publishers" if n != 1 or not self.strangers
+                   else f"not {self.expected}")
+            self.refusals.refuse(f"{self.topic}: foreign publisher ({why})")
         return False
 
+    def _graph_says_one(self) -> bool:
+        return self.in_graph in (None, 1) and not self.strangers
 
-def guarded_subscription(node, msg_type, topic, callback, qos, refusals=None, raw=False):
+
+def guarded_subscription(node, msg_type, topic, callback, qos, refusals=None, raw=False,
+                         expected: str | None = None):
     """A subscription whose callback only sees messages from the topic's only publisher
-    (SourceGuard); returns (subscription, guard)."""
-    guard = SourceGuard(node, topic, refusals)
+    (SourceGuard; ``expected``: that publisher's fully qualified node name, when known);
+    returns (subscription, guard)."""
+    guard = SourceGuard(node, topic, refusals, expected)
 
     def cb(msg):
         if guard.ok():

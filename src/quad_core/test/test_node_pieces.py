@@ -122,6 +122,31 @@ def test_a_new_subscription_matching_one_of_two_publishers_first_refuses(node):
     assert not guard.ok()
 
 
+def test_a_lone_publisher_that_is_not_the_expected_node_is_refused(node, clock):
+    """The graph's own publisher dropped from discovery (a starved process: its lease ran
+    out) leaves a foreign one alone on the topic: with the publisher's name known, its
+    messages are still refused, and the graph's own are taken once it is back alone."""
+    node.graph["/thrust"] = ["controller", "intruder"]
+    refusals, got = Counted(), []
+    sub, guard = guarded_subscription(node, object, "thrust", got.append, None, refusals,
+                                      expected="/controller")
+    sub.matched(2)
+    node.graph["/thrust"] = ["intruder"]
+    sub.matched(1)
+    sub.callback("theirs")
+    assert got == [] and refusals.refused == ["thrust: foreign publisher (not /controller)"]
+    node.graph["/thrust"] = ["controller"]
+    clock.t += 0.02
+    sub.callback("ours")                     # the graph looked at again: the node is back
+    assert got == ["ours"]
+    # Without a name to expect, a lone publisher is taken, whoever it is.
+    node.graph["/torque"] = ["intruder"]
+    sub, _ = guarded_subscription(node, object, "torque", got.append, None)
+    sub.matched(1)
+    sub.callback("anyone's")
+    assert got[-1] == "anyone's"
+
+
 # -- ReplayCache -----------------------------------------------------------------------
 def test_replay_topics_sit_beside_the_topic():
     assert replay_topic("/ns/state") == "/ns/replay/state"
