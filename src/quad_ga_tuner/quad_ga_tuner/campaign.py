@@ -258,6 +258,9 @@ def markdown(rows: list, meta: dict) -> str:
     gains = meta.get("gains", {})
     if gains:
         lines += ["Gains: " + "; ".join(f"{k}: {v}" for k, v in gains.items()), ""]
+    if meta.get("set"):
+        lines += ["Set in every episode of the pairs with that node: "
+                  + ", ".join(f"`{x}`" for x in meta["set"]), ""]
     lines += ["| pair | trajectory | condition | max error | RMS error | RMS all | max tilt "
               "| thrust | torque | saturation | outcomes |",
               "|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -63,6 +63,10 @@ def options(argv=None):
                     help="s of helix per tuning episode [%(default)s]")
     ap.add_argument("--tune-seed", type=int, default=1, help="[%(default)s]")
     ap.add_argument("--config", default="tuned", help="config of the graphs [%(default)s]")
+    ap.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                    help="a loop's parameter in every episode of the pairs with that node "
+                         "(e.g. backstepping.disturbance_observer=true), checked as fly "
+                         "checks it; the table's meta lists them")
     ap.add_argument("--compose", action=argparse.BooleanOptionalAction, default=True,
                     help="each spawned graph in one container process (--no-compose: one "
                          "process per node) [on]")
@@ -85,6 +89,10 @@ def options(argv=None):
         opt.episode_timeout(a.episode_timeout, "--episode-timeout")
         if a.tune_episodes < 0 or a.retries < 0:
             raise ValueError("--tune-episodes and --retries must be >= 0")
+        a.overrides = loop_overrides(a.set, a.pair_list, a.config)
+        if a.set and a.tune_episodes:
+            raise ValueError("--set applies to the campaign's episodes, not to the GA's: "
+                             "tune with ./quad tune, then give the gains to the loops")
         a.attach_list = opt.attach_list(a.attach, "--attach")
         opt.scheduler(a.scheduler, a.attach_list, "--scheduler")
         if a.workers == 0 and not a.attach_list and not a.scheduler:
@@ -96,6 +104,25 @@ def options(argv=None):
     except ValueError as e:
         ap.error(str(e))
     return a
+
+
+def loop_overrides(items, pairs, config: str) -> dict:
+    """pair -> {node: {parameter: value}} of ``--set NODE.PARAM=VALUE`` items: each names a
+    loop node of one of the pairs (the conditions and trajectories own the plant's and the
+    reference's parameters), and its value is checked and typed against the node's declared
+    parameters and the config, as ``fly --set`` is (PreflightError, a ValueError, says why)."""
+    from quad_bringup.launcher import parse_overrides
+    from quad_bringup.preflight import merged_values
+    from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, loop
+    nodes = {pair: [loop(POSITION_LOOP, pair[0]), loop(ATTITUDE_LOOP, pair[1])]
+             for pair in pairs}
+    specs = {lp.node: (lp.package, lp.executable, lp.node)
+             for lps in nodes.values() for lp in lps}
+    by_node = parse_overrides(items, tuple(specs.values()))
+    typed = {n: {k: merged_values(n, config, overrides=v)[k] for k in v}
+             for n, v in by_node.items()}
+    return {f"{p}+{t}": {lp.node: typed[lp.node] for lp in nodes[(p, t)] if lp.node in typed}
+            for p, t in pairs}
 
 
 def tune_pairs(a, out: Path, say, stop, engine, remote: list) -> dict:
@@ -156,6 +183,8 @@ def fly_matrix(a, episodes: list, gains: dict, log_dir: Path | None, say, stop, 
     for ep in episodes:
         params = C.episode_params(ep, a.duration)
         params.update(gains.get(ep.pair, {}))
+        for node, values in a.overrides.get(ep.pair, {}).items():
+            params[node] = {**params.get(node, {}), **values}
         keep = ep.condition == a.condition_list[0] and ep.seed == a.first_seed
         jobs.append(Job(ep.position, ep.attitude, a.config, a.duration, a.episode_timeout,
                         params, window=C.error_window(ep.trajectory), keep_table=keep,
@@ -241,7 +270,7 @@ def run(a, say, stop) -> int:
             "conditions": a.condition_list, "seeds": a.seeds, "first_seed": a.first_seed,
             "duration": a.duration, "config": a.config, "tune_episodes": a.tune_episodes,
             "tune_duration": a.tune_duration, "tune_seed": a.tune_seed,
-            "gains": gains}
+            "gains": gains, **({"set": sorted(a.set)} if a.set else {})}
     write_text(out / "comparison.json", C.dumps({"meta": meta, "rows": rows}))
     write_text(out / "episodes.json", C.dumps(results))
     write_text(out / "gains.json", C.dumps(meta["gains"]))

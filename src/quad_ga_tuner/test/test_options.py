@@ -124,3 +124,26 @@ def test_the_environment_check_is_quad_cores():
     opt.environment({"HOME": "/tmp"})
     with pytest.raises(opt.OptionError, match="environment: HOME is not set"):
         opt.environment({})
+
+
+def test_a_campaigns_loop_parameters_are_checked_as_fly_checks_them(capsys):
+    """compare --set NODE.PARAM=VALUE: typed by the node's declared parameter, given only
+    to the pairs with that node; a node of no pair, the plant, a wrong type, an unknown
+    parameter or a GA budget beside it are one line and exit 2."""
+    from quad_ga_tuner.compare import loop_overrides, options
+    got = loop_overrides(["backstepping.disturbance_observer=true", "se3_position.mass=2"],
+                         [("backstepping", "mpc"), ("se3", "se3"), ("pid", "pid")], "tuned")
+    assert got == {"backstepping+mpc": {"backstepping": {"disturbance_observer": True}},
+                   "se3+se3": {"se3_position": {"mass": 2.0}}, "pid+pid": {}}
+    assert options(["--set", "backstepping.k1=20"]).overrides["backstepping+mpc"] == \
+        {"backstepping": {"k1": 20.0}}
+    for bad, why in ((["--set", "plant.mass_scale=2"], "no node 'plant'"),
+                     (["--set", "backstepping.k1=fast"], "k1"),
+                     (["--set", "backstepping.nope=1"], "has no parameter 'nope'"),
+                     (["--pairs", "se3+se3", "--set", "backstepping.k1=2"], "no node"),
+                     (["--set", "backstepping.k1=2", "--tune-episodes", "4"], "not to the GA")):
+        with pytest.raises(SystemExit) as e:
+            options(bad)
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert why in err and len(err.strip().splitlines()) == 1, err
