@@ -61,9 +61,12 @@ CONDITIONS = {
 CONDITIONS["sensors"] = {k: v for k, v in CONDITIONS["disturbed"].items()
                          if k not in STATE_NOISE}
 CONDITIONS["sensors_nominal"] = dict(CONDITIONS["nominal"])
+# "sensors_light": the same wind and gusts with the true mass and inertia -20 % (the
+# other side of the ±20 %: the light condition's scales).
+CONDITIONS["sensors_light"] = {**CONDITIONS["sensors"], **CONDITIONS["light"]}
 # The conditions flown with a state estimator between the sensors and the controllers
 # (the plant's read-only ``sensors`` on: a graph of its own, episode_task).
-ESTIMATED = {"sensors": ESTIMATORS[0], "sensors_nominal": ESTIMATORS[0]}
+ESTIMATED = dict.fromkeys(("sensors", "sensors_nominal", "sensors_light"), ESTIMATORS[0])
 
 
 def estimator(condition: str) -> str:

@@ -62,7 +62,8 @@ def test_every_episode_sets_the_same_parameters_so_order_does_not_matter():
 def test_the_sensors_condition_is_disturbed_on_the_estimator_without_white_state_noise():
     from quad_core.contract import ESTIMATORS
     assert C.estimator("sensors") in ESTIMATORS
-    assert [c for c in C.CONDITIONS if C.estimator(c)] == ["sensors", "sensors_nominal"]
+    assert [c for c in C.CONDITIONS if C.estimator(c)] == ["sensors", "sensors_nominal",
+                                                           "sensors_light"]
     ep = lambda cond: C.episode_params(C.Episode("se3", "se3", "helix", cond, 4), 20.0)
     sensors, disturbed = ep("sensors")["plant"], ep("disturbed")["plant"]
     for k in ("wind_force", "gust_std", "gust_time_constant", "mass_scale",
@@ -87,6 +88,18 @@ def test_the_sensors_nominal_condition_is_nominal_on_the_estimator():
     assert C.CONDITIONS["sensors"] == {k: v for k, v in disturbed.items()
                                        if k not in C.STATE_NOISE}
     assert set(C.STATE_NOISE) <= set(disturbed)
+
+
+def test_the_sensors_light_condition_is_the_other_side_of_the_mass_error():
+    """"±20 % mass" on the estimator: sensors_light is sensors with the light condition's
+    scales (true mass and inertia 0.8 of the model's), the same wind and gusts."""
+    ep = lambda cond: C.episode_params(C.Episode("pid", "pid", "helix", cond, 3), 20.0)
+    light, heavy = ep("sensors_light")["plant"], ep("sensors")["plant"]
+    assert (light["mass_scale"], light["inertia_scale"]) == (0.8, 0.8)
+    assert (heavy["mass_scale"], heavy["inertia_scale"]) == (1.2, 1.2)
+    assert {k: v for k, v in light.items() if not k.endswith("_scale")} == \
+        {k: v for k, v in heavy.items() if not k.endswith("_scale")}
+    assert C.estimator("sensors_light") == C.estimator("sensors")
 
 
 def test_a_graph_with_the_estimator_turns_the_plant_sensors_on_at_its_schedule():
