@@ -51,12 +51,15 @@ def test_the_paper_helix(position, attitude):
 
 
 def test_the_integrators_hold_a_constant_wind():
-    # A constant 1 N wind load on every axis: the velocity integrators take it up and no
-    # offset remains, where the SE(3) law, without integral action, settles at F / (m kx).
+    # A constant 1 N wind load on every axis: the PID's velocity integrators take it up and
+    # no offset remains; so does the SE(3) position loop's disturbance observer, on by
+    # default (Lee et al.'s law without it settles at F / (m kx) = 93 / 93 / 69 mm here:
+    # src/quad_se3/test/test_se3_offset_free.py).
     wind = Disturbances(wind_force=(1.0, -1.0, 1.0))
     err, _ = fly(Helix(), "pid", "pid", disturbances=wind)
     err_se3, _ = fly(Helix(), "se3", "se3", disturbances=wind)
-    # Measured: 0.16 / 0.09 / 0.27 mm against 93 / 93 / 69 mm.
+    # Measured: PID 0.16 / 0.09 / 0.27 mm, SE(3) 0.27 / 0.10 / 0.01 mm.
     assert np.all(err < 2e-3), err
-    np.testing.assert_allclose(err_se3, 1.0 / (PAPER.mass * np.array(SE3PositionGains().kx)),
-                               rtol=0.02)
+    assert np.all(err_se3 < 2e-3), err_se3
+    plain = 1.0 / (PAPER.mass * np.array(SE3PositionGains().kx))
+    assert np.all(plain > 0.05), plain       # the offset the observer takes away

@@ -1,5 +1,6 @@
-"""quad_core.step_clock on real rclpy nodes (no traffic): under use_sim_time the node keeps
-simulated time without rclpy's /clock subscription, also after use_sim_time is set again;
+"""quad_core.step_clock on real rclpy nodes (no traffic; here because the nodes take a
+domain of their own from quad_bringup.graph): under use_sim_time the node keeps simulated
+time without rclpy's /clock subscription, also after use_sim_time is set again;
 QUAD_CLOCK=topic leaves rclpy's TimeSource as it is."""
 from __future__ import annotations
 
