@@ -222,8 +222,10 @@ def test_realtime_flood_on_the_command_topics_levels_the_vehicle_then_control_re
     n1 = len(states)
     graph.node.destroy_publisher(pub_t)
     graph.node.destroy_publisher(pub_q)
-    messages = [m.message for m in status]
-    assert any(m.startswith("failsafe") for m in messages), messages[-5:]
+    # The plant's status of the failsafe may reach this node after the flood: the loop
+    # above kept its executor from running.
+    wait_for(lambda: any(m.message.startswith("failsafe") for m in status), 30,
+             "the failsafe's status")
     assert max(_tilt(m) for m in states[n0:n1]) < 10.0
     wait_for(lambda: "resumed after failsafe" in [m.message for m in status], 30,
              "normal control after the flood")
