@@ -149,6 +149,12 @@ class SE3PositionController:
         return AttitudeCommand(ref.t, roll, pitch, yaw, u1, sat)
 
 
+# Bounds on the attitude law's feed-forward of the setpoint's rate (rad/s) and
+# acceleration (rad/s^2), per body axis: 5 rad/s is beyond what the figure-8 and the helix
+# ask; 50 rad/s^2 times the roll inertia is half the roll torque bound.
+FF_MAX_RATE, FF_MAX_ACCEL = 5.0, 50.0
+
+
 @dataclass
 class SE3AttitudeGains:
     kR: tuple = (0.8, 0.8, 0.4)        # N m / rad
@@ -159,13 +165,18 @@ class SE3AttitudeController:
     """(attitude setpoint, state) -> torques (U2, U3, U4), like the study's attitude loop."""
 
     def __init__(self, inertia=(0.022, 0.022, 0.0439), gains: SE3AttitudeGains | None = None,
-                 torque_max=(2.0, 2.0, 1.0), feedforward: bool = True):
+                 torque_max=(2.0, 2.0, 1.0), feedforward: bool = True,
+                 feedforward_max_rate: float = FF_MAX_RATE,
+                 feedforward_max_accel: float = FF_MAX_ACCEL):
         self.J = np.diag(_positive3("inertia", inertia))
         g = gains or SE3AttitudeGains()
         self.kR = _positive3("kR", g.kR)
         self.kW = _positive3("kW", g.kW)
         self.torque_max = _positive3("torque_max", torque_max)
         self.feedforward = feedforward
+        if not (feedforward_max_rate > 0.0 and feedforward_max_accel > 0.0):
+            raise ValueError("the feed-forward bounds must be positive")
+        self.ff_max_rate, self.ff_max_accel = feedforward_max_rate, feedforward_max_accel
         self.reset()
 
     def reset(self) -> None:
@@ -173,14 +184,18 @@ class SE3AttitudeController:
 
     def desired_rates(self, t: float, Rd: np.ndarray) -> tuple:
         """(W_d, W_d_dot) from this and the previous setpoint (zero at the first, or after
-        a gap of more than 0.5 s)."""
+        a gap of more than 0.5 s), each component bounded by ``ff_max_rate`` and
+        ``ff_max_accel``: a setpoint that jumps (the position loop's tilt limit engaging,
+        its saturated start) would otherwise feed forward rates of tens of rad/s and
+        accelerations of thousands of rad/s^2, which with a model 20 % off the vehicle
+        tumbles it (docs/se3.md). A smooth setpoint stays far inside the bounds."""
         Wd, dWd = np.zeros(3), np.zeros(3)
         if self.feedforward and self._prev is not None:
             t0, Rd0, Wd0 = self._prev
             dt = t - t0
             if 0.0 < dt <= 0.5:
-                Wd = rotation_rate(Rd0, Rd, dt)
-                dWd = (Wd - Wd0) / dt
+                Wd = np.clip(rotation_rate(Rd0, Rd, dt), -self.ff_max_rate, self.ff_max_rate)
+                dWd = np.clip((Wd - Wd0) / dt, -self.ff_max_accel, self.ff_max_accel)
         self._prev = (t, Rd, Wd)
         return Wd, dWd
 

@@ -9,8 +9,8 @@ import math
 from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, Loop
 from quad_core.disturbance import BANDWIDTH, BANDWIDTH_RANGE, MAX_ACCEL, MAX_ACCEL_RANGE
 from quad_core.params import Gain, param
-from quad_se3.geometric import (SE3AttitudeController, SE3AttitudeGains, SE3PositionController,
-                                SE3PositionGains)
+from quad_se3.geometric import (FF_MAX_ACCEL, FF_MAX_RATE, SE3AttitudeController,
+                                SE3AttitudeGains, SE3PositionController, SE3PositionGains)
 
 _P, _A = SE3PositionGains(), SE3AttitudeGains()
 
@@ -89,13 +89,20 @@ class SE3AttitudeParams:
     torque_max: tuple = param([2.0, 2.0, 1.0], "N m, bounds on |U2|, |U3|, |U4| (> 0)")
     feedforward: bool = param(True, "feed forward the setpoint's rate and acceleration "
                               "(from successive setpoints)")
+    feedforward_max_rate: float = param(FF_MAX_RATE, "rad/s, bound on each component of "
+                                        "the fed-forward setpoint rate", 0.01, 1e4)
+    feedforward_max_accel: float = param(FF_MAX_ACCEL, "rad/s^2, bound on each component "
+                                         "of the fed-forward setpoint acceleration",
+                                         0.01, 1e6)
 
 
 def build_attitude(p: SE3AttitudeParams) -> SE3AttitudeController:
     gains = SE3AttitudeGains(kR=(p.kr_roll, p.kr_pitch, p.kr_yaw),
                              kW=(p.kw_roll, p.kw_pitch, p.kw_yaw))
     return SE3AttitudeController((p.ixx, p.iyy, p.izz), gains, torque_max=p.torque_max,
-                                 feedforward=p.feedforward)
+                                 feedforward=p.feedforward,
+                                 feedforward_max_rate=p.feedforward_max_rate,
+                                 feedforward_max_accel=p.feedforward_max_accel)
 
 
 POSITION = Loop(POSITION_LOOP, "se3", "quad_se3", "position", "se3_position",

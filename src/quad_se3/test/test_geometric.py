@@ -154,3 +154,23 @@ def test_attitude_loop_tracks_a_turning_setpoint_with_its_rate_feedforward():
 def test_bad_attitude_settings_are_refused(bad):
     with pytest.raises(ValueError):
         SE3AttitudeController(**bad)
+
+
+def test_the_attitude_feed_forward_is_bounded_and_a_smooth_setpoint_is_untouched():
+    """A setpoint that jumps (a tilt limit engaging) is fed forward at most at the bounds;
+    a smooth one (a slow roll) gives the same rates, bit for bit, as the unbounded law."""
+    from quad_se3.geometric import FF_MAX_ACCEL, FF_MAX_RATE, SE3AttitudeController
+    from quad_core.so3 import matrix_zyx
+    law = SE3AttitudeController()
+    free = SE3AttitudeController(feedforward_max_rate=1e9, feedforward_max_accel=1e12)
+    law.desired_rates(0.0, matrix_zyx(0.0, 0.0, 0.0))
+    Wd, dWd = law.desired_rates(0.01, matrix_zyx(0.6, 0.0, 0.0))    # 0.6 rad in one step
+    assert abs(Wd[0]) == FF_MAX_RATE and abs(dWd[0]) == FF_MAX_ACCEL
+    for c in (law, free):
+        c.reset()
+    for k in range(50):
+        Rd = matrix_zyx(0.001 * k * k * 0.01, 0.0, 0.0)
+        a, b = law.desired_rates(k * 0.01, Rd), free.desired_rates(k * 0.01, Rd)
+        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+    with pytest.raises(ValueError, match="positive"):
+        SE3AttitudeController(feedforward_max_rate=0.0)

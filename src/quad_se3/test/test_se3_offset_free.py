@@ -144,3 +144,4 @@ def test_a_wrong_mass_keeps_the_loop_stable_per_axis():
                 poly = [1.0, 2 * L + beta * kv, beta * (kx + 2 * L * kv + L * L),
                         beta * (2 * L * kx + L * L * kv), beta * L * L * kx]
                 assert np.roots(poly).real.max() < 0.0, (kx, kv, L, beta)
+
