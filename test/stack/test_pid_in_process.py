@@ -24,8 +24,9 @@ def fly(trajectory, position, attitude, duration=25.0, start=(0.0, 0.0, -1.0),
 def tilt_bound(attitude):
     # The setpoint's tilt is limited to 35 deg. The PID attitude loop (rate-limited) and the
     # MPC (angle_max) hold the vehicle within a degree of it; the SE(3) attitude law has no
-    # such limit and overshoots it by up to ~6 deg in the saturated start.
-    return 42.0 if attitude == "se3" else 36.0
+    # such limit, and with its setpoint feed-forward bounded (5 rad/s, 50 rad/s^2: the jump
+    # of the saturated start is not fed forward whole) it overshoots by up to ~8 deg there.
+    return 45.0 if attitude == "se3" else 36.0
 
 
 @pytest.mark.parametrize("position, attitude", PAIRS)
