@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -202,7 +203,13 @@ def test_realtime_flood_on_the_command_topics_levels_the_vehicle_then_control_re
     from quad_core import wire as W
     from quad_core.qos import QOS_LATCHED
     status, states = [], []
-    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
+    failsafe = threading.Event()
+
+    def on_status(m):
+        status.append(m)
+        if m.message.startswith("failsafe"):
+            failsafe.set()
+    graph.node.create_subscription(DiagnosticStatus, "status", on_status, QOS_LATCHED)
     graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
     graph.start_stack(plant={"mode": "realtime", "duration": 600.0,
                              "initial_position": "[0.0, 0.0, 2.0]"},
@@ -213,19 +220,26 @@ def test_realtime_flood_on_the_command_topics_levels_the_vehicle_then_control_re
     bad_t = W.encode_wrench(0, force=(0.0, 0.0, math.nan))
     bad_q = W.encode_wrench(0, torque=(math.inf, 0.0, 0.0))
     n0 = len(states)
-    t_end = time.monotonic() + 3.0
     sent = 0
-    while time.monotonic() < t_end:                   # ~ thousands per second
-        pub_t.publish(bad_t)
-        pub_q.publish(bad_q)
-        sent += 2
+
+    def flood(seconds: float) -> None:
+        nonlocal sent
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:               # ~ thousands per second
+            pub_t.publish(bad_t)
+            pub_q.publish(bad_q)
+            sent += 2
+    # Until the plant has matched the flood's publishers (discovery, slower on a loaded
+    # machine) and gone to its failsafe, in bursts between which this node's executor
+    # takes the plant's status; then 2 s more of flood under the failsafe.
+    deadline = time.monotonic() + 60.0
+    while not failsafe.wait(0.01):
+        assert time.monotonic() < deadline, [m.message for m in status][-5:]
+        flood(0.2)
+    flood(2.0)
     n1 = len(states)
     graph.node.destroy_publisher(pub_t)
     graph.node.destroy_publisher(pub_q)
-    # The plant's status of the failsafe may reach this node after the flood: the loop
-    # above kept its executor from running.
-    wait_for(lambda: any(m.message.startswith("failsafe") for m in status), 30,
-             "the failsafe's status")
     assert max(_tilt(m) for m in states[n0:n1]) < 10.0
     wait_for(lambda: "resumed after failsafe" in [m.message for m in status], 30,
              "normal control after the flood")
