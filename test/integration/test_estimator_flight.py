@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from flights import cpu_hogs, fly, fly_at_once
-from quad_core.contract import ESTIMATOR, PERIODIC, STEPPED, publishers
+from quad_core.contract import ESTIMATOR, STEPPED, publishers
 from quad_sim.sensors import PRIMEX13
 
 HOGGED = ("--duration", "15", "--estimator", "ekf", "--no-plots")
@@ -70,11 +70,7 @@ def test_the_record_on_the_estimator_is_complete_under_two_cpu_hogs(
     assert graph["state"] == ESTIMATOR
     stepped = {f"/{t}" for t in STEPPED if t in graph} | {"/ground_truth"}
     assert {"/imu", "/state"} <= stepped
-    # ... and the pose, at its own period (from t = 0: 15 s // 20 ms + 1 frames).
-    own = {f"/{t}" for t in PERIODIC if t in graph}
-    assert own == {"/pose"}
-    assert set(rec["mcap_stamps"]) == stepped | own, rec["mcap_stamps"]
-    assert all(rec["mcap_stamps"][t] == 1501 for t in stepped), rec["mcap_stamps"]
-    assert rec["mcap_stamps"]["/pose"] == round(15.0 / PRIMEX13.period) + 1 == 751
+    assert set(rec["mcap_stamps"]) == stepped, rec["mcap_stamps"]
+    assert all(n == 1501 for n in rec["mcap_stamps"].values()), rec["mcap_stamps"]
     assert (run / "flight.csv").read_bytes() == \
         (unloaded_on_the_estimator / "flight.csv").read_bytes()

@@ -31,7 +31,7 @@ from quad_core import wire as W
 from quad_bringup.flight_table import (KEY_TOPIC, LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS,
                                        FlightTable)
 from quad_core import messages as M
-from quad_core.contract import PERIODIC, publishers as contract_publishers
+from quad_core.contract import publishers as contract_publishers
 from quad_bringup import metrics
 from quad_bringup.steps import StepKeeper
 from quad_bringup.metrics import COLUMNS
@@ -209,10 +209,6 @@ class GraphRecorder:
         self.malformed: dict = {}     # topic -> messages left out: not a valid message
         # Every step of the episode, per stepped topic (none without a step grid: real time).
         self.stepped = [t for t in self.ours if not t.endswith("/status")]
-        # The topics on a schedule of their own (Topic.period): their distinct stamps (a
-        # message sent again, or one that comes after a later one, counts once).
-        self.periodic = {bag.resolve(t, namespace): set() for t in PERIODIC
-                         if t in self.publishers}
         self.keeper = StepKeeper(period_ns, self.stepped,
                                  optional=[bag.resolve("ground_truth", namespace)]) \
             if period_ns else None
@@ -293,14 +289,13 @@ class GraphRecorder:
         counted (``refused``, ``malformed``), so a reader of flight.mcap only ever meets
         messages the nodes took. A replay is recorded only for a step still missing."""
         stepped = topic in self.stepped
-        own = self.periodic.get(topic)
         ch_offset = [None]
 
         def write(data: bytes) -> None:
             if guard is not None and not guard.ok():
                 return
             stamp = None
-            if stepped or own is not None:
+            if stepped:
                 if ch_offset[0] is None:
                     ch = self.bag.channels.get(topic)
                     if ch is None:
@@ -323,8 +318,6 @@ class GraphRecorder:
                     self.replayed += 1
                 if stamp is not None and self.keeper is not None:
                     self._file(topic, stamp, data)
-                if own is not None and stamp is not None:
-                    own.add(stamp)
         return write
 
     # -- every step (StepKeeper) ---------------------------------------------------------
@@ -379,14 +372,12 @@ class GraphRecorder:
 
     def stamp_counts(self) -> dict:
         """Lockstep topic -> steps it holds from the episode start (contiguously or not);
-        without a step grid, the distinct stamps of each. With a step grid, each topic on
-        a schedule of its own (Topic.period) -> its distinct stamps (0 if none came)."""
+        without a step grid, the distinct stamps of each."""
+        if self.keeper is not None and self.keeper.start_ns is not None:
+            return self.keeper.counts()
         with self.lock:
-            own = {t: len(stamps) for t, stamps in self.periodic.items()}
-            if self.keeper is None or self.keeper.start_ns is None:
-                return {t: self.bag.channels[t].stamps for t in self.stepped
-                        if t in self.bag.channels and self.bag.channels[t].count}
-        return {**self.keeper.counts(), **own}
+            return {t: self.bag.channels[t].stamps for t in self.stepped
+                    if t in self.bag.channels and self.bag.channels[t].count}
 
     @property
     def error(self) -> OSError | None:

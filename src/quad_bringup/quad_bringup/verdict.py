@@ -10,7 +10,6 @@ import numpy as np
 
 from quad_bringup.metrics import COLUMNS, FAR_OFF_M
 from quad_bringup.runfolder import disk_problem
-from quad_core.contract import PERIODIC
 from quad_core.lockstep import ENDED, FINISHED
 
 # What fly decides of a finished flight: the run folder lacks steps, or the flight ended
@@ -21,15 +20,13 @@ DEADLINE_KEYS = ("command_latency_ms_p50", "command_latency_ms_p99", "command_la
 
 
 def check_record(table, steps: int, period_ns: int, stamp_counts: dict, lockstep: bool,
-                 flown: bool = True, periods: dict | None = None) -> dict:
+                 flown: bool = True) -> dict:
     """Does the run folder hold every step the plant flew (``flown``: an episode ran)?
     Both modes step the plant at a fixed period, so flight.csv must have a row for each
     step t = 0, dt, ..., steps dt; what it lacks is said (how many steps, the largest hole
     in s). In lockstep no cell may be empty either, and every recorded lockstep topic has
-    a message for each step, and each topic on a schedule of its own (``periods``: topic of
-    ``stamp_counts`` -> its period in ns, quad_core.contract.Topic.period) one for each of
-    its periods from t = 0 (steps dt // period + 1); a real-time flight records what crossed
-    the graph (a late command is not a lost one: its cells may be empty)."""
+    a message for each step; a real-time flight records what crossed the graph (a late
+    command is not a lost one: its cells may be empty)."""
     out = {"rows": int(len(table)), "expected_rows": steps + 1, "complete": True,
            "problem": ""}
     if not flown:
@@ -40,13 +37,10 @@ def check_record(table, steps: int, period_ns: int, stamp_counts: dict, lockstep
         problems += _lockstep_rows(table, steps, k)
         if len(table):
             out["missing_steps"] = int(steps + 1 - len(np.unique(k)))
-        periods = periods or {}
-        due = {t: (steps * period_ns // periods[t] + 1 if t in periods else steps + 1)
-               for t in stamp_counts}
-        short = {t: n for t, n in stamp_counts.items() if n < due[t]}
+        short = {t: n for t, n in stamp_counts.items() if n < steps + 1}
         if short:
             problems.append("flight.mcap lacks steps of " + ", ".join(
-                f"{t} ({n} of {due[t]})" for t, n in sorted(short.items())))
+                f"{t} ({n} of {steps + 1})" for t, n in sorted(short.items())))
         out["mcap_stamps"] = stamp_counts
     else:
         held = np.unique(k[(k >= 0) & (k <= steps)]).astype(np.int64)
@@ -60,23 +54,6 @@ def check_record(table, steps: int, period_ns: int, stamp_counts: dict, lockstep
                             f"hole {hole * period_ns * 1e-9:.2f} s)")
     if problems:
         out.update(complete=False, problem="; ".join(problems))
-    return out
-
-
-def own_periods(stamp_counts: dict, status: dict) -> dict:
-    """Topic of ``stamp_counts`` -> its own period in ns, for the topics on a schedule of
-    their own (quad_core.contract.PERIODIC), from the publisher's ``status`` values (the
-    plant reports them: its pose_period); a topic whose period is not reported is held to
-    one message per step."""
-    out = {}
-    for t in stamp_counts:
-        key = PERIODIC.get(t.rsplit("/", 1)[-1])
-        try:
-            ns = int(round(float(status[key]) * 1e9)) if key else 0
-        except (KeyError, TypeError, ValueError):
-            ns = 0
-        if ns > 0:
-            out[t] = ns
     return out
 
 
@@ -105,8 +82,7 @@ def write_summary(f) -> None:
     cut = _cut_off(f, steps)
     f.record = record = check_record(f.table[:len(f.table) - cut], steps - cut, f.period_ns,
                                      f.stamp_counts, f.lockstep,
-                                     flown=int(plant.get("episode", "0") or 0) > 0,
-                                     periods=own_periods(f.stamp_counts, plant))
+                                     flown=int(plant.get("episode", "0") or 0) > 0)
     if cut:
         record["cut_off_step"] = (
             f"step {steps} (t = {steps * f.period_ns * 1e-9:.2f} s): the plant stopped "

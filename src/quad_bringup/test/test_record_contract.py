@@ -115,30 +115,6 @@ def test_check_record_names_every_kind_of_hole():
     assert check_record(full[:0], 100, 10_000_000, {}, True, flown=False)["complete"]
 
 
-def test_a_topic_on_its_own_schedule_is_held_to_one_message_per_period():
-    """The motion-capture pose (Topic.period "pose_period": 50 Hz beside the 100 Hz steps):
-    one distinct stamp per period from t = 0, the plant's status giving the period."""
-    from quad_bringup.verdict import own_periods
-    from quad_core.contract import BY_NAME, PERIODIC
-    assert PERIODIC == {"pose": "pose_period"} and BY_NAME["pose"].sensors
-    assert not BY_NAME["pose"].stepped and not BY_NAME["pose"].lockstep
-    status = {"control_period": "0.010000000", "pose_period": "0.020000000"}
-    counts = {"/state": 101, "/imu": 101, "/pose": 51}
-    periods = own_periods(counts, status)
-    assert periods == {"/pose": 20_000_000}
-    assert own_periods({"/ns/pose": 1}, status) == {"/ns/pose": 20_000_000}
-    full = _table(100)
-    assert check_record(full, 100, 10_000_000, counts, True, periods=periods)["complete"]
-    r = check_record(full, 100, 10_000_000, {**counts, "/pose": 49}, True, periods=periods)
-    assert not r["complete"] and "/pose (49 of 51)" in r["problem"], r
-    # A 30 ms period over 100 steps of 10 ms: deliveries at 0, 30, ..., 990 ms.
-    r = check_record(full, 100, 10_000_000, {"/pose": 34}, True, periods={"/pose": 30_000_000})
-    assert r["complete"], r
-    # A period the plant does not report: the topic is held to every step.
-    assert own_periods(counts, {"control_period": "0.01"}) == {}
-    assert not check_record(full, 100, 10_000_000, counts, True)["complete"]
-
-
 def test_a_step_the_plant_was_stopped_inside_is_not_a_lost_step():
     """The plant stopped (plant_silent) after publishing a step's state, before that
     step's commands came back: the last row has empty cells. That step was never flown,

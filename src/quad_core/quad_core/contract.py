@@ -65,11 +65,6 @@ class Topic:
     # The flight table's name for its values (quad_bringup.flight_table decodes it);
     # "" if the table does not read it.
     table: str = ""
-    # Published on a schedule of its own, not every step: the name of its publisher's
-    # parameter that holds the period (s, a whole number of control periods from the
-    # episode's start, one message at the start). The publisher reports the value in its
-    # status; the record check expects one distinct stamp per period (verdict.check_record).
-    period: str = ""
 
     def __post_init__(self):
         # Frozen: the defaults that follow other fields are filled in here.
@@ -248,7 +243,7 @@ GRAPH_TOPICS = (
               "rate, linear_acceleration = specific force of the period that ended at the "
               "stamp; no orientation (orientation_covariance[0] = -1)"),
     Topic("pose", "geometry_msgs/msg/PoseWithCovarianceStamped", PLANT, WORLD_FRAME,
-          sensors=True, period="pose_period",
+          sensors=True,
           doc="with the sensors on: the motion-capture pose, stamped with its acquisition "
               "time, delivered pose_latency s later, every pose_period s"),
     Topic("reference_path", "nav_msgs/msg/Path", REFERENCE, WORLD_FRAME,
@@ -343,8 +338,6 @@ GUARDED = names(TOPICS, "guarded")
 WATCHED = tuple(t.published_as for t in TOPICS if t.watched)
 # Topic -> the flight table's name for it (Topic.table).
 TABLE = {t.name: t.table for t in TOPICS if t.table}
-# Topic -> the publisher's parameter that holds its own period (Topic.period).
-PERIODIC = {t.name: t.period for t in TOPICS if t.period}
 
 
 def omega_d(omega) -> float:

@@ -390,11 +390,6 @@ def status_message(name: str, message: str, lock: L.Lockstep, rt: RealtimeInputs
             "foreign_publishers_seen": "; ".join(
                 f"{t}: {', '.join(sorted(n))}" for t, n in sorted(hold.seen.items())),
             "refused": "; ".join(f"{k}: {v}" for k, v in refusals.counts.items())}
-    # The periods of the topics this plant publishes on a schedule of their own (the
-    # record check counts their messages by them).
-    vals.update({p: f"{values[p]:.9f}" for t, p in C.PERIODIC.items()
-                 if C.BY_NAME[t].publisher == C.PLANT and (values["sensors"]
-                                                           or not C.BY_NAME[t].sensors)})
     if realtime:
         vals["waiting_steps"] = rt.waiting_steps
         vals.update({k: (f"{v:.3f}" if isinstance(v, float) else v) for k, v in
