@@ -88,9 +88,9 @@ def test_controllers_refuse_malformed_inputs_and_keep_running(graph):
 
 def test_plant_refuses_non_finite_commands_and_holds_the_last_good_one(graph):
     from diagnostic_msgs.msg import DiagnosticStatus
-    from quad_core.qos import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED_READER
     status = []
-    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
+    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED_READER)
     states = []
     graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
     plant = graph.start("quad_sim", "plant", {"duration": 0.05, "min_subscribers": 1,
@@ -133,10 +133,10 @@ def test_plant_refuses_non_finite_commands_and_holds_the_last_good_one(graph):
 
 def test_realtime_failsafe_takes_over_and_a_restarted_controller_recovers(graph):
     from diagnostic_msgs.msg import DiagnosticStatus
-    from quad_core.qos import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED_READER
     import signal
     status, states = [], []
-    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
+    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED_READER)
     graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
     # Real time, hovering at 2 m: the reference is a point, so "recovered" is measurable.
     nodes = graph.start_stack(
@@ -159,8 +159,8 @@ def test_realtime_failsafe_takes_over_and_a_restarted_controller_recovers(graph)
         q = m.pose.pose.orientation
         tilt = 2 * math.asin(min(1.0, math.hypot(q.x, q.y)))
         assert tilt < math.radians(10) and m.pose.pose.position.z > 1.0
-    graph.start("quad_mpc", "controller", name="mpc_restarted")  # and start it again
     k = len(status)
+    graph.start("quad_mpc", "controller", name="mpc_restarted")  # and start it again
     wait_for(lambda: "resumed after failsafe" in messages()[k:], 60, "normal control again")
     wait_for(lambda: z_err() < 0.01, 30, "back at the hover point")
     assert nodes["plant"].alive()
@@ -178,9 +178,9 @@ def test_realtime_reset_mid_flight_starts_a_level_episode(graph):
     (flown on the old episode's last commands, the vehicle would tilt to 88 deg)."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from std_srvs.srv import Trigger
-    from quad_core.qos import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED_READER
     status, states = [], []
-    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED)
+    graph.node.create_subscription(DiagnosticStatus, "status", status.append, QOS_LATCHED_READER)
     graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
     graph.start_stack(plant={"mode": "realtime", "duration": 600.0})
     wait_for(lambda: len(states) > 300, 60, "3 s of real-time flight")
@@ -201,7 +201,7 @@ def test_realtime_flood_on_the_command_topics_levels_the_vehicle_then_control_re
     control resumes once the flood stops."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from quad_core import wire as W
-    from quad_core.qos import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED_READER
     status, states = [], []
     failsafe = threading.Event()
 
@@ -209,7 +209,7 @@ def test_realtime_flood_on_the_command_topics_levels_the_vehicle_then_control_re
         status.append(m)
         if m.message.startswith("failsafe"):
             failsafe.set()
-    graph.node.create_subscription(DiagnosticStatus, "status", on_status, QOS_LATCHED)
+    graph.node.create_subscription(DiagnosticStatus, "status", on_status, QOS_LATCHED_READER)
     graph.node.create_subscription(Odometry, "state", states.append, QOS_LOCKSTEP)
     graph.start_stack(plant={"mode": "realtime", "duration": 600.0,
                              "initial_position": "[0.0, 0.0, 2.0]"},

@@ -17,7 +17,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from harness import double_param, wait_for
 from quad_core import messages as M
-from quad_core.qos import QOS_LATCHED
+from quad_core.qos import QOS_LATCHED_READER
 
 
 # An observer that must see every message: as deep as the recorder's (the graph does not wait
@@ -46,7 +46,7 @@ def call(graph, srv_type, name, request):
 
 
 def test_lockstep_messages_frames_and_clean_shutdown(graph):
-    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED)
+    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED_READER)
     states = collect(graph, Odometry, "state")
     refs = collect(graph, MultiDOFJointTrajectory, "reference")
     clock = collect(graph, Clock, "/clock")
@@ -118,7 +118,7 @@ def test_gains_via_parameter_services(graph):
 
 
 def test_reset_starts_a_new_episode_on_a_monotonic_clock(graph):
-    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED)
+    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED_READER)
     states = collect(graph, Odometry, "state")
     clock = collect(graph, Clock, "/clock")
     graph.start_stack(plant={"duration": 0.5, "autostart": "false"})
@@ -155,7 +155,7 @@ def test_reset_starts_a_new_episode_on_a_monotonic_clock(graph):
 
 
 def test_a_dead_controller_ends_the_episode_with_a_clear_status(graph):
-    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED)
+    status = collect(graph, DiagnosticStatus, "status", QOS_LATCHED_READER)
     states = collect(graph, Odometry, "state")
     nodes = graph.start_stack(plant={"duration": 100.0, "command_timeout": 1.0})
     wait_for(lambda: len(states) > 100, 60, "flight under way")

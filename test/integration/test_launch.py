@@ -14,7 +14,7 @@ import subprocess
 import pytest
 from diagnostic_msgs.msg import DiagnosticStatus
 from harness import Graph, wait_for
-from quad_core.qos import QOS_LATCHED
+from quad_core.qos import QOS_LATCHED_READER
 
 
 def test_ros2_launch_flies_the_helix(tmp_path):
@@ -26,7 +26,7 @@ def test_ros2_launch_flies_the_helix(tmp_path):
     g = Graph(tmp_path / "logs")
     status = []
     g.node.create_subscription(DiagnosticStatus, "status",
-                               lambda m: status.append(m.message), QOS_LATCHED)
+                               lambda m: status.append(m.message), QOS_LATCHED_READER)
     proc = subprocess.Popen(["ros2", "launch", "quad_bringup", "fly.launch.py",
                              "duration:=5.0"], env=g.env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)

@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from flights import fly
 from harness import wait_for
 from quad_core import wire as W
-from quad_core.qos import QOS_LATCHED, QOS_LOCKSTEP_PUB
+from quad_core.qos import QOS_LATCHED_READER, QOS_LOCKSTEP_PUB
 
 TOOLS = Path(__file__).parent / "tools"
 PARTICIPANT = TOOLS / "relay_participant"
@@ -49,7 +49,7 @@ def _statuses(graph) -> list:
     from diagnostic_msgs.msg import DiagnosticStatus
     seen = []
     graph.node.create_subscription(DiagnosticStatus, "status", lambda m: seen.append(m.message),
-                                   QOS_LATCHED)
+                                   QOS_LATCHED_READER)
     return seen
 
 

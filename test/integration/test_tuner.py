@@ -86,13 +86,13 @@ def test_the_tuner_is_a_node_with_its_settings_as_parameters_and_its_progress_on
     progress; it ends on its own with exit code 0."""
     from diagnostic_msgs.msg import DiagnosticStatus
     from harness import Graph, double_param, wait_for
-    from quad_core.qos import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED_READER
     from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
     g = Graph(tmp_path / "logs")
     progress = []
     g.node.create_subscription(DiagnosticStatus, "/tuner/progress",
                                lambda m: progress.append({kv.key: kv.value for kv in m.values}),
-                               QOS_LATCHED)
+                               QOS_LATCHED_READER)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes", "2",
            "--workers", "1", "--population", "4", "--episode-duration", "1.0",
@@ -171,12 +171,12 @@ def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
 def test_ctrl_c_ends_the_tuning_after_the_episode_under_way(tmp_path):
     from diagnostic_msgs.msg import DiagnosticStatus
     from harness import Graph, wait_for
-    from quad_core.qos import QOS_LATCHED
+    from quad_core.qos import QOS_LATCHED_READER
     g = Graph(tmp_path / "logs")
     progress = []
     g.node.create_subscription(DiagnosticStatus, "/tuner/progress",
                                lambda m: progress.append({kv.key: kv.value for kv in m.values}),
-                               QOS_LATCHED)
+                               QOS_LATCHED_READER)
     p = subprocess.Popen([sys.executable, "-m", "quad_ga_tuner.tuner_node", "--episodes",
                           "1000", "--workers", "1", "--episode-duration", "1.0",
                           "--output-dir", str(tmp_path / "out")], env=g.env,

@@ -35,7 +35,7 @@ from quad_core.contract import publishers as contract_publishers
 from quad_bringup import metrics
 from quad_bringup.steps import StepKeeper
 from quad_bringup.metrics import COLUMNS
-from quad_core.qos import QOS_LATCHED, QOS_LOCKSTEP
+from quad_core.qos import QOS_LATCHED_READER, QOS_LOCKSTEP
 from quad_core.replay import REPLAY_REQUEST_TOPIC, replay_topic
 from quad_core.source_guard import SourceGuard, guarded_subscription
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -91,7 +91,7 @@ class FlightRecorder(FlightTable):
         # tapped recorder asks nothing (its MCAP recorder does).
         self._req = node.create_publisher(String, p + REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP) \
             if subscribe else None
-        sub(DiagnosticStatus, "status", QOS_LATCHED)
+        sub(DiagnosticStatus, "status", QOS_LATCHED_READER)
 
     def repair(self, start_ns: int, end_ns: int, period_ns: int) -> dict:
         """Ask the publishers to send again the steps start..end that are missing (a

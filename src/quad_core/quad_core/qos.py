@@ -30,3 +30,10 @@ QOS_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
 QOS_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# A reader that must see every change of a latched topic (the recorder, a test waiting for
+# one transition): compatible with QOS_LATCHED writers, it still gets only the last sample
+# as a late joiner, but keeps what arrives while its executor is busy (the plant can publish
+# three statuses within a few ms: a publisher leaving, the failsafe handing back, a step's).
+QOS_LATCHED_READER = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -12,11 +12,11 @@ class RealtimeInputs:
     def __init__(self, now: float):
         self.latest = dict.fromkeys(COMMANDS)          # key -> (stamp, value) or None
         self.fresh = dict.fromkeys(COMMANDS, now)      # wall time of the last one taken
+        self.ticks = dict.fromkeys(COMMANDS, 0)        # loop ticks since then
         self.deadlines = Deadlines()
         self.failsafe_since = None
         self.failsafe_steps = 0
         self.waiting_steps = 0
-        self.last_tick = None
 
     def take(self, key: str, stamp: int, value, now: float, ep, period_ns: int,
              window_s: float) -> str | None:
@@ -32,22 +32,25 @@ class RealtimeInputs:
             return f"{key}: out-of-order stamp"
         self.latest[key] = (stamp, value)
         self.fresh[key] = now
+        self.ticks[key] = 0
         other = self.latest["torque" if key == "thrust" else "thrust"]
         if other is not None and other[0] == stamp:
             self.deadlines.answered(stamp, now)
         return None
 
     def silent(self, now: float, period: float, timeout: float) -> list:
-        """The commands not taken for ``timeout`` s, at a loop tick. A loop that was itself
-        held up (descheduled on a loaded machine) has not yet handled the commands that
-        came meanwhile: its own stall is not the controllers' silence."""
+        """The commands not taken for ``timeout`` s, at a loop tick. Silence is measured on
+        two clocks, and both must say so: wall time, and the loop's own ticks. A loop held up
+        (descheduled on a loaded machine, or slowed by a flood of foreign messages) has not
+        yet handled the commands that came meanwhile, so one late tick is not the
+        controllers' silence; and a loop that ticks late every time still reaches the
+        failsafe, after ``timeout / period`` of its ticks."""
         self.deadlines.tick(now)
-        gap = now - self.last_tick if self.last_tick is not None else period
-        self.last_tick = now
-        if gap > 2.0 * period:
-            for k in self.fresh:
-                self.fresh[k] += gap - period
-        return [k for k, t in self.fresh.items() if now - t > timeout]
+        for k in self.ticks:
+            self.ticks[k] += 1
+        ticks = timeout / period
+        return [k for k, t in self.fresh.items()
+                if now - t > timeout and self.ticks[k] > ticks]
 
     def commands(self):
         """The newest (thrust, torque), or None before both came in this episode."""

@@ -46,3 +46,28 @@ def test_silence_hands_over_to_the_failsafe_and_back_and_a_stall_is_not_silence(
     rt.take("torque", 10 * P, (0.0, 0.0, 0.0), now, ep, P, 0.25)
     cmd, note = rt.command(now + 0.01, 0.01, 0.5, fs, s, ep.t_ns)
     assert note == ("info", "controllers are back: normal control resumed")
+
+
+def test_a_loop_that_ticks_late_every_time_still_reaches_the_failsafe():
+    """Commands refused by the thousand (a flood of foreign messages) slow the plant's own
+    loop: each tick comes late, yet silence must still hand over, after timeout/period ticks;
+    while commands are taken, late ticks are not silence."""
+    rt, ep = RealtimeInputs(0.0), episode()
+    fs = Failsafe(1.0, 9.81, (0.01, 0.01, 0.02), 30.0)
+    s = VehicleState(0.0, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0),
+                     (0.0, 0.0, 0.0))
+    now, note = 0.0, None
+    for _ in range(200):                      # taken every tick, each tick 30 ms late
+        now += 0.04
+        rt.take("thrust", 10 * P, 9.81, now, ep, P, 0.25)
+        rt.take("torque", 10 * P, (0.0, 0.0, 0.0), now, ep, P, 0.25)
+        cmd, note = rt.command(now, 0.01, 0.5, fs, s, ep.t_ns)
+        assert note is None and cmd == (9.81, 0.0, 0.0, 0.0)
+    start, ticks = now, 0
+    while note is None:                       # then nothing taken, still 4x late
+        now += 0.04
+        ticks += 1
+        cmd, note = rt.command(now, 0.01, 0.5, fs, s, ep.t_ns)
+        assert ticks < 100
+    assert note[0] == "warning" and ticks == 50     # 51 ticks since the last one taken
+    assert abs((now - start) - 50 * 0.04) < 1e-9
