@@ -40,9 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from quad_core.disturbance import (BANDWIDTH, BANDWIDTH_RANGE, MAX_ACCEL, MAX_ACCEL_RANGE,
-                                   MAX_DT, DisturbanceObserver, ObserverConfig,
-                                   thrust_direction)
+from quad_core.disturbance import BANDWIDTH, MAX_ACCEL, OffsetFree
 from quad_core.types import AttitudeCommand, Reference, VehicleState
 
 PAPER_GAINS = (13.24, 12.54, 14.02, 13.30, 16.43, 15.98)  # k1..k6, Table 1
@@ -75,13 +73,6 @@ def validate_gains(gains) -> tuple:
     return tuple(float(k) for k in gains)
 
 
-# The disturbance observer is quad_core.disturbance's (shared with quad_se3); its names
-# as this module has always exported them.
-OBSERVER_BANDWIDTH, OBSERVER_BANDWIDTH_RANGE = BANDWIDTH, BANDWIDTH_RANGE
-OBSERVER_MAX_ACCEL, OBSERVER_MAX_ACCEL_RANGE = MAX_ACCEL, MAX_ACCEL_RANGE
-OBSERVER_MAX_DT = MAX_DT
-
-
 def axis_accel(ka: float, kb: float, r: float, rd: float, rdd: float, p: float,
                v: float) -> tuple:
     """Backstepping acceleration for one axis; returns (a, e1, e2)."""
@@ -91,36 +82,22 @@ def axis_accel(ka: float, kb: float, r: float, rd: float, rdd: float, p: float,
     return rdd + ka * de1 + e1 - kb * e2, e1, e2
 
 
-class BacksteppingController:
+class BacksteppingController(OffsetFree):
     """The position-loop block of Figure 2: (state, reference) -> (phi_d, theta_d, psi_d, U1)."""
 
     def __init__(self, mass: float, gravity: float, gains=PAPER_GAINS,
                  limits: BacksteppingLimits | None = None, *,
                  disturbance_observer: bool = False,
-                 observer_bandwidth: float = OBSERVER_BANDWIDTH,
-                 observer_max_accel: float = OBSERVER_MAX_ACCEL):
+                 observer_bandwidth: float = BANDWIDTH,
+                 observer_max_accel: float = MAX_ACCEL):
         if not (mass > 0.0 and gravity > 0.0):
             raise ValueError("mass and gravity must be positive")
         self.mass = mass
         self.gravity = gravity
         self.set_gains(gains)
         self.set_limits(limits or BacksteppingLimits())
-        self.observer = ObserverConfig.checked(disturbance_observer, observer_bandwidth,
-                                               observer_max_accel)
-        self._dob = DisturbanceObserver(self.observer, gravity)
-
-    @property
-    def d_hat(self) -> tuple:
-        """The disturbance estimate, m/s^2, world (0 with the option off)."""
-        return self._dob.d_hat
-
-    def reset(self) -> None:
-        """Forget the disturbance estimate and the observer's last sample (a new episode).
-
-        With the option off there is nothing to forget: the law is memoryless. The
-        observer also resets itself when the reference time goes backwards.
-        """
-        self._dob.reset()
+        self._attach_observer(disturbance_observer, observer_bandwidth, observer_max_accel,
+                              gravity)
 
     def set_gains(self, gains) -> None:
         self.gains = validate_gains(gains)
@@ -153,12 +130,8 @@ class BacksteppingController:
                               p[2], v[2])
         if not self.observer.enabled:
             return self.attitude_from_accel(ax, ay, az, ref.yaw, ref.t)
-        n = thrust_direction(state.quat)
-        dx, dy, dz = self._dob.estimate(ref.t, state.velocity, n)
-        cmd = self.attitude_from_accel(ax - dx, ay - dy, az - dz, ref.yaw, ref.t)
-        self._dob.record(ref.t, state.velocity, n, cmd.thrust / self.mass,
-                         bool(cmd.saturated))
-        return cmd
+        return self.observed(state, ref.t, lambda d: self.attitude_from_accel(
+            ax - d[0], ay - d[1], az - d[2], ref.yaw, ref.t))
 
     def attitude_from_accel(self, ax: float, ay: float, az: float, yaw: float,
                             t: float = 0.0) -> AttitudeCommand:

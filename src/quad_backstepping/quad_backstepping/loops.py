@@ -6,11 +6,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
-from quad_backstepping.backstepping import (OBSERVER_BANDWIDTH, OBSERVER_BANDWIDTH_RANGE,
-                                            OBSERVER_MAX_ACCEL, OBSERVER_MAX_ACCEL_RANGE,
-                                            PAPER_GAINS, BacksteppingController,
+from quad_backstepping.backstepping import (PAPER_GAINS, BacksteppingController,
                                             BacksteppingLimits, validate_gains)
 from quad_core.contract import POSITION_LOOP, Loop
+from quad_core.disturbance import bandwidth_param, max_accel_param, observer_args
 from quad_core.params import Gain, param
 
 
@@ -38,23 +37,15 @@ class BacksteppingParams:
     disturbance_observer: bool = param(
         False, "offset-free option: subtract the disturbance observer's estimate in the "
         "backstepping law (false: the paper's law; docs/offset_free.md)")
-    observer_bandwidth: float = param(
-        OBSERVER_BANDWIDTH, "rad/s, bandwidth L of the disturbance observer (two "
-        "first-order lags in series)", *OBSERVER_BANDWIDTH_RANGE)
-    observer_max_accel: float = param(
-        OBSERVER_MAX_ACCEL, "m/s^2, bound on each component of the estimated disturbance "
-        "acceleration", *OBSERVER_MAX_ACCEL_RANGE)
-
+    observer_bandwidth: float = bandwidth_param()
+    observer_max_accel: float = max_accel_param()
 
 def build(p: BacksteppingParams) -> BacksteppingController:
     gains = validate_gains([p.k1, p.k2, p.k3, p.k4, p.k5, p.k6])
     limits = BacksteppingLimits(max_tilt=math.radians(p.max_tilt_deg),
                                 max_thrust=p.max_thrust,
                                 min_vertical_accel=p.min_vertical_accel)
-    return BacksteppingController(p.mass, p.gravity, gains, limits,
-                                  disturbance_observer=p.disturbance_observer,
-                                  observer_bandwidth=p.observer_bandwidth,
-                                  observer_max_accel=p.observer_max_accel)
+    return BacksteppingController(p.mass, p.gravity, gains, limits, **observer_args(p))
 
 
 # What the GA may tune (./quad tune), within its declared range: (k1, k2) act on z, (k3, k4)

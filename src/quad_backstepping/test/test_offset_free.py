@@ -12,9 +12,9 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from quad_backstepping.backstepping import (OBSERVER_BANDWIDTH, OBSERVER_MAX_ACCEL,
-                                            PAPER_GAINS, BacksteppingController, axis_accel,
-                                            thrust_direction)
+from quad_backstepping.backstepping import PAPER_GAINS, BacksteppingController, axis_accel
+from quad_core.disturbance import (BANDWIDTH as OBSERVER_BANDWIDTH,
+                                   MAX_ACCEL as OBSERVER_MAX_ACCEL, thrust_direction)
 from quad_core.types import Reference, VehicleState
 
 M, G = 1.8, 9.81                                     # kg, m/s^2: Table 1

@@ -23,6 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from quad_core.params import param
+
 BANDWIDTH = 15.0     # rad/s, default L of the disturbance observer
 BANDWIDTH_RANGE = (0.1, 100.0)
 MAX_ACCEL = 5.0      # m/s^2, default bound on each component of d_hat
@@ -62,6 +64,26 @@ class ObserverConfig:
         cfg.validate()
         cfg.bandwidth, cfg.max_accel = float(cfg.bandwidth), float(cfg.max_accel)
         return cfg
+
+
+def bandwidth_param():
+    """The ``observer_bandwidth`` parameter field of an offset-free law's parameters."""
+    return param(BANDWIDTH, "rad/s, bandwidth L of the disturbance observer (two "
+                 "first-order lags in series)", *BANDWIDTH_RANGE)
+
+
+def max_accel_param():
+    """The ``observer_max_accel`` parameter field of an offset-free law's parameters."""
+    return param(MAX_ACCEL, "m/s^2, bound on each component of the estimated disturbance "
+                 "acceleration", *MAX_ACCEL_RANGE)
+
+
+def observer_args(p) -> dict:
+    """The law's keyword arguments from parameters declaring ``disturbance_observer`` (each
+    law's own switch and default), ``bandwidth_param()`` and ``max_accel_param()``."""
+    return {"disturbance_observer": p.disturbance_observer,
+            "observer_bandwidth": p.observer_bandwidth,
+            "observer_max_accel": p.observer_max_accel}
 
 
 def thrust_direction(quat) -> tuple:
@@ -128,3 +150,31 @@ class DisturbanceObserver:
         self._d1 = tuple(d1)
         self.d_hat = tuple(d_hat)
         return self.d_hat
+
+
+class OffsetFree:
+    """What an offset-free position law shares: its observer (``observer``: the validated
+    config, ``d_hat``, ``reset()``) and the step around its own law (``observed``)."""
+
+    def _attach_observer(self, enabled, bandwidth, max_accel, gravity: float) -> None:
+        self.observer = ObserverConfig.checked(enabled, bandwidth, max_accel)
+        self._dob = DisturbanceObserver(self.observer, gravity)
+
+    @property
+    def d_hat(self) -> tuple:
+        """The disturbance estimate, m/s^2, world (0 with the option off)."""
+        return self._dob.d_hat
+
+    def reset(self) -> None:
+        """Forget the disturbance estimate and the observer's last sample (a new episode).
+        With the option off there is nothing to forget: the law is memoryless. The
+        observer also resets itself when the reference time goes backwards."""
+        self._dob.reset()
+
+    def observed(self, state, t: float, law):
+        """``law(d_hat)`` (an AttitudeCommand) for the state measured at ``t``, then the
+        step's sample (its specific thrust and whether a limit acted) kept for the next."""
+        n = thrust_direction(state.quat)
+        cmd = law(self._dob.estimate(t, state.velocity, n))
+        self._dob.record(t, state.velocity, n, cmd.thrust / self.mass, bool(cmd.saturated))
+        return cmd

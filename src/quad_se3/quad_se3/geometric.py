@@ -37,8 +37,7 @@ import math
 
 import numpy as np
 
-from quad_core.disturbance import (BANDWIDTH, MAX_ACCEL, DisturbanceObserver, ObserverConfig,
-                                   thrust_direction)
+from quad_core.disturbance import BANDWIDTH, MAX_ACCEL, OffsetFree
 from quad_core.rotation import quat_to_matrix
 from quad_core.so3 import euler_zyx, matrix_zyx, rotation_rate, vee
 from quad_core.types import AttitudeCommand, Reference, VehicleState
@@ -66,7 +65,7 @@ class SE3PositionGains:
     kv: tuple = (4.0, 4.0, 5.0)        # N s/m per kg (1/s)
 
 
-class SE3PositionController:
+class SE3PositionController(OffsetFree):
     """(state, reference) -> AttitudeCommand (R_d as ZYX angles, U1), like the study's
     position loop, so it flies with any attitude loop of the graph."""
 
@@ -86,19 +85,8 @@ class SE3PositionController:
         self.kv = _positive3("kv", g.kv)
         self.mass, self.gravity = mass, gravity
         self.max_tilt, self.max_thrust = max_tilt, max_thrust
-        self.observer = ObserverConfig.checked(disturbance_observer, observer_bandwidth,
-                                               observer_max_accel)
-        self._dob = DisturbanceObserver(self.observer, gravity)
-
-    @property
-    def d_hat(self) -> tuple:
-        """The disturbance estimate, m/s^2, world (0 with the option off)."""
-        return self._dob.d_hat
-
-    def reset(self) -> None:
-        """Forget the disturbance estimate and its last sample (a new episode); with the
-        option off the law is memoryless."""
-        self._dob.reset()
+        self._attach_observer(disturbance_observer, observer_bandwidth, observer_max_accel,
+                              gravity)
 
     def desired_force(self, state: VehicleState, ref: Reference, d_hat=None) -> tuple:
         """(F, saturated): the limited desired force in the world frame; ``d_hat``: the
@@ -129,11 +117,7 @@ class SE3PositionController:
     def update(self, state: VehicleState, ref: Reference) -> AttitudeCommand:
         if not self.observer.enabled:
             return self._command(state, ref, None)
-        n = thrust_direction(state.quat)
-        cmd = self._command(state, ref, self._dob.estimate(ref.t, state.velocity, n))
-        self._dob.record(ref.t, state.velocity, n, cmd.thrust / self.mass,
-                         bool(cmd.saturated))
-        return cmd
+        return self.observed(state, ref.t, lambda d: self._command(state, ref, d))
 
     def _command(self, state: VehicleState, ref: Reference, d_hat) -> AttitudeCommand:
         F, sat = self.desired_force(state, ref, d_hat)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import math
 
 from quad_core.contract import ATTITUDE_LOOP, POSITION_LOOP, Loop
-from quad_core.disturbance import BANDWIDTH, BANDWIDTH_RANGE, MAX_ACCEL, MAX_ACCEL_RANGE
+from quad_core.disturbance import bandwidth_param, max_accel_param, observer_args
 from quad_core.params import Gain, param
 from quad_se3.geometric import (FF_MAX_ACCEL, FF_MAX_RATE, SE3AttitudeController,
                                 SE3AttitudeGains, SE3PositionController, SE3PositionGains)
@@ -42,22 +42,14 @@ class SE3PositionParams:
     disturbance_observer: bool = param(
         True, "offset-free: subtract the disturbance observer's estimate of the unmodelled "
         "acceleration (wind, mass error) from the desired force (docs/se3.md)")
-    observer_bandwidth: float = param(
-        BANDWIDTH, "rad/s, bandwidth L of the disturbance observer (two first-order lags "
-        "in series)", *BANDWIDTH_RANGE)
-    observer_max_accel: float = param(
-        MAX_ACCEL, "m/s^2, bound on each component of the estimated disturbance "
-        "acceleration", *MAX_ACCEL_RANGE)
-
+    observer_bandwidth: float = bandwidth_param()
+    observer_max_accel: float = max_accel_param()
 
 def build_position(p: SE3PositionParams) -> SE3PositionController:
     gains = SE3PositionGains(kx=(p.kx_x, p.kx_y, p.kx_z), kv=(p.kv_x, p.kv_y, p.kv_z))
     return SE3PositionController(p.mass, p.gravity, gains,
                                  max_tilt=math.radians(p.max_tilt_deg),
-                                 max_thrust=p.max_thrust,
-                                 disturbance_observer=p.disturbance_observer,
-                                 observer_bandwidth=p.observer_bandwidth,
-                                 observer_max_accel=p.observer_max_accel)
+                                 max_thrust=p.max_thrust, **observer_args(p))
 
 
 AXES = ("roll", "pitch", "yaw")
