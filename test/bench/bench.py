@@ -832,7 +832,28 @@ def markdown(r: dict) -> str:
     return "\n".join(L)
 
 
-SECTIONS = ("1", "2", "3", "4", "5", "6", "7", "8", "9", "10", "peer")
+# The sections in the order they run: (section, what it measures, its key in bench.json,
+# its function of (flight duration, --quick, run folder, the results so far)); section 4
+# has two parts.
+PLAN = (
+    ("1", "MPC step", "mpc", lambda d, q, o, r: bench_mpc(record_mpc_inputs(d))),
+    ("2", "control cycle", "cycle", lambda d, q, o, r: bench_cycle(d, o)),
+    ("5", "executor", "executor", lambda d, q, o, r: bench_executor(d, o)),
+    ("8", "Fast DDS profile", "dds", lambda d, q, o, r: bench_dds(d, o)),
+    ("6", "message conversions", "conversions", lambda d, q, o, r: bench_conversions()),
+    ("7", "messages per step", "messages",
+     lambda d, q, o, r: bench_messages(5.0 if q else 10.0, o)),
+    ("3", "vehicles in one graph", "scale",
+     lambda d, q, o, r: bench_scale(5.0 if q else 10.0, (1, 2, 4, 8), o)),
+    ("9", "bare-rclpy floor", "floor", lambda d, q, o, r: bench_floor(o, r.get("cycle"))),
+    ("peer", "the peer (RotorPy)", "peer", lambda d, q, o, r: bench_peer(d, o)),
+    ("10", "sim-time clocks (/clock subscriptions against step clocks)", "clock",
+     lambda d, q, o, r: bench_clock(d, o)),
+    ("4", ("campaign throughput", "GA throughput"), ("campaign", "ga"),
+     (lambda d, q, o, r: bench_campaign(o, 4 if q else 8),
+      lambda d, q, o, r: bench_ga(o, 4 if q else 6))),
+)
+SECTIONS = tuple(sorted((p[0] for p in PLAN), key=lambda s: s.zfill(3)))  # 1..10, peer
 
 
 def machine() -> dict:
@@ -866,41 +887,12 @@ def main(argv=None) -> int:
     dur = 10.0 if a.quick else 20.0
     r: dict = {"machine": machine()}
     say = lambda *x: print(*x, file=sys.stderr, flush=True)  # noqa: E731
-    if "1" in only:
-        say("bench: MPC step")
-        r["mpc"] = bench_mpc(record_mpc_inputs(dur))
-    if "2" in only:
-        say("bench: control cycle")
-        r["cycle"] = bench_cycle(dur, out)
-    if "5" in only:
-        say("bench: executor")
-        r["executor"] = bench_executor(dur, out)
-    if "8" in only:
-        say("bench: Fast DDS profile")
-        r["dds"] = bench_dds(dur, out)
-    if "6" in only:
-        say("bench: message conversions")
-        r["conversions"] = bench_conversions()
-    if "7" in only:
-        say("bench: messages per step")
-        r["messages"] = bench_messages(5.0 if a.quick else 10.0, out)
-    if "3" in only:
-        say("bench: vehicles in one graph")
-        r["scale"] = bench_scale(5.0 if a.quick else 10.0, (1, 2, 4, 8), out)
-    if "9" in only:
-        say("bench: bare-rclpy floor")
-        r["floor"] = bench_floor(out, r.get("cycle"))
-    if "peer" in only:
-        say("bench: the peer (RotorPy)")
-        r["peer"] = bench_peer(dur, out)
-    if "10" in only:
-        say("bench: sim-time clocks (/clock subscriptions against step clocks)")
-        r["clock"] = bench_clock(dur, out)
-    if "4" in only:
-        say("bench: campaign throughput")
-        r["campaign"] = bench_campaign(out, 4 if a.quick else 8)
-        say("bench: GA throughput")
-        r["ga"] = bench_ga(out, 4 if a.quick else 6)
+    for sec, what, key, fn in PLAN:          # in the order they run
+        if sec in only:
+            for k, f, w in ([(key, fn, what)] if isinstance(key, str)
+                            else zip(key, fn, what)):
+                say(f"bench: {w}")
+                r[k] = f(dur, a.quick, out, r)
     if a.paper:
         import paper_preset
         r["paper"] = paper_preset.main()
