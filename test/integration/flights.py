@@ -8,8 +8,11 @@ from pathlib import Path
 import subprocess
 import sys
 
-from quad_bringup.graph import domain_claim_fds, graph_env
+from harness import wait_for
+from quad_bringup.graph import domain_claim_fds, graph_env, pick_domain_id, release_domain_id
 from quad_core.dds import DDS_PROFILE_VAR
+
+TOOLS = Path(__file__).parent / "tools"
 
 
 def _cmd(tmp_path, name, *args):
@@ -96,3 +99,29 @@ def under_way(tmp_path, name) -> bool:
     """flight.csv of the run has its first rows (the flight is flying)."""
     csv = tmp_path / name / "flight.csv"
     return csv.exists() and csv.read_text().count("\n") > 1
+
+
+def fly_with_intruder(tmp_path, name, *intruder_args, fly_args=("--duration", "60")):
+    """A flight (60 s by default) with a foreign node (tools/intruder.py, given
+    ``intruder_args``) publishing on its topics for 2 s once it flies: (exit code, stderr,
+    run folder, summary)."""
+    domain = pick_domain_id()
+    try:
+        env = graph_env(domain)
+        launcher = subprocess.Popen(
+            [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
+             name, "--quiet", "--no-plots", "--domain-id", str(domain), *fly_args],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        csv = tmp_path / name / "flight.csv"
+        wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
+                 "the flight to be under way")
+        intruder = subprocess.run(
+            [sys.executable, str(TOOLS / "intruder.py"), "--seconds", "2", *intruder_args],
+            env=env, capture_output=True, text=True, timeout=120)
+        out, err = launcher.communicate(timeout=300)
+    finally:
+        release_domain_id(domain)
+    assert intruder.returncode == 0, (intruder.stdout, intruder.stderr)
+    assert "sent" in intruder.stdout
+    run = tmp_path / name
+    return launcher.returncode, err, run, json.loads((run / "summary.json").read_text())

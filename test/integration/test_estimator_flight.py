@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from flights import cpu_hogs, fly, fly_at_once
+from flights import cpu_hogs, fly, fly_at_once, fly_with_intruder
 from quad_core.contract import ESTIMATOR, STEPPED, publishers
 from quad_sim.sensors import PRIMEX13
 
@@ -26,6 +26,7 @@ def test_helix_on_the_estimator_finishes_with_a_complete_record_and_small_errors
     assert rec["complete"], rec["problem"]
     assert rec["mcap_stamps"]["/imu"] == s["samples"] == 1501
     assert rec["mcap_stamps"]["/state"] == rec["mcap_stamps"]["/ground_truth"] == 1501
+    assert rec["mcap_stamps"]["/pose"] == 751                 # a frame every 2 steps
     # Lockstep: the same seed gives the same flight, whatever the load of the other one.
     assert (run_a / "flight.csv").read_bytes() == (run_b / "flight.csv").read_bytes()
     # Tracking on the estimate: the issue's 1 cm (nominal); measured 0.4 mm.
@@ -70,7 +71,31 @@ def test_the_record_on_the_estimator_is_complete_under_two_cpu_hogs(
     assert graph["state"] == ESTIMATOR
     stepped = {f"/{t}" for t in STEPPED if t in graph} | {"/ground_truth"}
     assert {"/imu", "/state"} <= stepped
-    assert set(rec["mcap_stamps"]) == stepped, rec["mcap_stamps"]
-    assert all(n == 1501 for n in rec["mcap_stamps"].values()), rec["mcap_stamps"]
+    assert set(rec["mcap_stamps"]) == stepped | {"/pose"}, rec["mcap_stamps"]
+    assert rec["mcap_stamps"] == {**dict.fromkeys(stepped, 1501), "/pose": 751}
     assert (run / "flight.csv").read_bytes() == \
         (unloaded_on_the_estimator / "flight.csv").read_bytes()
+
+
+def test_a_foreign_publisher_on_the_sensors_changes_nothing_and_is_reported(
+        tmp_path, unloaded_on_the_estimator):
+    """A foreign node publishing plausible imu, pose and state for 2 s of a 60 s flight on
+    the estimator: the plant holds the flight while it is there, the estimator and the
+    recorder take none of its messages, the steps and frames they refused come again, and
+    the flight is the unloaded one, byte for byte (its first 15 s: the unloaded flight's)."""
+    code, err, run, s = fly_with_intruder(
+        tmp_path, "intruded", "--topics", "imu,pose,state", "--listen", "episode_time",
+        fly_args=("--duration", "60", "--estimator", "ekf", "--no-plots"))
+    assert code == 0, err[-3000:]
+    assert s["exit_status"] == "finished", s["message"]
+    rec = s["record"]
+    assert rec["complete"], rec["problem"]
+    seen = rec["foreign_publishers_seen"]
+    for topic in ("/imu", "/pose", "/state"):
+        assert f"{topic}:" in seen and "/intruder" in seen, seen
+    assert s["held_for_foreign_publishers_s"] > 0.5
+    assert set(s["mcap_refused_foreign"]) >= {"/imu", "/pose", "/state"}, s
+    assert rec["mcap_stamps"]["/pose"] == 3001 and rec["mcap_stamps"]["/imu"] == 6001
+    print(s["mcap_refused_foreign"], s["held_for_foreign_publishers_s"])
+    unloaded = (unloaded_on_the_estimator / "flight.csv").read_bytes().split(b"\n")
+    assert (run / "flight.csv").read_bytes().split(b"\n")[:1502] == unloaded[:1502]

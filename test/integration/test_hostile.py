@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from flights import cpu_hogs, fly, processes_in_domain
+from flights import cpu_hogs, fly, fly_with_intruder, processes_in_domain
 from harness import wait_for
 from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
 from quad_bringup.recorder import read_csv
@@ -58,31 +58,6 @@ def test_a_lockstep_table_without_the_mcap_recorder_is_complete_under_two_cpu_ho
     assert (run / "flight.csv").read_bytes().split(b"\n")[:2002] == clean[:2002]
 
 
-def _fly_with_intruder(tmp_path, name, *intruder_args, fly_args=("--duration", "60")):
-    """A flight (60 s by default) with a foreign node publishing on its topics for 2 s once
-    it flies."""
-    domain = pick_domain_id()
-    try:
-        env = graph_env(domain)
-        launcher = subprocess.Popen(
-            [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
-             name, "--quiet", "--no-plots", "--domain-id", str(domain), *fly_args],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-        csv = tmp_path / name / "flight.csv"
-        wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
-                 "the flight to be under way")
-        intruder = subprocess.run(
-            [sys.executable, str(TOOLS / "intruder.py"), "--seconds", "2", *intruder_args],
-            env=env, capture_output=True, text=True, timeout=120)
-        out, err = launcher.communicate(timeout=300)
-    finally:
-        release_domain_id(domain)
-    assert intruder.returncode == 0, intruder.stderr
-    assert "sent" in intruder.stdout
-    run = tmp_path / name
-    return launcher.returncode, err, run, json.loads((run / "summary.json").read_text())
-
-
 def test_another_pair_under_two_hogs_and_an_intruder_flies_as_it_does_alone(tmp_path):
     """The loops of ./quad fly --position se3 --attitude pid keep the record contract: with
     two CPU hogs beside the graph and a foreign publisher on state, reference, thrust and
@@ -91,7 +66,7 @@ def test_another_pair_under_two_hogs_and_an_intruder_flies_as_it_does_alone(tmp_
     p, clean, s = fly(tmp_path, "clean", *pair, "--no-plots")
     assert p.returncode == 0 and s["record"]["complete"], p.stderr[-2000:]
     with cpu_hogs(2):
-        code, err, run, s = _fly_with_intruder(tmp_path, "attacked", fly_args=pair)
+        code, err, run, s = fly_with_intruder(tmp_path, "attacked", fly_args=pair)
     assert code == 0, err
     assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
     assert (s["position_loop"], s["attitude_loop"]) == ("se3", "pid")
@@ -102,7 +77,7 @@ def test_another_pair_under_two_hogs_and_an_intruder_flies_as_it_does_alone(tmp_
 @pytest.mark.parametrize("stamps", ["current", "future", "garbage"])
 def test_a_foreign_publisher_changes_nothing_and_is_reported(tmp_path, clean_60s, stamps):
     args = {"current": [], "future": ["--future", "10000"], "garbage": ["--garbage"]}[stamps]
-    code, err, run, s = _fly_with_intruder(tmp_path, f"intruded_{stamps}", *args)
+    code, err, run, s = fly_with_intruder(tmp_path, f"intruded_{stamps}", *args)
     assert code == 0, err
     assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]
     # The flight is the one the graph flies alone, to the byte; the summary's time is the

@@ -303,11 +303,12 @@ class Flight:
 
     def _start_recording(self) -> None:
         from quad_bringup.recording import Recording
-        from quad_core.contract import publishers
+        from quad_core.contract import frame_grids, publishers
         a = self.a
         self.recording = Recording(
             self.node, self.run.path / "flight.mcap" if a.record else None, a.namespace,
-            self.period_ns, self.lockstep, publishers(a.position, a.attitude, a.estimator))
+            self.period_ns, self.lockstep, publishers(a.position, a.attitude, a.estimator),
+            frame_grids(self.plant_values))
         self.ex.add_node(self.node)
         from quad_core.node_tools import spin as spin_until_shutdown
         self.spin = threading.Thread(target=spin_until_shutdown, args=(self.ex, self.ctx),

@@ -182,12 +182,14 @@ class GraphRecorder:
     ``record_window`` waits for). quad_bringup.recording.Recording drives both."""
 
     def __init__(self, node, path, namespace: str = "", period: float = 0.1, taps=None,
-                 period_ns: int = 0, publishers: dict | None = None):
+                 period_ns: int = 0, publishers: dict | None = None,
+                 grids: dict | None = None):
         """``taps(topic)``: a callable also given each message of ``topic``, or None.
         ``period_ns``: the plant's control period (0: no step grid, no repairs).
         ``publishers``: topic -> the node that publishes it in this graph
         (quad_core.contract.publishers of the flying pair of loops; the study's pair by
-        default)."""
+        default). ``grids``: relative topic -> (period, offset) ns of the topics published
+        every few steps (quad_core.contract.frame_grids of the plant's parameters)."""
         from std_msgs.msg import String
         self.node = node
         self.publishers = publishers or contract_publishers()
@@ -210,7 +212,9 @@ class GraphRecorder:
         # Every step of the episode, per stepped topic (none without a step grid: real time).
         self.stepped = [t for t in self.ours if not t.endswith("/status")]
         self.keeper = StepKeeper(period_ns, self.stepped,
-                                 optional=[bag.resolve("ground_truth", namespace)]) \
+                                 optional=[bag.resolve("ground_truth", namespace)],
+                                 grids={bag.resolve(t, namespace): g
+                                        for t, g in (grids or {}).items()}) \
             if period_ns else None
         self.replayed = 0
         self._req = node.create_publisher(String, REPLAY_REQUEST_TOPIC, QOS_LOCKSTEP)

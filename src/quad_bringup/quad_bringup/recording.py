@@ -18,12 +18,13 @@ REPAIR_PERIOD = 0.1      # s (wall) between looks for missing steps
 
 class Recording:
     def __init__(self, node, mcap_path, namespace: str, period_ns: int, lockstep: bool,
-                 publishers: dict):
-        """``mcap_path``: flight.mcap, or None (``--no-record``: the table alone)."""
+                 publishers: dict, grids: dict | None = None):
+        """``mcap_path``: flight.mcap, or None (``--no-record``: the table alone).
+        ``grids``: the framed topics' grids (quad_core.contract.frame_grids)."""
         step_ns = period_ns if lockstep else 0       # real time: no step grid to keep
         self.table = FlightRecorder(node, subscribe=mcap_path is None, period_ns=step_ns)
         self.mcap = GraphRecorder(node, mcap_path, namespace, taps=self.table.tap,
-                                  period_ns=step_ns, publishers=publishers) \
+                                  period_ns=step_ns, publishers=publishers, grids=grids) \
             if mcap_path is not None else None
         source = self.mcap if self.mcap is not None else self.table
         self.keeper, self._source = source.keeper, source

@@ -18,15 +18,19 @@ ASK_EVERY = 0.25     # s (wall) between two requests for the same topic's missin
 
 class StepKeeper:
     """Per topic (any hashable name), the steps held of the latest episode on the grid
-    ``start + k * period_ns``. ``optional`` topics (the ground truth: published only with
-    sensor noise on) are neither waited for nor asked for before their first message.
-    Only topics that are ``track``-ed count (a topic the recording has no channel for is
-    not waited for)."""
+    ``start + k * period_ns``; a topic of ``grids`` (topic -> (period, offset), ns:
+    quad_core.contract.frame_grids) has its frames on ``start + offset + k * period``
+    instead, the one of k delivered with the step at ``start + k * period``. ``optional``
+    topics (the ground truth: published only with sensor noise on) are neither waited for
+    nor asked for before their first message. Only topics that are ``track``-ed count (a
+    topic the recording has no channel for is not waited for)."""
 
     def __init__(self, period_ns: int, topics: Iterable, optional: Iterable = (),
-                 ask_every: float = ASK_EVERY):
+                 ask_every: float = ASK_EVERY, grids: dict | None = None):
         self.period_ns = period_ns
         self.topics = tuple(topics)
+        self.grids = {t: (period_ns, 0) for t in self.topics}
+        self.grids.update({t: g for t, g in (grids or {}).items() if t in self.grids})
         self.optional = frozenset(optional)
         self.ask_every = ask_every
         self.lock = threading.Lock()
@@ -53,8 +57,9 @@ class StepKeeper:
             self.start_ns = start_ns
             self.want_ns = -1
             for t in self.topics:
-                self.above[t] = {s for s in self.above[t] if s >= start_ns}
-                self.contig[t] = start_ns - self.period_ns
+                p, off = self.grids[t]
+                self.above[t] = {s for s in self.above[t] if s >= start_ns + off}
+                self.contig[t] = start_ns + off - p
                 self._advance(t)
 
     def has(self, topic, stamp: int) -> bool:
@@ -75,7 +80,7 @@ class StepKeeper:
                     self._advance(topic)
 
     def _advance(self, topic) -> None:
-        above, c, step = self.above[topic], self.contig[topic], self.period_ns
+        above, c, step = self.above[topic], self.contig[topic], self.grids[topic][0]
         for s in [s for s in above if s <= c]:
             above.discard(s)
         while c + step in above:
@@ -89,9 +94,23 @@ class StepKeeper:
         with self.lock:
             if self.start_ns is None:
                 return -1
-            vals = [self.contig[t] for t in self.topics
+            vals = [self._held_to(t) for t in self.topics
                     if t in self.tracked and t not in self.optional]
             return min(vals) if vals else -1
+
+    def _held_to(self, topic) -> int:
+        """The step up to which ``topic`` holds everything delivered: its next frame comes
+        with the step at (the last held) - offset + period."""
+        p, off = self.grids[topic]
+        return self.contig[topic] - off + p - self.period_ns
+
+    def _last_due(self, topic, step_ns: int) -> int:
+        """The stamp of ``topic``'s last frame delivered at or before the step ``step_ns``
+        (-1 before the episode's start)."""
+        if step_ns < self.start_ns:
+            return -1
+        p, off = self.grids[topic]
+        return self.start_ns + off + (step_ns - self.start_ns) // p * p
 
     def complete(self, ns: int) -> bool:
         """True once every tracked topic holds every step up to ``ns`` (the last step);
@@ -111,8 +130,8 @@ class StepKeeper:
             for t in self.topics:
                 if t not in self.tracked or (t in self.optional and not self.filed[t]):
                     continue
-                top = max(max(self.above[t], default=-1), self.want_ns)
-                lo = self.contig[t] + self.period_ns
+                top = max(max(self.above[t], default=-1), self._last_due(t, self.want_ns))
+                lo = self.contig[t] + self.grids[t][0]
                 if top >= lo:
                     out.append((t, lo, top))
             return out
@@ -134,6 +153,15 @@ class StepKeeper:
         with self.lock:
             if self.start_ns is None:
                 return {}
-            return {t: (self.contig[t] - self.start_ns) // self.period_ns + 1
-                    + len(self.above[t]) for t in self.topics
+            return {t: (self.contig[t] - self.start_ns - self.grids[t][1])
+                    // self.grids[t][0] + 1 + len(self.above[t]) for t in self.topics
                     if t in self.tracked and self.filed[t]}
+
+    def expected(self, last_ns: int) -> dict:
+        """Topic -> the messages an episode flown up to the step ``last_ns`` delivers on
+        it (its steps, or its frames), for every topic of the keeper."""
+        with self.lock:
+            if self.start_ns is None:
+                return {}
+            return {t: (last_ns - self.start_ns) // self.grids[t][0] + 1
+                    for t in self.topics}

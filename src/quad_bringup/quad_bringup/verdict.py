@@ -20,13 +20,14 @@ DEADLINE_KEYS = ("command_latency_ms_p50", "command_latency_ms_p99", "command_la
 
 
 def check_record(table, steps: int, period_ns: int, stamp_counts: dict, lockstep: bool,
-                 flown: bool = True) -> dict:
+                 flown: bool = True, frame_periods: dict | None = None) -> dict:
     """Does the run folder hold every step the plant flew (``flown``: an episode ran)?
     Both modes step the plant at a fixed period, so flight.csv must have a row for each
     step t = 0, dt, ..., steps dt; what it lacks is said (how many steps, the largest hole
     in s). In lockstep no cell may be empty either, and every recorded lockstep topic has
-    a message for each step; a real-time flight records what crossed the graph (a late
-    command is not a lost one: its cells may be empty)."""
+    a message for each step, or for each of its frames (``frame_periods``: topic -> ns
+    between them, quad_core.contract.frame_grids); a real-time flight records what crossed
+    the graph (a late command is not a lost one: its cells may be empty)."""
     out = {"rows": int(len(table)), "expected_rows": steps + 1, "complete": True,
            "problem": ""}
     if not flown:
@@ -37,10 +38,12 @@ def check_record(table, steps: int, period_ns: int, stamp_counts: dict, lockstep
         problems += _lockstep_rows(table, steps, k)
         if len(table):
             out["missing_steps"] = int(steps + 1 - len(np.unique(k)))
-        short = {t: n for t, n in stamp_counts.items() if n < steps + 1}
+        periods = frame_periods or {}
+        due = {t: steps * period_ns // periods.get(t, period_ns) + 1 for t in stamp_counts}
+        short = {t: n for t, n in stamp_counts.items() if n < due[t]}
         if short:
             problems.append("flight.mcap lacks steps of " + ", ".join(
-                f"{t} ({n} of {steps + 1})" for t, n in sorted(short.items())))
+                f"{t} ({n} of {due[t]})" for t, n in sorted(short.items())))
         out["mcap_stamps"] = stamp_counts
     else:
         held = np.unique(k[(k >= 0) & (k <= steps)]).astype(np.int64)
@@ -71,6 +74,14 @@ def _lockstep_rows(table, steps: int, k) -> list:
     return problems
 
 
+def _frame_periods(f) -> dict:
+    """The recorded topic -> ns between its frames, of the topics published every few
+    steps (quad_core.contract.frame_grids of the plant's parameters)."""
+    from quad_bringup.bag import resolve
+    from quad_core.contract import frame_grids
+    return {resolve(t, f.a.namespace): g[0] for t, g in frame_grids(f.plant_values).items()}
+
+
 def write_summary(f) -> None:
     """summary.json: the metrics, the record's check and fly's verdict on the flight."""
     from quad_bringup.metrics import summarize
@@ -82,7 +93,8 @@ def write_summary(f) -> None:
     cut = _cut_off(f, steps)
     f.record = record = check_record(f.table[:len(f.table) - cut], steps - cut, f.period_ns,
                                      f.stamp_counts, f.lockstep,
-                                     flown=int(plant.get("episode", "0") or 0) > 0)
+                                     flown=int(plant.get("episode", "0") or 0) > 0,
+                                     frame_periods=_frame_periods(f))
     if cut:
         record["cut_off_step"] = (
             f"step {steps} (t = {steps * f.period_ns * 1e-9:.2f} s): the plant stopped "

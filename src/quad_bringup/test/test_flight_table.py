@@ -142,8 +142,8 @@ def test_the_tables_topics_and_the_records_sets_are_derived_from_the_contract():
     assert set(F.LOCKSTEP_KEYS) == set(F.KEYS) - {"truth"}      # ground_truth: not stepped
     assert all(callable(FlightTable().handler(t)) for t in TOPICS)
     graph = tuple(t for t in C.STEPPED if not C.BY_NAME[t].sensors)
-    assert bag.LOCKSTEP_TOPICS == graph + ("status", "imu")     # imu: with the estimator
-    assert bag.GUARDED_TOPICS == graph + ("status", "ground_truth", "imu")
+    assert bag.LOCKSTEP_TOPICS == graph + ("status", "imu", "pose")   # with the estimator
+    assert bag.GUARDED_TOPICS == graph + ("status", "ground_truth", "imu", "pose")
 
 
 def test_the_estimation_errors_of_an_episode_are_state_minus_truth_from_5_s_on():

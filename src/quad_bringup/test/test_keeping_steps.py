@@ -36,6 +36,37 @@ def test_settled_is_the_last_step_every_topic_holds_from_the_start():
     assert k.counts() == {"a": 4, "b": 4}   # gt: nothing filed, not counted
 
 
+def test_a_framed_topic_is_kept_on_its_own_grid_and_held_up_to_its_next_frame():
+    """A pose every 3 steps, stamped 2 steps before the step it comes with: the frame of
+    the step T0 + 3k P is stamped T0 + (3k - 2) P, and holding it holds the topic up to
+    the step before the next frame."""
+    k = StepKeeper(P, ("a", "pose"), grids={"pose": (3 * P, -2 * P)})
+    for t in ("a", "pose"):
+        k.track(t)
+    k.start(T0)
+    for s in range(T0, T0 + 10 * P, P):
+        k.file("a", s)
+    assert k.settled_ns() == T0 - P                  # no frame yet, not even the first
+    k.file("pose", T0 - 2 * P)                       # frame 0, with step 0
+    assert k.settled_ns() == T0 + 2 * P              # frame 1 comes with step 3
+    k.file("pose", T0 + 4 * P)                       # frame 2 (step 6): frame 1 is lost
+    assert k.settled_ns() == T0 + 2 * P and not k.has("pose", T0 + P)
+    asked = []
+    k.repair(0.0, lambda *a: asked.append(a))
+    assert asked == [("pose", T0 + P, T0 + 4 * P)]   # in the topic's own stamps
+    k.file("pose", T0 + P)                           # the replay
+    assert k.settled_ns() == T0 + 8 * P              # frames 0..2: up to step 8
+    assert not k.complete(T0 + 9 * P)                # frame 3 comes with step 9
+    asked.clear()
+    k.repair(1.0, lambda *a: asked.append(a))
+    assert asked == [("pose", T0 + 7 * P, T0 + 7 * P)]
+    k.file("pose", T0 + 7 * P)
+    assert k.complete(T0 + 9 * P)
+    assert k.counts() == {"a": 10, "pose": 4}
+    assert k.expected(T0 + 9 * P) == {"a": 10, "pose": 4}
+    assert k.expected(T0 + 8 * P) == {"a": 9, "pose": 3}
+
+
 def test_an_untracked_topic_is_not_waited_for_and_the_optional_one_neither():
     k = StepKeeper(P, ("a", "b", "gt"), optional=("gt",))
     k.track("a")

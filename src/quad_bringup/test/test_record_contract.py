@@ -111,6 +111,12 @@ def test_check_record_names_every_kind_of_hole():
     assert not r["complete"] and "1 rows with empty cells" in r["problem"]
     r = check_record(full, 100, 10_000_000, {"/state": 101, "/thrust": 97}, True)
     assert not r["complete"] and "/thrust (97 of 101)" in r["problem"]
+    # A pose every 2 steps (frames with steps 0, 2, ..., 100): 51 are due.
+    frames = {"/pose": 20_000_000}
+    assert check_record(full, 100, 10_000_000, {**counts, "/pose": 51}, True,
+                        frame_periods=frames)["complete"]
+    r = check_record(full, 100, 10_000_000, {**counts, "/pose": 50}, True, frame_periods=frames)
+    assert not r["complete"] and "/pose (50 of 51)" in r["problem"]
     # Nothing flown (no episode): nothing to hold the record to.
     assert check_record(full[:0], 100, 10_000_000, {}, True, flown=False)["complete"]
 

@@ -65,6 +65,11 @@ class Topic:
     # The flight table's name for its values (quad_bringup.flight_table decodes it);
     # "" if the table does not read it.
     table: str = ""
+    # A lockstep topic published every few steps (a sensor's frames): the publisher's
+    # parameters (period, latency), in s. Its message stamps lie on start - latency +
+    # k * period, each delivered with the step at start + k * period (frame_grids); the
+    # record keeps every frame as it keeps every step. (): one message per step.
+    frames: tuple = ()
 
     def __post_init__(self):
         # Frozen: the defaults that follow other fields are filled in here.
@@ -243,7 +248,7 @@ GRAPH_TOPICS = (
               "rate, linear_acceleration = specific force of the period that ended at the "
               "stamp; no orientation (orientation_covariance[0] = -1)"),
     Topic("pose", "geometry_msgs/msg/PoseWithCovarianceStamped", PLANT, WORLD_FRAME,
-          sensors=True,
+          sensors=True, lockstep=True, watched=True, frames=("pose_period", "pose_latency"),
           doc="with the sensors on: the motion-capture pose, stamped with its acquisition "
               "time, delivered pose_latency s later, every pose_period s"),
     Topic("reference_path", "nav_msgs/msg/Path", REFERENCE, WORLD_FRAME,
@@ -338,6 +343,17 @@ GUARDED = names(TOPICS, "guarded")
 WATCHED = tuple(t.published_as for t in TOPICS if t.watched)
 # Topic -> the flight table's name for it (Topic.table).
 TABLE = {t.name: t.table for t in TOPICS if t.table}
+# The lockstep topics published every few steps (Topic.frames).
+FRAMED = {t.name: t.frames for t in TOPICS if t.frames}
+
+
+def frame_grids(values: dict) -> dict:
+    """Topic -> (period_ns, offset_ns) of the topics with frames (Topic.frames), from
+    their publisher's parameter ``values``: the stamps of an episode from ``start`` are
+    start + offset + k * period_ns (k = 0, 1, ...), the one of k delivered with the step
+    at start + k * period_ns."""
+    return {name: (round(values[period] * 1e9), -round(values[latency] * 1e9))
+            for name, (period, latency) in FRAMED.items()}
 
 
 def omega_d(omega) -> float:

@@ -40,11 +40,15 @@ def declared(tmp_path, monkeypatch):
 def test_the_derived_lists_are_the_graphs_own_topics():
     stepped = ("clock", "episode_time", "state", "rotor_speeds", "reference",
                "attitude_setpoint", "thrust", "torque")
-    # imu: the plant's with its sensors on (a graph with the estimator, docs/estimator.md)
+    # imu, pose: the plant's with its sensors on (a graph with the estimator,
+    # docs/estimator.md); pose is framed: every pose_period, stamped pose_latency early
     assert C.STEPPED == stepped + ("imu",)
-    assert C.LOCKSTEP == stepped + ("status", "imu")
-    assert C.GUARDED == stepped + ("status", "ground_truth", "imu")
-    assert C.WATCHED == ("/clock",) + stepped[1:] + ("imu",)
+    assert C.LOCKSTEP == stepped + ("status", "imu", "pose")
+    assert C.GUARDED == stepped + ("status", "ground_truth", "imu", "pose")
+    assert C.WATCHED == ("/clock",) + stepped[1:] + ("imu", "pose")
+    assert C.FRAMED == {"pose": ("pose_period", "pose_latency")}
+    assert C.frame_grids({"pose_period": 0.02, "pose_latency": 0.03}) == \
+        {"pose": (20_000_000, -30_000_000)}
     assert set(C.publishers()) == {t.name for t in C.TOPICS} - {"imu", "pose"}
     assert set(C.publishers(estimator="ekf")) == {t.name for t in C.TOPICS}
     assert C.publishers(estimator="ekf")["state"] == C.ESTIMATOR

@@ -1,8 +1,10 @@
 """A foreign node in a flying graph's domain: it listens to ``state`` and publishes
-well-formed, plausible ``state``, ``reference``, ``thrust`` and ``torque`` messages at the
-current and the next step's stamps for ``--seconds`` s, then exits (exit 0).
+well-formed, plausible ``state``, ``reference``, ``thrust`` and ``torque`` messages (and
+the sensors' ``imu`` and ``pose`` when asked) at the current and the next step's stamps
+for ``--seconds`` s, then exits (exit 0).
 
-    python intruder.py --seconds 2 [--topics state,reference,thrust,torque] [--future S]
+    python intruder.py --seconds 2 [--topics state,reference,thrust,torque,imu,pose]
+                       [--future S]
 
 ``--future S`` stamps its messages S seconds ahead of the flight instead."""
 from __future__ import annotations
@@ -11,10 +13,13 @@ import argparse
 import time
 
 import rclpy
-from geometry_msgs.msg import WrenchStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped, WrenchStamped
 from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu, TimeReference
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from quad_core import messages as M
 from quad_core import wire as W
 from quad_core.qos import QOS_LOCKSTEP, QOS_LOCKSTEP_PUB
 from quad_core.types import Reference, VehicleState
@@ -26,6 +31,9 @@ def main() -> int:
     ap.add_argument("--topics", default="state,reference,thrust,torque")
     ap.add_argument("--future", type=float, default=0.0)
     ap.add_argument("--name", default="intruder")
+    ap.add_argument("--listen", choices=("state", "episode_time"), default="state",
+                    help="the flight's topic whose stamps it follows (episode_time: the "
+                    "plant's, whoever publishes state)")
     ap.add_argument("--max-wait", type=float, default=60.0,
                     help="s to wait for the flight's state before giving up (exit 3)")
     ap.add_argument("--garbage", action="store_true",
@@ -35,11 +43,14 @@ def main() -> int:
     node = rclpy.create_node(a.name)
     topics = a.topics.split(",")
     types = {"state": Odometry, "reference": MultiDOFJointTrajectory,
-             "thrust": WrenchStamped, "torque": WrenchStamped}
+             "thrust": WrenchStamped, "torque": WrenchStamped, "imu": Imu,
+             "pose": PoseWithCovarianceStamped}
     pubs = {t: node.create_publisher(types[t], t, QOS_LOCKSTEP_PUB) for t in topics}
     latest = [None]
-    node.create_subscription(Odometry, "state", lambda b: latest.__setitem__(
-        0, W.decode_state(b)[0]), QOS_LOCKSTEP, raw=True)
+    listen_type, decode = {"state": (Odometry, W.decode_state),
+                           "episode_time": (TimeReference, W.decode_time_reference)}[a.listen]
+    node.create_subscription(listen_type, a.listen, lambda b: latest.__setitem__(
+        0, decode(b)[0]), QOS_LOCKSTEP, raw=True)
     t_end = None
     started = time.monotonic()
     sent = 0
@@ -53,7 +64,9 @@ def main() -> int:
             break
         if latest[0] is None:
             if time.monotonic() - started > a.max_wait:
-                print(f"intruder: no state within {a.max_wait} s")
+                seen = {n: node.count_publishers(n) for n, _ in node.get_topic_names_and_types()}
+                print(f"intruder: no {a.listen} within {a.max_wait} s (publishers seen: "
+                      f"{seen})")
                 return 3
             continue
         t_end = t_end or time.monotonic() + a.seconds
@@ -67,7 +80,12 @@ def main() -> int:
                        ns // 1_000_000_000, ns % 1_000_000_000,
                        Reference(t, (-4.0, 4.0, 6.0))),
                    "thrust": lambda: W.encode_wrench(ns, force=(0.0, 0.0, 30.0)),
-                   "torque": lambda: W.encode_wrench(ns, torque=(0.2, -0.2, 0.1))}
+                   "torque": lambda: W.encode_wrench(ns, torque=(0.2, -0.2, 0.1)),
+                   "imu": lambda: serialize_message(M.imu_to_msg(
+                       ns, (0.5, -0.5, 0.2), (1.0, 2.0, 9.0), 1e-4, 1e-3)),
+                   # a frame as the plant's would be stamped: at its acquisition time
+                   "pose": lambda: serialize_message(M.pose_to_cov_msg(
+                       ns - 20_000_000, (5.0, -3.0, 1.0), (1.0, 0.0, 0.0, 0.0), 1e-8, 1e-6))}
             for tp in topics:
                 data = out[tp]()
                 if a.garbage:
