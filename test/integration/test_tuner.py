@@ -213,6 +213,12 @@ def test_the_ga_tunes_any_loop_and_its_gains_file_flies(tmp_path):
     summary = json.loads((gains.parent / "summary.json").read_text())
     assert summary["gains"][0] == "se3_attitude.kr_roll"
     assert summary["baseline_status"] == "finished"
+    # Where the episodes' time went, as compare's timing.json says it: the baseline and
+    # the 3 candidates, one graph started, the graph's CPU per episode.
+    spent = summary["breakdown"]
+    assert spent["episodes"] == 4 and spent["graph_starts"] == 1, spent
+    assert spent["mean_s"]["flight_s"] > 0.0 and spent["cpu_per_episode_s"]["graph"] > 0.0
+    assert 0.0 < spent["busy_share"] <= 1.0
     f, run, s = fly(tmp_path, "tuned", "--position", "se3", "--attitude", "se3",
                     "--gains", str(gains), "--duration", "3", "--no-plots")
     assert f.returncode == 0, f.stderr[-2000:]

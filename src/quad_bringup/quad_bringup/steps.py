@@ -156,12 +156,3 @@ class StepKeeper:
             return {t: (self.contig[t] - self.start_ns - self.grids[t][1])
                     // self.grids[t][0] + 1 + len(self.above[t]) for t in self.topics
                     if t in self.tracked and self.filed[t]}
-
-    def expected(self, last_ns: int) -> dict:
-        """Topic -> the messages an episode flown up to the step ``last_ns`` delivers on
-        it (its steps, or its frames), for every topic of the keeper."""
-        with self.lock:
-            if self.start_ns is None:
-                return {}
-            return {t: (last_ns - self.start_ns) // self.grids[t][0] + 1
-                    for t in self.topics}

@@ -63,8 +63,6 @@ def test_a_framed_topic_is_kept_on_its_own_grid_and_held_up_to_its_next_frame():
     k.file("pose", T0 + 7 * P)
     assert k.complete(T0 + 9 * P)
     assert k.counts() == {"a": 10, "pose": 4}
-    assert k.expected(T0 + 9 * P) == {"a": 10, "pose": 4}
-    assert k.expected(T0 + 8 * P) == {"a": 9, "pose": 3}
 
 
 def test_an_untracked_topic_is_not_waited_for_and_the_optional_one_neither():

@@ -283,14 +283,20 @@ def _flown(r: dict | None) -> dict:
 
 def _run_ga(o, engine, space, log_dir, say, report, stop, out: Path, attached: dict):
     """The baseline, then generations of ``batch`` candidates; (tuner, rows, baseline
-    genes, baseline result, t of the first generation) or None when interrupted."""
-    from quad_ga_tuner.engine import Progress
+    genes, baseline result, t of the first generation, where the episodes' time went:
+    quad_ga_tuner.engine.breakdown) or None when interrupted."""
+    from quad_bringup.graph import cpu_s
+    from quad_ga_tuner.engine import Progress, breakdown
     pair = (o["position"], o["attitude"])
+    timings: list = []
+    t0, cpu0 = time.monotonic(), cpu_s()
 
     def fly(batch):
-        return engine.map(_jobs(o, space, batch, log_dir, engine.attach),
-                          workers=lambda j: engine.where(pair, attached, j.estimator),
-                          stop=stop)
+        results = engine.map(_jobs(o, space, batch, log_dir, engine.attach),
+                             workers=lambda j: engine.where(pair, attached, j.estimator),
+                             stop=stop)
+        timings.extend(r["timing"] for r in results if r is not None and "timing" in r)
+        return results
     names = space.names()
     base_g = space.baseline()
     base = _flown(fly([base_g])[0])
@@ -328,10 +334,12 @@ def _run_ga(o, engine, space, log_dir, say, report, stop, out: Path, attached: d
                 "best_fitness": best_f, "median_fitness": tuner.median(),
                 "baseline_fitness": base["total"], "episodes_per_minute": progress.rate(),
                 "best_gains": [round(float(v), 6) for v in best_g], "output": str(out)})
-    return tuner, rows, base_g, base, t_ga
+    spent = breakdown(timings, time.monotonic() - t0, engine.n_workers(), cpu_s() - cpu0)
+    return tuner, rows, base_g, base, t_ga, spent
 
 
-def _write(o, out: Path, space, tuner, rows, base_g, base, t0, t_ga, lost) -> tuple:
+def _write(o, out: Path, space, tuner, rows, base_g, base, t0, t_ga, spent,
+           lost) -> tuple:
     names = space.names()
     wall = time.monotonic() - t0
     best_g, best_f = tuner.best()
@@ -349,7 +357,7 @@ def _write(o, out: Path, space, tuner, rows, base_g, base, t0, t_ga, lost) -> tu
         "baseline_gains": [float(v) for v in base_g], "baseline_fitness": base["total"],
         "baseline_status": base["status"],
         "failed_episodes": sum(r["status"] != "finished" for r in rows),
-        "lost_workers": lost, "options": o})
+        "lost_workers": lost, "breakdown": spent, "options": o})
     return best_g, best_f, wall
 
 
@@ -393,8 +401,8 @@ def tune(o: dict, report, stop, engine=None) -> tuple:
             say("tuner: interrupted")
             report({"state": "interrupted", "episode": 0, "episodes": o["episodes"]})
             return 130, None
-        tuner, rows, base_g, base, t_ga = ran
-        best_g, best_f, wall = _write(o, out, space, *ran[:4], t0, t_ga,
+        tuner, rows, base_g, base, t_ga, spent = ran
+        best_g, best_f, wall = _write(o, out, space, *ran[:4], t0, t_ga, spent,
                                       engine.lost_attached())
     finally:
         if own:
