@@ -153,12 +153,12 @@ def test_a_composed_flight_under_two_cpu_hogs_and_an_intruder_is_the_separate_fl
     """The record contract holds composed: two CPU hogs beside the container and a foreign
     publisher on state, reference, thrust and torque for 2 s, and the flight is still the
     separate graph's unloaded flight, byte for byte, with every step recorded."""
-    from test_hostile import _fly_with_intruder
+    from flights import fly_with_intruder
     args = ("--duration", "20")
     p, clean, s = fly(tmp_path, "clean", *args, "--no-plots")
     assert p.returncode == 0 and s["record"]["complete"], p.stderr[-2000:]
     with cpu_hogs(2):
-        code, err, run, s = _fly_with_intruder(tmp_path, "attacked",
+        code, err, run, s = fly_with_intruder(tmp_path, "attacked",
                                                fly_args=(*args, "--compose"))
     assert code == 0, err
     assert s["exit_status"] == "finished" and s["record"]["complete"], s["record"]

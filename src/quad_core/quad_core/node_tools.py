@@ -25,15 +25,28 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
+# s between two looks at whether to stop: spin_once runs one callback, and asking rclpy.ok()
+# and ``stop()`` after each of them was ~8 % of a composed graph's time.
+STOP_CHECK_PERIOD = 0.01
+
+
 def spin(executor, context=None, stop=None) -> None:
-    """Spin until ``stop()`` is true or the context shuts down.
+    """Spin until ``stop()`` is true or the context shuts down (looked at every
+    STOP_CHECK_PERIOD s, and after each spin_once that waited its 0.1 s out).
 
     A loop of spin_once rather than spin(): in this rclpy build EventsExecutor.spin()
     neither fires timers nor returns on shutdown, while spin_once does both."""
     ok = (lambda: rclpy.ok(context=context)) if context is not None else rclpy.ok
     stop = stop or (lambda: False)
+    clock = time.monotonic
     try:
-        while ok() and not stop():
+        next_look = -1.0
+        while True:
+            now = clock()
+            if now >= next_look:
+                if not ok() or stop():
+                    return
+                next_look = now + STOP_CHECK_PERIOD
             executor.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:
         pass
