@@ -60,12 +60,15 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     """``n`` steps of :func:`rk4_step` with the inputs held: the same floats, bit for bit.
 
     The plant holds its inputs over a control period and integrates it in n sub-steps,
-    so this is the hot loop of the simulation. It is :func:`derivative` inlined four times
-    with every constant hoisted out of the loop and each expression kept in the order
-    :func:`derivative` evaluates it, so the rounding is the same (tested). Only factors of
-    2 move, which scale a float exactly: r13 a = (..) (2a), the quaternion rates lose their
-    1/2 to the step (h/4, h/12), and the q_w rate its sign to a subtraction. The
-    positions' intermediate stages are dropped (nothing reads them).
+    so this is the hot loop of the simulation. It is :func:`derivative` inlined, with every
+    constant hoisted out of the loop and each expression kept in the order
+    :func:`derivative` evaluates it, so the rounding is the same (tested). Stages k2..k4
+    differ only in their step (h/2, h/2, h) and weight (2, 2, 1): one inlined loop over
+    them adds each weighted stage to sums started at k1, in the order of
+    k1 + 2 k2 + 2 k3 + k4 (a weight of 1 or 2 scales a float exactly). Only factors of 2
+    move otherwise: r13 a = (..) (2a), the quaternion rates lose their 1/2 to the step
+    (h/4, h/12), and the q_w rate its sign to a subtraction. The positions' intermediate
+    stages are dropped (nothing reads them).
     """
     m = p.mass
     a = u1 / m
@@ -79,85 +82,51 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     t0, t1, t2 = tau
     hh = 0.5 * h
     h6 = h / 6.0
-    hq, hq1, hq6 = 0.5 * hh, 0.5 * h, 0.5 * h6      # steps of the quaternion's 2 q_dot
+    hq6 = 0.5 * h6
+    # (step of v and w, step of the quaternion's 2 q_dot, weight) of k2, k3, k4
+    stages = ((hh, 0.5 * hh, 2.0), (hh, 0.5 * hh, 2.0), (h, 0.5 * h, 1.0))
     x, y, z, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr = s
     for _ in range(n):
         # k1 at s. (Pw, Sx, Sy, Sz) = 2 q_dot with the sign of Pw flipped: q_dot_w = -Pw/2.
         r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        a1x = (qx * qz + qw * qy) * a2 - c * vx + fx
-        a1y = (qy * qz - qw * qx) * a2 - c * vy + fy
-        a1z = r33 * a - g - c * vz + fz
-        p1w = qx * wp + qy * wq + qz * wr
-        s1x = qw * wp + qy * wr - qz * wq
-        s1y = qw * wq + qz * wp - qx * wr
-        s1z = qw * wr + qx * wq - qy * wp
-        e1p = (wq * wr * kp + gj * wq * om_d + t0) / ixx
-        e1q = (wp * wr * kq - gj * wp * om_d + t1) / iyy
-        e1r = (wp * wq * kr + t2) / izz
-        # k2 at s + h/2 k1
-        v2x, v2y, v2z = vx + hh * a1x, vy + hh * a1y, vz + hh * a1z
-        bw, bx, by, bz = qw - hq * p1w, qx + hq * s1x, qy + hq * s1y, qz + hq * s1z
-        bp, bq, br = wp + hh * e1p, wq + hh * e1q, wr + hh * e1r
-        r33 = 1.0 - 2.0 * (bx * bx + by * by)
-        a2x = (bx * bz + bw * by) * a2 - c * v2x + fx
-        a2y = (by * bz - bw * bx) * a2 - c * v2y + fy
-        a2z = r33 * a - g - c * v2z + fz
-        p2w = bx * bp + by * bq + bz * br
-        s2x = bw * bp + by * br - bz * bq
-        s2y = bw * bq + bz * bp - bx * br
-        s2z = bw * br + bx * bq - by * bp
-        e2p = (bq * br * kp + gj * bq * om_d + t0) / ixx
-        e2q = (bp * br * kq - gj * bp * om_d + t1) / iyy
-        e2r = (bp * bq * kr + t2) / izz
-        # k3 at s + h/2 k2
-        v3x, v3y, v3z = vx + hh * a2x, vy + hh * a2y, vz + hh * a2z
-        bw, bx, by, bz = qw - hq * p2w, qx + hq * s2x, qy + hq * s2y, qz + hq * s2z
-        bp, bq, br = wp + hh * e2p, wq + hh * e2q, wr + hh * e2r
-        r33 = 1.0 - 2.0 * (bx * bx + by * by)
-        a3x = (bx * bz + bw * by) * a2 - c * v3x + fx
-        a3y = (by * bz - bw * bx) * a2 - c * v3y + fy
-        a3z = r33 * a - g - c * v3z + fz
-        p3w = bx * bp + by * bq + bz * br
-        s3x = bw * bp + by * br - bz * bq
-        s3y = bw * bq + bz * bp - bx * br
-        s3z = bw * br + bx * bq - by * bp
-        e3p = (bq * br * kp + gj * bq * om_d + t0) / ixx
-        e3q = (bp * br * kq - gj * bp * om_d + t1) / iyy
-        e3r = (bp * bq * kr + t2) / izz
-        # k4 at s + h k3
-        v4x, v4y, v4z = vx + h * a3x, vy + h * a3y, vz + h * a3z
-        bw, bx, by, bz = qw - hq1 * p3w, qx + hq1 * s3x, qy + hq1 * s3y, qz + hq1 * s3z
-        bp, bq, br = wp + h * e3p, wq + h * e3q, wr + h * e3r
-        r33 = 1.0 - 2.0 * (bx * bx + by * by)
-        a4x = (bx * bz + bw * by) * a2 - c * v4x + fx
-        a4y = (by * bz - bw * bx) * a2 - c * v4y + fy
-        a4z = r33 * a - g - c * v4z + fz
-        p4w = bx * bp + by * bq + bz * br
-        s4x = bw * bp + by * br - bz * bq
-        s4y = bw * bq + bz * bp - bx * br
-        s4z = bw * br + bx * bq - by * bp
-        e4p = (bq * br * kp + gj * bq * om_d + t0) / ixx
-        e4q = (bp * br * kq - gj * bp * om_d + t1) / iyy
-        e4r = (bp * bq * kr + t2) / izz
-        # combine
-        x = x + h6 * (vx + 2.0 * v2x + 2.0 * v3x + v4x)
-        y = y + h6 * (vy + 2.0 * v2y + 2.0 * v3y + v4y)
-        z = z + h6 * (vz + 2.0 * v2z + 2.0 * v3z + v4z)
-        vx = vx + h6 * (a1x + 2.0 * a2x + 2.0 * a3x + a4x)
-        vy = vy + h6 * (a1y + 2.0 * a2y + 2.0 * a3y + a4y)
-        vz = vz + h6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z)
-        qw = qw - hq6 * (p1w + 2.0 * p2w + 2.0 * p3w + p4w)
-        qx = qx + hq6 * (s1x + 2.0 * s2x + 2.0 * s3x + s4x)
-        qy = qy + hq6 * (s1y + 2.0 * s2y + 2.0 * s3y + s4y)
-        qz = qz + hq6 * (s1z + 2.0 * s2z + 2.0 * s3z + s4z)
-        wp = wp + h6 * (e1p + 2.0 * e2p + 2.0 * e3p + e4p)
-        wq = wq + h6 * (e1q + 2.0 * e2q + 2.0 * e3q + e4q)
-        wr = wr + h6 * (e1r + 2.0 * e2r + 2.0 * e3r + e4r)
+        ax = (qx * qz + qw * qy) * a2 - c * vx + fx
+        ay = (qy * qz - qw * qx) * a2 - c * vy + fy
+        az = r33 * a - g - c * vz + fz
+        pw = qx * wp + qy * wq + qz * wr
+        sx = qw * wp + qy * wr - qz * wq
+        sy = qw * wq + qz * wp - qx * wr
+        sz = qw * wr + qx * wq - qy * wp
+        ep = (wq * wr * kp + gj * wq * om_d + t0) / ixx
+        eq = (wp * wr * kq - gj * wp * om_d + t1) / iyy
+        er = (wp * wq * kr + t2) / izz
+        Vx, Vy, Vz = vx, vy, vz                      # the weighted sums, from k1
+        Ax, Ay, Az = ax, ay, az
+        Pw, Sx, Sy, Sz, Ep, Eq, Er = pw, sx, sy, sz, ep, eq, er
+        for hs, hqs, wt in stages:      # k at s + hs k_previous
+            bvx, bvy, bvz = vx + hs * ax, vy + hs * ay, vz + hs * az
+            bw, bx, by, bz = qw - hqs * pw, qx + hqs * sx, qy + hqs * sy, qz + hqs * sz
+            bp, bq, br = wp + hs * ep, wq + hs * eq, wr + hs * er
+            r33 = 1.0 - 2.0 * (bx * bx + by * by)
+            ax = (bx * bz + bw * by) * a2 - c * bvx + fx
+            ay = (by * bz - bw * bx) * a2 - c * bvy + fy
+            az = r33 * a - g - c * bvz + fz
+            pw = bx * bp + by * bq + bz * br
+            sx = bw * bp + by * br - bz * bq
+            sy = bw * bq + bz * bp - bx * br
+            sz = bw * br + bx * bq - by * bp
+            ep = (bq * br * kp + gj * bq * om_d + t0) / ixx
+            eq = (bp * br * kq - gj * bp * om_d + t1) / iyy
+            er = (bp * bq * kr + t2) / izz
+            Vx, Vy, Vz = Vx + wt * bvx, Vy + wt * bvy, Vz + wt * bvz
+            Ax, Ay, Az = Ax + wt * ax, Ay + wt * ay, Az + wt * az
+            Pw, Sx, Sy, Sz = Pw + wt * pw, Sx + wt * sx, Sy + wt * sy, Sz + wt * sz
+            Ep, Eq, Er = Ep + wt * ep, Eq + wt * eq, Er + wt * er
+        x, y, z = x + h6 * Vx, y + h6 * Vy, z + h6 * Vz
+        vx, vy, vz = vx + h6 * Ax, vy + h6 * Ay, vz + h6 * Az
+        qw, qx, qy, qz = qw - hq6 * Pw, qx + hq6 * Sx, qy + hq6 * Sy, qz + hq6 * Sz
+        wp, wq, wr = wp + h6 * Ep, wq + h6 * Eq, wr + h6 * Er
         nq = math.sqrt(qw ** 2 + qx ** 2 + qy ** 2 + qz ** 2)
-        qw /= nq
-        qx /= nq
-        qy /= nq
-        qz /= nq
+        qw, qx, qy, qz = qw / nq, qx / nq, qy / nq, qz / nq
     return [x, y, z, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr]
 
 
