@@ -260,6 +260,36 @@ class PathBuffer:
         return data
 
 
+class MarkerWriter:
+    """``markers`` as CDR bytes ready to publish (quad_core.wire.MarkersCodec).
+
+    rclpy converts a MarkerArray from Python at every publish, ~0.3 ms for the vehicle's
+    six markers (each nests a CompressedImage, a MeshFile...); the codec packs the stamps
+    and poses into a layout made once. Each new layout is checked against rclpy's own
+    serialisation of the same array, both read back (rclpy leaves its padding bytes
+    unwritten), and the message itself is published instead if they ever differed."""
+
+    def __init__(self, frame: str = WORLD_FRAME):
+        self._codec = wire.MarkersCodec(MARKER_TYPES, frame)
+        self.fast = True
+        self._msg = None
+
+    def serialized(self, specs, stamp: Time):
+        if self.fast:
+            new = self._codec.layout(specs)
+            data = self._codec.encode(specs, stamp.sec, stamp.nanosec)
+            if not new:
+                return data
+            from rclpy.serialization import deserialize_message, serialize_message
+            msg = markers_to_msg(specs, stamp)
+            self.fast = deserialize_message(data, MarkerArray) == deserialize_message(
+                serialize_message(msg), MarkerArray)
+            if self.fast:
+                return data
+        self._msg = markers_to_msg(specs, stamp, self._msg)
+        return self._msg
+
+
 def markers_to_msg(specs, stamp: Time, msg: MarkerArray | None = None) -> MarkerArray:
     """visualization_msgs/MarkerArray in ``world`` of quad_sim.viz.MarkerSpec ``specs``.
 

@@ -244,6 +244,71 @@ class PathCodec:
                                                  len(blocks)), *blocks))
 
 
+class MarkersCodec:
+    """visualization_msgs/MarkerArray of marker specs (quad_sim.viz.MarkerSpec: ns, id,
+    kind, position, orientation (w, x, y, z), scale, color, points), all in ``frame``,
+    every other field empty or zero (action ADD, no lifetime, no texture, mesh or text).
+    ``types``: kind -> the Marker type constant. A layout is made for the specs' fixed
+    fields (everything but the stamp and the poses) and remade when they change, so
+    drawing the same vehicle again only packs its stamps and poses."""
+
+    def __init__(self, types: dict, frame: str = WORLD_FRAME):
+        self.types = types
+        self.frame = frame
+        self.key = None
+        self._template = b""
+        self._at = ()
+
+    def layout(self, specs) -> bool:
+        """Lay the array of ``specs`` out unless it is the current layout; whether it was
+        made anew."""
+        key = tuple((s.ns, s.id, s.kind, s.scale, s.color, s.points) for s in specs)
+        if key == self.key:
+            return False
+        w = _Writer()
+        w.u32(len(specs))
+        at = []
+        for s in specs:
+            stamp = _header(w, self.frame)
+            w.string(s.ns)
+            w.align(4)
+            w.b += struct.pack("<3i", s.id, self.types[s.kind], 0)     # id, type, ADD
+            pose = w.f64(7)                          # position, orientation (x, y, z, w)
+            w.b += _D3.pack(*s.scale)
+            w.b += struct.pack("<4f", *s.color)
+            w.stamp()                                # lifetime 0: for ever
+            w.b += b"\0"                             # frame_locked
+            w.u32(len(s.points))
+            if s.points:
+                w.f64(0)
+                for p in s.points:
+                    w.b += _D3.pack(*p)
+            w.u32(0)                                 # colors
+            w.string("")                             # texture_resource
+            _header(w, "")                           # texture: header, format, data
+            w.string("")
+            w.u32(0)
+            w.u32(0)                                 # uv_coordinates
+            w.string("")                             # text
+            w.string("")                             # mesh_resource
+            w.string("")                             # mesh_file: filename, data
+            w.u32(0)
+            w.b += b"\0"                             # mesh_use_embedded_materials
+            at.append((stamp, pose))
+        self.key, self._template, self._at = key, bytes(w.b), tuple(at)
+        return True
+
+    def encode(self, specs, sec: int, nanosec: int) -> bytes:
+        """The CDR bytes of ``specs`` stamped (sec, nanosec)."""
+        self.layout(specs)
+        buf = bytearray(self._template)
+        for (stamp, pose), s in zip(self._at, specs):
+            _STAMP.pack_into(buf, stamp, sec, nanosec)
+            ow, ox, oy, oz = s.orientation
+            _D7.pack_into(buf, pose, *s.position, ox, oy, oz, ow)
+        return bytes(buf)
+
+
 # -- reading ---------------------------------------------------------------------------
 class Malformed(Exception):
     """Bytes that are not a message of the expected type."""

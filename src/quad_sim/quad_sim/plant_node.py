@@ -49,7 +49,6 @@ from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -198,9 +197,9 @@ class PlantViz:
     """The flown path and the vehicle's markers, every ``viz_period`` s of simulated time.
 
     The latest reference, for its marker: a callback per step would cost the plant ~0.1 ms
-    of Python in the lockstep loop, so the subscription belongs to a helper node with an
-    executor of its own that only runs when drawing: DDS keeps the latest message (depth 1),
-    taken raw (decoded only if drawn)."""
+    of Python in the lockstep loop, so the subscription belongs to a helper node that no
+    executor spins: DDS keeps the latest message (depth 1), and drawing takes it, raw
+    (decoded only if drawn). The markers go out as CDR bytes (quad_core.messages.MarkerWriter)."""
 
     def __init__(self, node: Node, path_length: int):
         self.node = node
@@ -209,9 +208,9 @@ class PlantViz:
         self.next_ns = 0
         self.path = M.PathBuffer(path_length)
         self.helper = None
-        self._executor = None
+        self._ref_sub = None
         self._ref_raw = None
-        self._markers = None
+        self.markers = M.MarkerWriter()
 
     def restart(self, path_length: int, t_ns: int) -> None:
         self.path = M.PathBuffer(path_length)
@@ -237,10 +236,9 @@ class PlantViz:
         if self._ref_raw is not None:
             _, r, _ = W.decode_reference(self._ref_raw)
             ref = r.position if r is not None else None
-        self._markers = M.markers_to_msg(
+        self.pub_markers.publish(self.markers.serialized(
             viz.vehicle_markers(state.position, state.quat, params.arm_length, params.frame,
-                                ref), stamp, self._markers)
-        self.pub_markers.publish(self._markers)
+                                ref), stamp))
 
     def _take_reference(self) -> None:
         if self.helper is None:
@@ -248,14 +246,17 @@ class PlantViz:
             self.helper = Node("plant_viz", context=ctx, enable_rosout=False,
                                start_parameter_services=False,
                                **_helper_args(getattr(self.node, "node_kwargs", {})))
-            self.helper.create_subscription(MultiDOFJointTrajectory, "reference",
-                                            self._on_reference, QOS_VIZ_INPUT, raw=True)
-            self._executor = SingleThreadedExecutor(context=ctx)
-            self._executor.add_node(self.helper)
-        self._executor.spin_once(timeout_sec=0.0)
+            self._ref_sub = self.helper.create_subscription(
+                MultiDOFJointTrajectory, "reference", _never_called, QOS_VIZ_INPUT, raw=True)
+        sub = self._ref_sub
+        with sub.handle:
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        if taken is not None:
+            self._ref_raw = taken[0]
 
-    def _on_reference(self, raw: bytes) -> None:
-        self._ref_raw = raw
+
+def _never_called(_raw) -> None:
+    """The callback of a subscription no executor spins (its messages are taken)."""
 
 
 def _helper_args(node_kwargs: dict) -> dict:

@@ -64,3 +64,51 @@ def test_markers_follow_the_vehicle_pose(frame):
 def test_no_reference_no_reference_marker():
     specs = vehicle_markers((0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), 0.2)
     assert [s.ns for s in specs] == ["vehicle"] * 5
+
+
+def _random_pose(rng):
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    return tuple(float(v) for v in rng.uniform(-5, 5, 3)), tuple(float(v) for v in q)
+
+
+@pytest.mark.parametrize("frame", ["plus", "x"])
+def test_the_markers_bytes_read_back_as_rclpys_own_serialisation_of_the_array(frame):
+    """MarkerWriter's CDR (quad_core.wire.MarkersCodec) is the MarkerArray rclpy would
+    have sent: both read back equal (rclpy leaves its padding unwritten, so bytes are
+    compared as messages), for both frames, with and without the reference, over stamps
+    and poses, across layout changes; its own padding is zeros."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import MarkerArray
+    from quad_core import messages as M
+    from quad_core.wire import MarkersCodec
+    rng = np.random.default_rng(7)
+    writer = M.MarkerWriter()
+    for i, ns in enumerate([0, 100_000_000, 1_234_567_890_123, 2**31 * 10**9 - 1] * 3):
+        pos, quat = _random_pose(rng)
+        ref = None if i % 3 == 1 else tuple(float(v) for v in rng.uniform(-5, 5, 3))
+        specs = vehicle_markers(pos, quat, PAPER.arm_length * (1 + i // 4), frame, ref)
+        stamp = M.ns_to_stamp(ns)
+        data = writer.serialized(specs, stamp)
+        assert isinstance(data, bytes) and writer.fast
+        expected = serialize_message(M.markers_to_msg(specs, stamp))
+        assert len(data) == len(expected)
+        assert deserialize_message(data, MarkerArray) == \
+            deserialize_message(expected, MarkerArray)
+    codec = MarkersCodec(M.MARKER_TYPES)
+    specs = vehicle_markers((0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0), 0.2, frame, (0, 0, 1))
+    assert codec.layout(specs) and not codec.layout(specs)
+    padding = codec.encode(specs, 1, 2)[4 + 4 + 8 + 4 + 6:4 + 4 + 8 + 4 + 8]
+    assert padding == b"\0\0"                   # after the first marker's "world\0"
+
+
+def test_a_layout_that_differs_from_rclpys_falls_back_to_the_message():
+    from visualization_msgs.msg import MarkerArray
+    from quad_core import messages as M
+    writer = M.MarkerWriter()
+    writer._codec.types = {**M.MARKER_TYPES, "sphere": 1}      # a wrong type constant
+    specs = vehicle_markers((0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0), 0.2, "plus", (0, 0, 1))
+    for _ in range(2):
+        out = writer.serialized(specs, M.ns_to_stamp(10))
+        assert isinstance(out, MarkerArray) and not writer.fast
+        assert [m.type for m in out.markers][-1] == M.MARKER_TYPES["sphere"]
