@@ -286,7 +286,7 @@ def bench_floor(tmp, cycle: dict | None, steps=2000, runs=3) -> dict:
     got: dict = {k: [] for k in lays}
     for _ in range(runs):
         for k, lay in lays.items():
-            got[k].append(floor.run(pat, lay, steps))
+            got[k].append(floor.run(pat, lay, steps, in_thread=k in floor.IN_THREAD))
     out = {"pattern": pat, "deliveries_per_step": floor.deliveries(pat),
            "publishes_per_step": len(pat), "layouts": lays,
            "ms_per_step": {k: float(np.median(v)) for k, v in got.items()},
@@ -382,7 +382,8 @@ def bench_clock(duration, tmp, runs=3, steps=2000) -> dict:
     for _ in range(runs):
         for k in kinds:
             for m in CLOCK_MODES:
-                got[k, m].append(floor.run(pats[m], lays[m][k], steps))
+                got[k, m].append(floor.run(pats[m], lays[m][k], steps,
+                                           in_thread=k in floor.IN_THREAD))
     csvs = {(tmp / f"clock_{m}_{k}{i}" / "flight.csv").read_bytes()
             for k in kinds for m in CLOCK_MODES for i in range(runs)}
     out = {"duration_s": duration, "inprocess_rtf": rtf_in,

@@ -185,10 +185,17 @@ def worker(spec: dict) -> int:
     os._exit(0)
 
 
-def run(pat: dict, layout: list, steps: int = 2000, env=None) -> float:
+# The layouts whose plant process holds the graph's nodes together, as the container does:
+# it publishes as the container does (quad_core.dds.publish_in_thread).
+IN_THREAD = ("one_process", "composed")
+
+
+def run(pat: dict, layout: list, steps: int = 2000, env=None, in_thread=False) -> float:
     """ms per step of the pattern with the nodes grouped into processes by ``layout``
-    (lists of node names); the group holding the plant's node reports."""
+    (lists of node names); the group holding the plant's node reports, and with
+    ``in_thread`` publishes as the container does."""
     from quad_bringup.graph import graph_env, pick_domain_id, release_domain_id
+    from quad_core.dds import publish_in_thread
     first = pat[CLOCK]["publisher"]
     procs = []
     domain = pick_domain_id()       # a domain of its own: its nodes carry the graph's names
@@ -196,8 +203,10 @@ def run(pat: dict, layout: list, steps: int = 2000, env=None) -> float:
     try:
         for group in layout:
             spec = {"pattern": pat, "nodes": group, "first": first, "steps": steps}
-            procs.append((first in group, subprocess.Popen(
-                [sys.executable, str(HERE), "--worker", json.dumps(spec)], env=env,
+            head = first in group
+            procs.append((head, subprocess.Popen(
+                [sys.executable, str(HERE), "--worker", json.dumps(spec)],
+                env=publish_in_thread(dict(env)) if head and in_thread else env,
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)))
         (head,) = [p for is_head, p in procs if is_head]
         out, err = head.communicate(timeout=600)

@@ -8,8 +8,9 @@ runs (the module's ``make_node``, found through the executable's console-script 
 with its own ``--ros-args`` (parameters, params files, namespace, remappings: the node's
 only, none is global), so the nodes are the same nodes on the same topics as in separate
 processes: ``ros2 node list``, ``param set`` and ``topic echo`` see them as they see those.
-All of them spin in one executor (quad_core.node_tools.make_executor: the EventsExecutor),
-so a delivery between them is a call in this process, not a wake-up of another one.
+All of them spin in one executor (quad_core.node_tools.make_executor: the EventsExecutor)
+and Fast DDS writes in the publishing thread (quad_core.dds.publish_in_thread), so a
+delivery between them is a call in this process, not a wake-up of another one.
 
 The nodes live and end together, as fly supervises a graph: the container stops on SIGINT
 or SIGTERM, when a node's work is done (``done``), or when a callback of a node raises (its
@@ -212,7 +213,9 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"{PROG}: {e} (see {PROG} --help)", file=sys.stderr)
         return 2
+    from quad_core.dds import publish_in_thread
     from quad_core.node_tools import exit_process, start_process
+    publish_in_thread(os.environ)                # before rclpy makes the participant
     stopping = start_process([sys.argv[0]])      # no global --ros-args: each node's own
     if stopping is None:
         return 2

@@ -47,6 +47,22 @@ def use_dds_profile(env: dict) -> dict:
     return env
 
 
+PUBLICATION_MODE_VAR = "RMW_FASTRTPS_PUBLICATION_MODE"
+
+
+def publish_in_thread(env: dict) -> dict:
+    """For a process whose nodes deliver to each other (the container): Fast DDS writes
+    every sample in the publishing thread (``SYNCHRONOUS``), so a delivery to a reader of
+    the same process is a call; rmw_fastrtps's default (``ASYNCHRONOUS``) hands each
+    sample to a writer thread first, a thread switch per delivery. Interleaved 60 s
+    composed flights: 9.8/8.4/8.3 -> 10.3/11.0/11.0 x real time; separate processes
+    showed no gain (cross-process writes pay a wake-up either way), so their nodes keep
+    the default. A mode ``env`` names already wins."""
+    if "fastrtps" in env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"):
+        env.setdefault(PUBLICATION_MODE_VAR, "SYNCHRONOUS")
+    return env
+
+
 DEFAULT_LEASE_S = 20.0     # Fast DDS's participant lease where a profile names none
 
 

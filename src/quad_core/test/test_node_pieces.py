@@ -279,3 +279,12 @@ def test_a_node_with_nothing_refused_reports_ok(node):
     st = diag.sent[-1].status[0]
     assert st.level == DiagnosticStatus.OK and st.message == "ok"
     assert [(kv.key, kv.value) for kv in st.values] == [("episodes", "3")]
+
+
+def test_the_container_publishes_in_its_thread_unless_told_otherwise():
+    from quad_core.dds import PUBLICATION_MODE_VAR, publish_in_thread
+    assert publish_in_thread({})[PUBLICATION_MODE_VAR] == "SYNCHRONOUS"
+    assert publish_in_thread({PUBLICATION_MODE_VAR: "ASYNCHRONOUS"}) == \
+        {PUBLICATION_MODE_VAR: "ASYNCHRONOUS"}                    # the user's choice wins
+    other = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}
+    assert publish_in_thread(dict(other)) == other               # Fast DDS's variable only
