@@ -56,8 +56,8 @@ def publish_in_thread(env: dict) -> dict:
     the same process is a call; rmw_fastrtps's default (``ASYNCHRONOUS``) hands each
     sample to a writer thread first, a thread switch per delivery. Interleaved 60 s
     composed flights: 9.8/8.4/8.3 -> 10.3/11.0/11.0 x real time; separate processes
-    showed no gain (cross-process writes pay a wake-up either way), so their nodes keep
-    the default. A mode ``env`` names already wins."""
+    showed no gain (30 s flights: 7.6/6.3/7.7 -> 7.2/7.1/6.4), so their nodes keep the
+    default. A mode ``env`` names already wins."""
     if "fastrtps" in env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"):
         env.setdefault(PUBLICATION_MODE_VAR, "SYNCHRONOUS")
     return env
