@@ -62,13 +62,13 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     The plant holds its inputs over a control period and integrates it in n sub-steps,
     so this is the hot loop of the simulation. It is :func:`derivative` inlined, with every
     constant hoisted out of the loop and each expression kept in the order
-    :func:`derivative` evaluates it, so the rounding is the same (tested). Stages k2..k4
-    differ only in their step (h/2, h/2, h) and weight (2, 2, 1): one inlined loop over
-    them adds each weighted stage to sums started at k1, in the order of
-    k1 + 2 k2 + 2 k3 + k4 (a weight of 1 or 2 scales a float exactly). Only factors of 2
-    move otherwise: r13 a = (..) (2a), the quaternion rates lose their 1/2 to the step
-    (h/4, h/12), and the q_w rate its sign to a subtraction. The positions' intermediate
-    stages are dropped (nothing reads them).
+    :func:`derivative` evaluates it, so the rounding is the same (tested). The four
+    stages differ only in their state (s, then s plus h/2, h/2, h times the previous
+    stage) and weight (1, 2, 2, 1): one inlined loop over them adds each weighted stage
+    to sums started at k1, in the order of k1 + 2 k2 + 2 k3 + k4 (a weight of 1 or 2
+    scales a float exactly). Only factors of 2 move otherwise: r13 a = (..) (2a), the
+    quaternion rates lose their 1/2 to the step (h/4, h/12), and the q_w rate its sign to
+    a subtraction. The positions' intermediate stages are dropped (nothing reads them).
     """
     m = p.mass
     a = u1 / m
@@ -83,29 +83,15 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
     hh = 0.5 * h
     h6 = h / 6.0
     hq6 = 0.5 * h6
-    # (step of v and w, step of the quaternion's 2 q_dot, weight) of k2, k3, k4
-    stages = ((hh, 0.5 * hh, 2.0), (hh, 0.5 * hh, 2.0), (h, 0.5 * h, 1.0))
+    weights = (1.0, 2.0, 2.0, 1.0)
+    # (step of v and w, step of the quaternion's 2 q_dot) from s to the states of k2..k4
+    steps = ((hh, 0.5 * hh), (hh, 0.5 * hh), (h, 0.5 * h))
     x, y, z, vx, vy, vz, qw, qx, qy, qz, wp, wq, wr = s
     for _ in range(n):
-        # k1 at s. (Pw, Sx, Sy, Sz) = 2 q_dot with the sign of Pw flipped: q_dot_w = -Pw/2.
-        r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-        ax = (qx * qz + qw * qy) * a2 - c * vx + fx
-        ay = (qy * qz - qw * qx) * a2 - c * vy + fy
-        az = r33 * a - g - c * vz + fz
-        pw = qx * wp + qy * wq + qz * wr
-        sx = qw * wp + qy * wr - qz * wq
-        sy = qw * wq + qz * wp - qx * wr
-        sz = qw * wr + qx * wq - qy * wp
-        ep = (wq * wr * kp + gj * wq * om_d + t0) / ixx
-        eq = (wp * wr * kq - gj * wp * om_d + t1) / iyy
-        er = (wp * wq * kr + t2) / izz
-        Vx, Vy, Vz = vx, vy, vz                      # the weighted sums, from k1
-        Ax, Ay, Az = ax, ay, az
-        Pw, Sx, Sy, Sz, Ep, Eq, Er = pw, sx, sy, sz, ep, eq, er
-        for hs, hqs, wt in stages:      # k at s + hs k_previous
-            bvx, bvy, bvz = vx + hs * ax, vy + hs * ay, vz + hs * az
-            bw, bx, by, bz = qw - hqs * pw, qx + hqs * sx, qy + hqs * sy, qz + hqs * sz
-            bp, bq, br = wp + hs * ep, wq + hs * eq, wr + hs * er
+        bvx, bvy, bvz, bw, bx, by, bz, bp, bq, br = vx, vy, vz, qw, qx, qy, qz, wp, wq, wr
+        for i in range(4):
+            # k_i at the stage's state b (k1: at s). (pw, sx, sy, sz) = 2 q_dot with the
+            # sign of pw flipped: q_dot_w = -pw/2.
             r33 = 1.0 - 2.0 * (bx * bx + by * by)
             ax = (bx * bz + bw * by) * a2 - c * bvx + fx
             ay = (by * bz - bw * bx) * a2 - c * bvy + fy
@@ -117,10 +103,20 @@ def rk4_steps(s, h, n, u1, tau, om_d, p, f_ext=(0.0, 0.0, 0.0)):
             ep = (bq * br * kp + gj * bq * om_d + t0) / ixx
             eq = (bp * br * kq - gj * bp * om_d + t1) / iyy
             er = (bp * bq * kr + t2) / izz
-            Vx, Vy, Vz = Vx + wt * bvx, Vy + wt * bvy, Vz + wt * bvz
-            Ax, Ay, Az = Ax + wt * ax, Ay + wt * ay, Az + wt * az
-            Pw, Sx, Sy, Sz = Pw + wt * pw, Sx + wt * sx, Sy + wt * sy, Sz + wt * sz
-            Ep, Eq, Er = Ep + wt * ep, Eq + wt * eq, Er + wt * er
+            if i == 0:                  # the weighted sums start at k1 itself
+                Vx, Vy, Vz, Ax, Ay, Az = bvx, bvy, bvz, ax, ay, az
+                Pw, Sx, Sy, Sz, Ep, Eq, Er = pw, sx, sy, sz, ep, eq, er
+            else:
+                wt = weights[i]
+                Vx, Vy, Vz = Vx + wt * bvx, Vy + wt * bvy, Vz + wt * bvz
+                Ax, Ay, Az = Ax + wt * ax, Ay + wt * ay, Az + wt * az
+                Pw, Sx, Sy, Sz = Pw + wt * pw, Sx + wt * sx, Sy + wt * sy, Sz + wt * sz
+                Ep, Eq, Er = Ep + wt * ep, Eq + wt * eq, Er + wt * er
+            if i < 3:                   # the next stage's state: s + its step x k_i
+                hs, hqs = steps[i]
+                bvx, bvy, bvz = vx + hs * ax, vy + hs * ay, vz + hs * az
+                bw, bx, by, bz = qw - hqs * pw, qx + hqs * sx, qy + hqs * sy, qz + hqs * sz
+                bp, bq, br = wp + hs * ep, wq + hs * eq, wr + hs * er
         x, y, z = x + h6 * Vx, y + h6 * Vy, z + h6 * Vz
         vx, vy, vz = vx + h6 * Ax, vy + h6 * Ay, vz + h6 * Az
         qw, qx, qy, qz = qw - hq6 * Pw, qx + hq6 * Sx, qy + hq6 * Sy, qz + hq6 * Sz
