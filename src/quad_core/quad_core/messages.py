@@ -252,12 +252,21 @@ class PathBuffer:
             return self.message(stamp)
         data = self._codec.path(stamp.sec, stamp.nanosec, self.blocks)
         if not self._checked and self.blocks:
-            from rclpy.serialization import deserialize_message
             self._checked = True
-            self.fast = deserialize_message(data, Path) == self.message(stamp)
+            msg = self.message(stamp)
+            self.fast = reads_as(data, msg)
             if not self.fast:
-                return self.message(stamp)
+                return msg
         return data
+
+
+def reads_as(data: bytes, msg) -> bool:
+    """Whether the CDR ``data`` reads back as ``msg`` does once rclpy serialised it (the
+    check of the stack's own encoders before their first use: compared as messages, since
+    rclpy leaves its padding bytes unwritten and rounds float32 fields)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    t = type(msg)
+    return deserialize_message(data, t) == deserialize_message(serialize_message(msg), t)
 
 
 class MarkerWriter:
@@ -266,8 +275,8 @@ class MarkerWriter:
     rclpy converts a MarkerArray from Python at every publish, ~0.3 ms for the vehicle's
     six markers (each nests a CompressedImage, a MeshFile...); the codec packs the stamps
     and poses into a layout made once. Each new layout is checked against rclpy's own
-    serialisation of the same array, both read back (rclpy leaves its padding bytes
-    unwritten), and the message itself is published instead if they ever differed."""
+    serialisation of the same array (:func:`reads_as`), and the message itself is
+    published instead if they ever differed."""
 
     def __init__(self, frame: str = WORLD_FRAME):
         self._codec = wire.MarkersCodec(MARKER_TYPES, frame)
@@ -276,14 +285,11 @@ class MarkerWriter:
 
     def serialized(self, specs, stamp: Time):
         if self.fast:
-            new = self._codec.layout(specs)
-            data = self._codec.encode(specs, stamp.sec, stamp.nanosec)
+            data, new = self._codec.encode(specs, stamp.sec, stamp.nanosec)
             if not new:
                 return data
-            from rclpy.serialization import deserialize_message, serialize_message
-            msg = markers_to_msg(specs, stamp)
-            self.fast = deserialize_message(data, MarkerArray) == deserialize_message(
-                serialize_message(msg), MarkerArray)
+            self._msg = markers_to_msg(specs, stamp)
+            self.fast = reads_as(data, self._msg)
             if self.fast:
                 return data
         self._msg = markers_to_msg(specs, stamp, self._msg)

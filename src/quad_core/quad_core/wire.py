@@ -259,7 +259,7 @@ class MarkersCodec:
         self._template = b""
         self._at = ()
 
-    def layout(self, specs) -> bool:
+    def _layout(self, specs) -> bool:
         """Lay the array of ``specs`` out unless it is the current layout; whether it was
         made anew."""
         key = tuple((s.ns, s.id, s.kind, s.scale, s.color, s.points) for s in specs)
@@ -298,15 +298,16 @@ class MarkersCodec:
         self.key, self._template, self._at = key, bytes(w.b), tuple(at)
         return True
 
-    def encode(self, specs, sec: int, nanosec: int) -> bytes:
-        """The CDR bytes of ``specs`` stamped (sec, nanosec)."""
-        self.layout(specs)
+    def encode(self, specs, sec: int, nanosec: int) -> tuple:
+        """(the CDR bytes of ``specs`` stamped (sec, nanosec), whether their layout is new:
+        the first array, or fixed fields that changed)."""
+        new = self._layout(specs)
         buf = bytearray(self._template)
         for (stamp, pose), s in zip(self._at, specs):
             _STAMP.pack_into(buf, stamp, sec, nanosec)
             ow, ox, oy, oz = s.orientation
             _D7.pack_into(buf, pose, *s.position, ox, oy, oz, ow)
-        return bytes(buf)
+        return bytes(buf), new
 
 
 # -- reading ---------------------------------------------------------------------------

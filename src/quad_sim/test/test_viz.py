@@ -97,8 +97,9 @@ def test_the_markers_bytes_read_back_as_rclpys_own_serialisation_of_the_array(fr
             deserialize_message(expected, MarkerArray)
     codec = MarkersCodec(M.MARKER_TYPES)
     specs = vehicle_markers((0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0), 0.2, frame, (0, 0, 1))
-    assert codec.layout(specs) and not codec.layout(specs)
-    padding = codec.encode(specs, 1, 2)[4 + 4 + 8 + 4 + 6:4 + 4 + 8 + 4 + 8]
+    (data, new), (again, new_again) = codec.encode(specs, 1, 2), codec.encode(specs, 1, 2)
+    assert new and not new_again and again == data
+    padding = data[4 + 4 + 8 + 4 + 6:4 + 4 + 8 + 4 + 8]
     assert padding == b"\0\0"                   # after the first marker's "world\0"
 
 
