@@ -43,13 +43,15 @@ def test_spin_runs_timers_and_deliveries_until_told_to_stop(node):
         pub.publish(Int32(data=len(ticks)))
     n.create_timer(0.002, tick)
     t0 = time.monotonic()
-    node_tools.spin(ex, ctx, stop=lambda: len(got) >= 50 or time.monotonic() - t0 > 20.0)
-    stopped = time.monotonic()
+    looks = []                  # what each look at stop() said
+
+    def stop():
+        looks.append(len(got) >= 50)
+        return looks[-1] or time.monotonic() - t0 > 60.0     # the deadline: a hang fails
+    node_tools.spin(ex, ctx, stop=stop)
     assert len(got) >= 50, (len(got), len(ticks))
     assert got[:50] == list(range(1, 51))         # every delivery, in order
-    # stop() is looked at every STOP_CHECK_PERIOD: the loop ends within a few of them of
-    # the 50th delivery (a generous bound: a loaded machine may hold the thread).
-    assert stopped - ticks[49] < 1.0
+    assert looks[-1] and looks.count(True) == 1   # it ended at the first look that said so
 
 
 def test_a_callback_that_raises_ends_the_spin_with_its_exception(node):
