@@ -151,7 +151,7 @@ def worker(spec: dict) -> int:
     and prints {"ms_per_step"}; the others spin until SIGINT/SIGTERM."""
     import rclpy
     from quad_core.dds import use_dds_profile
-    from quad_core.node_tools import make_executor, spin_for
+    from quad_core.node_tools import make_executor
     use_dds_profile(os.environ)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -167,7 +167,7 @@ def worker(spec: dict) -> int:
     head = next((n for n in nodes if n.is_first), None)
     settled = None
     while not stop:
-        spin_for(ex, 0.002)          # as the graph's nodes spin (quad_core.node_tools)
+        ex.spin_once(timeout_sec=0.01)
         if head is not None and head.target == 0 and settled is None \
                 and all(n.connected(pat) for n in nodes) and _graph_complete(head.node, pat):
             settled = time.monotonic() + 1.0   # bench only: the other processes' matching

@@ -9,7 +9,6 @@ import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.task import Future
 
 from quad_core.process import exit_process
 
@@ -26,35 +25,32 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
-# s between two looks at whether to stop.
+# s between two looks at whether to stop: spin_once runs one callback, and asking rclpy.ok()
+# and ``stop()`` after each of them was ~8 % of a composed graph's time.
 STOP_CHECK_PERIOD = 0.01
-
-
-def spin_for(executor, timeout: float) -> None:
-    """Run ``executor``'s callbacks for ``timeout`` s. The EventsExecutor runs every
-    callback that comes in that time in one call (spin_until_future_complete on a future
-    nothing completes), where its spin_once runs one and pays a GIL hand-over, a lock and
-    a Context.ok() for each (the bare-rclpy floor in one process: 0.44 -> 0.30 ms per
-    step, medians of 6 interleaved runs); the SingleThreadedExecutor one callback at most
-    (spin_once)."""
-    if isinstance(executor, SingleThreadedExecutor):
-        executor.spin_once(timeout_sec=timeout)
-    else:
-        executor.spin_until_future_complete(Future(), timeout_sec=timeout)
 
 
 def spin(executor, context=None, stop=None) -> None:
     """Spin until ``stop()`` is true or the context shuts down (looked at every
-    STOP_CHECK_PERIOD s).
+    STOP_CHECK_PERIOD s, and after each spin_once that waited its 0.1 s out).
 
-    Not the executor's spin(): in this rclpy build EventsExecutor.spin() takes no timeout,
-    neither fires timers nor returns on shutdown, while spin_until_future_complete with a
-    timeout does both."""
+    A loop of spin_once rather than spin(): in this rclpy build EventsExecutor.spin()
+    neither fires timers nor returns on shutdown, while spin_once does both. Not
+    spin_until_future_complete with a timeout either, though it runs a whole batch of
+    callbacks per call (docs/benchmarks.md): a launcher whose main thread shut rclpy down
+    while its spin thread was inside one hung in rclpy.shutdown."""
     ok = (lambda: rclpy.ok(context=context)) if context is not None else rclpy.ok
     stop = stop or (lambda: False)
+    clock = time.monotonic
     try:
-        while ok() and not stop():
-            spin_for(executor, STOP_CHECK_PERIOD)
+        next_look = -1.0
+        while True:
+            now = clock()
+            if now >= next_look:
+                if not ok() or stop():
+                    return
+                next_look = now + STOP_CHECK_PERIOD
+            executor.spin_once(timeout_sec=0.1)
     except ExternalShutdownException:
         pass
 
