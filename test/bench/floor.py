@@ -151,7 +151,7 @@ def worker(spec: dict) -> int:
     and prints {"ms_per_step"}; the others spin until SIGINT/SIGTERM."""
     import rclpy
     from quad_core.dds import use_dds_profile
-    from quad_core.node_tools import make_executor
+    from quad_core.node_tools import STOP_CHECK_PERIOD, make_executor, spin_for
     use_dds_profile(os.environ)
     stop = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
@@ -167,7 +167,7 @@ def worker(spec: dict) -> int:
     head = next((n for n in nodes if n.is_first), None)
     settled = None
     while not stop:
-        ex.spin_once(timeout_sec=0.01)
+        spin_for(ex, STOP_CHECK_PERIOD)        # as a node's main thread spins (node_tools.spin)
         if head is not None and head.target == 0 and settled is None \
                 and all(n.connected(pat) for n in nodes) and _graph_complete(head.node, pat):
             settled = time.monotonic() + 1.0   # bench only: the other processes' matching

@@ -26,7 +26,6 @@ import os
 from pathlib import Path
 import signal
 import sys
-import threading
 import time
 
 from quad_bringup.runfolder import RunFolder, check_name, disk_problem
@@ -174,7 +173,7 @@ class Flight:
     ctx: object = None
     node: object = None
     ex: object = None
-    spin: threading.Thread | None = None
+    spin: object = None              # quad_core.node_tools.SpinThread
     # the flight
     procs: list = field(default_factory=list)
     priority: object = None
@@ -310,10 +309,8 @@ class Flight:
             self.period_ns, self.lockstep, publishers(a.position, a.attitude, a.estimator),
             frame_grids(self.plant_values))
         self.ex.add_node(self.node)
-        from quad_core.node_tools import spin as spin_until_shutdown
-        self.spin = threading.Thread(target=spin_until_shutdown, args=(self.ex, self.ctx),
-                                     daemon=True)
-        self.spin.start()
+        from quad_core.node_tools import SpinThread
+        self.spin = SpinThread(self.ex, self.ctx)
 
     def drain_and_stop(self) -> None:
         """Let the recorder drain (unless the disk failed or a bug ended the flight), then
@@ -329,11 +326,13 @@ class Flight:
             self.rss_end = rss(self.procs)
             self.cpu_end = cpu(self.procs)
             self.codes = stop_all(self.procs)
-            # The spin thread ends with the context; no exception may leave it running (the
-            # interpreter's exit would destroy the executor under it: "terminate called").
-            rclpy.shutdown(context=self.ctx)
+            # The spin thread ends, then the context; no exception may leave it running
+            # (the interpreter's exit would destroy the executor under it: "terminate
+            # called").
             if self.spin is not None:
-                self.spin.join(timeout=5.0)
+                self.spin.stop()
+            else:
+                rclpy.shutdown(context=self.ctx)
             self.ex.shutdown(timeout_sec=1.0)
 
     def _drain(self) -> None:

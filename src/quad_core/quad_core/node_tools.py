@@ -9,6 +9,7 @@ import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.task import Future
 
 from quad_core.process import exit_process
 
@@ -25,34 +26,61 @@ def make_executor(context=None):
     return EventsExecutor(context=context)
 
 
-# s between two looks at whether to stop: spin_once runs one callback, and asking rclpy.ok()
-# and ``stop()`` after each of them was ~8 % of a composed graph's time.
+# s between two looks at whether to stop.
 STOP_CHECK_PERIOD = 0.01
+
+
+def spin_for(executor, timeout: float) -> None:
+    """Run ``executor``'s callbacks for ``timeout`` s. The EventsExecutor runs every
+    callback that comes in that time in one call (spin_until_future_complete on a future
+    nothing completes), where its spin_once runs one and pays a GIL hand-over, a lock and
+    a Context.ok() for each (docs/benchmarks.md prices both); the SingleThreadedExecutor
+    one callback at most (spin_once)."""
+    if isinstance(executor, SingleThreadedExecutor):
+        executor.spin_once(timeout_sec=timeout)
+    else:
+        executor.spin_until_future_complete(Future(), timeout_sec=timeout)
 
 
 def spin(executor, context=None, stop=None) -> None:
     """Spin until ``stop()`` is true or the context shuts down (looked at every
-    STOP_CHECK_PERIOD s, and after each spin_once that waited its 0.1 s out).
+    STOP_CHECK_PERIOD s), the executor's callbacks in batches (:func:`spin_for`).
 
-    A loop of spin_once rather than spin(): in this rclpy build EventsExecutor.spin()
-    neither fires timers nor returns on shutdown, while spin_once does both. Not
-    spin_until_future_complete with a timeout either, though it runs a whole batch of
-    callbacks per call (docs/benchmarks.md): a launcher whose main thread shut rclpy down
-    while its spin thread was inside one hung in rclpy.shutdown."""
+    Not the executor's spin(): in this rclpy build EventsExecutor.spin() neither fires
+    timers nor returns on shutdown. On a thread of its own, use :class:`SpinThread`."""
     ok = (lambda: rclpy.ok(context=context)) if context is not None else rclpy.ok
     stop = stop or (lambda: False)
-    clock = time.monotonic
     try:
-        next_look = -1.0
-        while True:
-            now = clock()
-            if now >= next_look:
-                if not ok() or stop():
-                    return
-                next_look = now + STOP_CHECK_PERIOD
-            executor.spin_once(timeout_sec=0.1)
+        while ok() and not stop():
+            spin_for(executor, STOP_CHECK_PERIOD)
     except ExternalShutdownException:
         pass
+
+
+class SpinThread:
+    """An executor spun (:func:`spin`) on a daemon thread of its own, as a process that
+    also does other work spins its node (the launcher, the tuner's episodes).
+
+    :meth:`stop` ends the spinning first and shuts the context down after: a launcher
+    whose main thread shut rclpy down while its spin thread was inside the executor hung
+    in rclpy.shutdown."""
+
+    def __init__(self, executor, context, name: str = "spin"):
+        import threading
+        self.context = context
+        self._stop: list = []
+        self.thread = threading.Thread(target=spin, args=(executor, context),
+                                       kwargs={"stop": lambda: bool(self._stop)},
+                                       name=name, daemon=True)
+        self.thread.start()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop spinning (within STOP_CHECK_PERIOD s, or ``timeout`` s for a callback that
+        runs on), then shut the context down."""
+        self._stop.append(True)
+        self.thread.join(timeout=timeout)
+        rclpy.shutdown(context=self.context)
+        self.thread.join(timeout=timeout)
 
 
 def run(node_factory, args=None) -> int:

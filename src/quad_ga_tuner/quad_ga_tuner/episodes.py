@@ -36,7 +36,7 @@ from quad_bringup.preflight import estimator_overrides
 from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, ESTIMATORS,
                                 POSITION_LOOP, loop_of_node)
 from quad_core.lockstep import ENDED
-from quad_core.node_tools import make_executor, spin
+from quad_core.node_tools import SpinThread, make_executor
 from quad_bringup.recorder import FlightRecorder
 
 FINAL = ENDED            # the plant's outcomes that end an episode (quad_core.lockstep)
@@ -192,9 +192,7 @@ class Worker:
         self.cli_plant = self.node.create_client(Trigger, f"/{self.ns}plant/reset")
         self.executor = make_executor(self.ctx)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=spin, args=(self.executor, self.ctx),
-                                       daemon=True)
-        self.thread.start()
+        self.spinning = SpinThread(self.executor, self.ctx)
         if spawn:
             self._start_graph()
 
@@ -368,8 +366,7 @@ class Worker:
 
     def close(self) -> None:
         stop_all(self.procs, timeout=5.0)
-        rclpy.shutdown(context=self.ctx)
-        self.thread.join(timeout=5.0)
+        self.spinning.stop()
         self.node.destroy_node()
         if self.own_domain:
             release_domain_id(self.domain)
