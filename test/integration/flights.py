@@ -103,25 +103,32 @@ def under_way(tmp_path, name) -> bool:
 
 def fly_with_intruder(tmp_path, name, *intruder_args, fly_args=("--duration", "60")):
     """A flight (60 s by default) with a foreign node (tools/intruder.py, given
-    ``intruder_args``) publishing on its topics for 2 s once it flies: (exit code, stderr,
-    run folder, summary)."""
+    ``intruder_args``) publishing on its topics for 2 s from 1 s of simulated time on:
+    (exit code, stderr, run folder, summary). The intruder listens before the graph
+    starts, so it is there mid-flight however fast the flight is."""
     domain = pick_domain_id()
+    ready = tmp_path / f"{name}.intruder-listens"
+    intruder = None
     try:
         env = graph_env(domain)
+        intruder = subprocess.Popen(
+            [sys.executable, str(TOOLS / "intruder.py"), "--seconds", "2", "--after", "1.0",
+             "--ready-file", str(ready), "--max-wait", "240", *intruder_args],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_for(lambda: ready.exists() or intruder.poll() is not None, 120,
+                 "the intruder to listen")
         launcher = subprocess.Popen(
             [sys.executable, "-m", "quad_bringup.launcher", "--runs-dir", str(tmp_path), "--name",
              name, "--quiet", "--no-plots", "--domain-id", str(domain), *fly_args],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-        csv = tmp_path / name / "flight.csv"
-        wait_for(lambda: csv.exists() and csv.read_text().count("\n") > 1, 120,
-                 "the flight to be under way")
-        intruder = subprocess.run(
-            [sys.executable, str(TOOLS / "intruder.py"), "--seconds", "2", *intruder_args],
-            env=env, capture_output=True, text=True, timeout=120)
         out, err = launcher.communicate(timeout=300)
+        i_out, i_err = intruder.communicate(timeout=60)
     finally:
+        if intruder is not None and intruder.poll() is None:   # the flight failed first
+            intruder.kill()
+            intruder.wait()
         release_domain_id(domain)
-    assert intruder.returncode == 0, (intruder.stdout, intruder.stderr)
-    assert "sent" in intruder.stdout
+    assert intruder.returncode == 0, (i_out, i_err)
+    assert "sent" in i_out
     run = tmp_path / name
     return launcher.returncode, err, run, json.loads((run / "summary.json").read_text())

@@ -6,7 +6,10 @@ for ``--seconds`` s, then exits (exit 0).
     python intruder.py --seconds 2 [--topics state,reference,thrust,torque,imu,pose]
                        [--future S]
 
-``--future S`` stamps its messages S seconds ahead of the flight instead."""
+``--future S`` stamps its messages S seconds ahead of the flight instead. ``--after S``
+waits for the flight to reach S s first, and makes its publishers only then: started
+before the flight (``--ready-file`` appears once it listens), it intrudes mid-flight
+however fast the flight goes."""
 from __future__ import annotations
 
 import argparse
@@ -36,6 +39,10 @@ def main() -> int:
                     "plant's, whoever publishes state)")
     ap.add_argument("--max-wait", type=float, default=60.0,
                     help="s to wait for the flight's state before giving up (exit 3)")
+    ap.add_argument("--after", type=float, default=None,
+                    help="s of the flight to wait for before publishing (publishers made then)")
+    ap.add_argument("--ready-file", default=None,
+                    help="a file made once its subscription exists")
     ap.add_argument("--garbage", action="store_true",
                     help="malformed bytes instead: truncated, random, odd encapsulation")
     a = ap.parse_args()
@@ -45,12 +52,16 @@ def main() -> int:
     types = {"state": Odometry, "reference": MultiDOFJointTrajectory,
              "thrust": WrenchStamped, "torque": WrenchStamped, "imu": Imu,
              "pose": PoseWithCovarianceStamped}
-    pubs = {t: node.create_publisher(types[t], t, QOS_LOCKSTEP_PUB) for t in topics}
+    def publishers():
+        return {t: node.create_publisher(types[t], t, QOS_LOCKSTEP_PUB) for t in topics}
+    pubs = publishers() if a.after is None else None
     latest = [None]
     listen_type, decode = {"state": (Odometry, W.decode_state),
                            "episode_time": (TimeReference, W.decode_time_reference)}[a.listen]
     node.create_subscription(listen_type, a.listen, lambda b: latest.__setitem__(
         0, decode(b)[0]), QOS_LOCKSTEP, raw=True)
+    if a.ready_file:
+        open(a.ready_file, "w").close()
     t_end = None
     started = time.monotonic()
     sent = 0
@@ -69,6 +80,10 @@ def main() -> int:
                       f"{seen})")
                 return 3
             continue
+        if pubs is None:
+            if latest[0] < a.after * 1e9:
+                continue
+            pubs = publishers()
         t_end = t_end or time.monotonic() + a.seconds
         if time.monotonic() > t_end:
             break
