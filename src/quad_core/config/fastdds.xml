@@ -12,9 +12,9 @@
   `./quad bench` (README, Benchmarks; 60 s flights, medians of 3, interleaved) gives
   8.6 -> 10.5 x real time, CPU per step 1.97 -> 1.57 ms.
 
-  Delivery is still reliable: a lost sample is repaired after the next periodic HEARTBEAT
-  (100 ms here; 3 s by default), well inside the writers' 1000-sample lockstep history at
-  10 x real time. The plant also re-sends an unanswered tick (resend_period).
+  Delivery is still reliable: a lost sample is repaired after one or two periodic
+  HEARTBEATs (100 ms here; 3 s by default), well inside the writers' 1000-sample lockstep
+  history at 10 x real time. The plant also re-sends an unanswered tick (resend_period).
 
   Used by every node of the stack (quad_core.node_tools.run) and by the launcher and the
   tests (quad_bringup.graph.graph_env) unless FASTRTPS_DEFAULT_PROFILES_FILE is already set:
@@ -44,9 +44,12 @@
       </qos>
       <times>
         <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
-        <!-- NACKs for a sample within 10 ms of sending it are not acted on (one timer,
-             not one wake-up per reader per sample) -->
-        <nackSupressionDuration><sec>0</sec><nanosec>10000000</nanosec></nackSupressionDuration>
+        <!-- NACKs for a sample within 100 ms of sending it are not acted on: one timer
+             per reader, restarted (a wake-up of the event thread) once per 100 ms of
+             writing, not once per reader per sample as with 0 s. At 10 ms it was still 4 %
+             of a composed graph's time (py-spy); 100 ms: +4 % real-time factor. A lost
+             sample waits one more HEARTBEAT period (0.1 s) for its repair. -->
+        <nackSupressionDuration><sec>0</sec><nanosec>100000000</nanosec></nackSupressionDuration>
       </times>
     </data_writer>
     <data_reader profile_name="quad_stack_reader" is_default_profile="true">
