@@ -121,11 +121,18 @@ def write_summary(f) -> None:
     f.status, f.message = f.summary["exit_status"], f.summary["message"]
 
 
+def _plant_ended(f) -> bool:
+    """The flight ended on the plant's own word: its last status names the episode's end.
+    Not fly's status: fly's own endings (Ctrl-C's "aborted", a node dead, its timeout) stop
+    a plant whose last status is from before the steps recorded since."""
+    return f.plant.get("outcome") in ENDED
+
+
 def _steps_flown(f, steps: int) -> int:
     """The plant's step count from its last status. A flight that did not end on the
-    plant's own word (the plant silent, a node dead, fly's timeout) has its last status
-    from before the steps recorded since: the last row's step then."""
-    if f.status not in ENDED and len(f.table):
+    plant's own word (Ctrl-C, the plant silent, a node dead, fly's timeout) has its last
+    status from before the steps recorded since: the last row's step then."""
+    if not _plant_ended(f) and len(f.table):
         return max(steps, int(round(f.table[-1, 0] * 1e9 / f.period_ns)))
     return steps
 
@@ -134,7 +141,7 @@ def _cut_off(f, steps: int) -> int:
     """1 when a lockstep flight that did not end on the plant's own word has a last row
     with empty cells: the plant was stopped or killed inside that step, after it published
     the step's state and before the step's commands came back (a step it never flew)."""
-    if (f.lockstep and f.status not in ENDED and len(f.table) > 1
+    if (f.lockstep and not _plant_ended(f) and len(f.table) > 1
             and int(round(f.table[-1, 0] * 1e9 / f.period_ns)) == steps
             and np.isnan(f.table[-1]).any()):
         return 1

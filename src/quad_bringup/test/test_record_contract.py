@@ -131,11 +131,15 @@ def test_a_step_the_plant_was_stopped_inside_is_not_a_lost_step():
     table = _table(224)
     table[-1, 23] = np.nan
     f = SimpleNamespace(lockstep=True, status="plant_silent", table=table,
-                        period_ns=10_000_000)
+                        period_ns=10_000_000, plant={"outcome": "running"})
     steps = _steps_flown(f, 200)                 # its last status is older than its rows
     assert steps == 224 and _cut_off(f, steps) == 1
     assert check_record(table[:-1], steps - 1, 10_000_000, {"/torque": 224}, True)["complete"]
-    assert _cut_off(SimpleNamespace(**{**vars(f), "status": "finished"}), 224) == 0
+    # Ctrl-C: fly's "aborted" is not the plant's (a reset's); the plant was still running.
+    ctrl_c = SimpleNamespace(**{**vars(f), "status": "aborted"})
+    assert _steps_flown(ctrl_c, 200) == 224 and _cut_off(ctrl_c, 224) == 1
+    ended = SimpleNamespace(**{**vars(f), "status": "finished", "plant": {"outcome": "finished"}})
+    assert _steps_flown(ended, 224) == 224 and _cut_off(ended, 224) == 0
     assert _cut_off(SimpleNamespace(**{**vars(f), "lockstep": False}), 224) == 0
     table[-2, 23] = np.nan                       # two rows short: one is a real loss
     assert not check_record(table[:-1], 223, 10_000_000, {}, True)["complete"]
