@@ -8,6 +8,7 @@ on time."""
 from __future__ import annotations
 
 import math
+import signal
 import subprocess
 import sys
 from collections import Counter, defaultdict
@@ -23,7 +24,7 @@ from harness import wait_for
 from quad_bringup import bag
 from quad_core.contract import STEPPED, publishers
 from quad_bringup.recorder import read_csv, write_csv
-from flights import fly
+from flights import cpu_hogs, fly, launch, summary
 from harness import double_param
 
 DURATION = 3.0
@@ -388,3 +389,36 @@ def test_the_mcap_recorder_keeps_every_step_and_asks_for_the_holes(tmp_path):
     assert rec.stamp_counts() == {"/state": 5, "/episode_time": 5}
     info = rec.close()
     assert info["mcap_replayed_messages"] == 1 and info["mcap_replay_requests"] == 2
+
+
+@pytest.mark.parametrize("layout", [(), ("--compose",)], ids=["separate", "composed"])
+def test_ctrl_c_mid_flight_leaves_every_step_it_flew_recorded(tmp_path, layout):
+    """Ctrl-C (SIGINT) to fly in the middle of a long flight, two CPU hogs beside it: fly
+    says the flight was aborted (exit 1), and the run folder holds every step the plant
+    took, in flight.csv and flight.mcap alike. The recorder stops acknowledging, the plant
+    stops within its record window, and the steps it ran ahead are recorded while the
+    nodes are still there to repair them; only then do the nodes stop."""
+    from quad_bringup.graph import pick_domain_id, release_domain_id
+    domain = pick_domain_id()
+    csv = tmp_path / "stopped" / "flight.csv"
+    try:
+        with cpu_hogs(2):
+            p = launch(tmp_path, "stopped", domain, "--duration", "600", "--quiet", *layout)
+            wait_for(lambda: p.poll() is not None
+                     or (csv.exists() and csv.read_text().count("\n") > 300), 240,
+                     "the flight to be 3 s in")
+            p.send_signal(signal.SIGINT)
+            _, err = p.communicate(timeout=120)
+    finally:
+        release_domain_id(domain)
+    s = summary(tmp_path, "stopped")
+    assert p.returncode == 1 and s["exit_status"] == "aborted", err[-3000:]
+    rec = s["record"]
+    assert rec["complete"] and "cut_off_step" not in rec, rec
+    assert 300 <= s["steps"] < 60_000
+    assert rec["rows"] == s["steps"] + 1 == len(read_csv(csv))
+    # Every step 0..steps of every lockstep topic; the reference and its tick for the
+    # next one too, announced ahead of the step the plant was held before.
+    held = {t: n for t, n in rec["mcap_stamps"].items() if t in LOCKSTEP}
+    assert set(held) == set(LOCKSTEP)
+    assert all(n - (s["steps"] + 1) in (0, 1) for n in held.values()), (s["steps"], held)

@@ -38,7 +38,7 @@ from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, ESTIMAT
                                 POSITION_LOOP, loop_names)
 from quad_core.dds import DDS_PROFILE_VAR, lease_s
 from quad_core.environment import check_ros_environment
-from quad_core.lockstep import ENDED
+from quad_core.lockstep import ABORTED, ENDED
 
 RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder (lockstep)
 # fly's own outcomes: quad_bringup.supervision (NODE_DIED, TIMEOUT, PLANT_SILENT) and
@@ -181,7 +181,7 @@ class Flight:
     t_start: float = 0.0
     t_first: float | None = None
     t_end: float = 0.0
-    status: str = "aborted"
+    status: str = ABORTED
     message: str = ""
     died: object = None
     bug: BaseException | None = None
@@ -282,16 +282,16 @@ class Flight:
             sup.spawn_nodes()
             sup.run()
         except KeyboardInterrupt:
-            self.status, self.message = "aborted", "Ctrl-C"
+            self.status, self.message = ABORTED, "Ctrl-C"
             self.say("fly: Ctrl-C, stopping the graph")
         except OSError as e:
             if disk_problem(e) is None:
-                self.bug, self.status, self.message = e, "aborted", f"launcher error: {e!r}"
+                self.bug, self.status, self.message = e, ABORTED, f"launcher error: {e!r}"
             else:                # e.g. the node logs' folder could not be made
                 self.run.fail(e)
                 self.status, self.message = self.run.outcome(self.recording)
         except Exception as e:   # noqa: BLE001 (a bug: the graph is stopped, then it is raised)
-            self.bug, self.status, self.message = e, "aborted", f"launcher error: {e!r}"
+            self.bug, self.status, self.message = e, ABORTED, f"launcher error: {e!r}"
         self.t_end = time.monotonic()
 
     def take(self, before_ns=None) -> None:
@@ -317,9 +317,15 @@ class Flight:
         stop the nodes and rclpy whatever happens."""
         import rclpy
         try:
-            if self.recording is not None and self.run.error(self.recording) is None \
-                    and self.bug is None:
-                self._drain()
+            rec = self.recording
+            if rec is not None and self.run.error(rec) is None and self.bug is None:
+                if self.status in (ABORTED, TIMEOUT) \
+                        and rec.table.status.get("outcome") not in ENDED and rec.hold_plant():
+                    # Stopped by fly (Ctrl-C, its timeout) with the plant still flying: the
+                    # steps the plant ran ahead are recorded whole before the nodes stop.
+                    self._hold_and_record()
+                else:
+                    self._drain()
         except KeyboardInterrupt:
             pass
         finally:
@@ -334,6 +340,22 @@ class Flight:
             else:
                 rclpy.shutdown(context=self.ctx)
             self.ex.shutdown(timeout_sec=1.0)
+
+    def _hold_and_record(self, quiet: float = 0.5, at_most: float = 15.0) -> None:
+        """The plant, held by its record window (the recorder acknowledges nothing more),
+        stops within record_window steps; the recorder takes everything it sent, repairs
+        included, until no message has come for ``quiet`` s and every lockstep topic holds
+        the newest state's step (``at_most`` s in all)."""
+        rec = self.recording
+        deadline = time.monotonic() + at_most
+        last, since = rec.received(), time.monotonic()
+        while time.monotonic() < deadline:
+            time.sleep(0.02)
+            n = rec.received()
+            if n != last:
+                last, since = n, time.monotonic()
+            elif time.monotonic() - since >= quiet and rec.complete(rec.table.last_stamp):
+                return
 
     def _drain(self) -> None:
         # Let the recorder drain its queues up to the final state before stopping the

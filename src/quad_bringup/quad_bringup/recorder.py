@@ -436,8 +436,16 @@ class RecordAck:
         self.settled = settled
         self.every_ns = every_ns
         self.acked_ns = -1
+        self.held = False
+
+    def hold(self) -> None:
+        """Acknowledge nothing more: the plant stops within its record_window, and what it
+        sent can be recorded whole while the nodes are still there to repair it."""
+        self.held = True
 
     def update(self, force: bool = False) -> None:
+        if self.held:
+            return
         ns = self.settled()
         if ns > self.acked_ns and (force or ns - self.acked_ns >= self.every_ns
                                    or self.acked_ns < 0):

@@ -52,6 +52,19 @@ class Recording:
         return self.keeper.settled_ns() if self.keeper is not None else \
             self.table.settled_ns()
 
+    def hold_plant(self) -> bool:
+        """Stop acknowledging (lockstep): the plant runs at most its record_window on and
+        then waits. False when nothing is acknowledged (real time)."""
+        if self.keeper is None:
+            return False
+        self.ack.hold()
+        return True
+
+    def received(self) -> int:
+        """Messages taken so far: flight.mcap's writes and the table's new values."""
+        written = self.mcap.bag.written if self.mcap is not None else 0
+        return written + self.table.filed_values
+
     def complete(self, final_ns: int) -> bool:
         """Every lockstep topic holds the last step (and, in lockstep, every one before)."""
         return self.table.complete(final_ns) and (self.keeper is None
