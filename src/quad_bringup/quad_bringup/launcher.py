@@ -17,6 +17,7 @@ folder kept (RunFolder).
 from __future__ import annotations
 
 import argparse
+import contextlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 import datetime as dt
@@ -26,6 +27,7 @@ import os
 from pathlib import Path
 import signal
 import sys
+import threading
 import time
 
 from quad_bringup.runfolder import RunFolder, check_name, disk_problem
@@ -153,6 +155,28 @@ def main(argv=None) -> int:
 
 def _terminate(signum, frame):
     raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _interrupts_held():
+    """SIGINT and SIGTERM during the block are held, then raised as KeyboardInterrupt once
+    it is done (on the main thread; elsewhere they never raise, and nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    came: list = []
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    for s, h in old.items():
+        if h not in (signal.SIG_IGN, None):      # an ignored signal stays ignored
+            signal.signal(s, lambda *_: came.append(True))
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            if h not in (signal.SIG_IGN, None):
+                signal.signal(s, h)
+    if came:
+        raise KeyboardInterrupt
 
 
 @dataclass
@@ -295,10 +319,13 @@ class Flight:
         self.t_end = time.monotonic()
 
     def take(self, before_ns=None) -> None:
-        """The table's rows before ``before_ns`` (all if None) into flight.csv."""
-        rows = self.recording.table.take_rows(before_ns)
-        if len(rows) and self.run.csv.append(rows):
-            self.chunks.append(rows)
+        """The table's rows before ``before_ns`` (all if None) into flight.csv. A Ctrl-C
+        (or SIGTERM) that comes meanwhile is held until they are written: taken from the
+        table and cut from the file, they would be lost."""
+        with _interrupts_held():
+            rows = self.recording.table.take_rows(before_ns)
+            if len(rows) and self.run.csv.append(rows):
+                self.chunks.append(rows)
 
     def _start_recording(self) -> None:
         from quad_bringup.recording import Recording

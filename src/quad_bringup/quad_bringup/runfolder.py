@@ -187,6 +187,7 @@ class WholeWrites:
         except BaseException as e:
             try:
                 os.ftruncate(self.fd, start)
+                os.lseek(self.fd, start, os.SEEK_SET)     # the next write follows it
                 self.size = start
             except OSError:
                 self.cut = self.size != start

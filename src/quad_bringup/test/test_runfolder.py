@@ -98,6 +98,44 @@ def test_a_record_the_disk_refuses_part_way_is_cut_back(tmp_path):
         s.close()
 
 
+def test_a_chunk_ctrl_c_cuts_part_way_leaves_no_hole_before_the_next(tmp_path, monkeypatch):
+    """Ctrl-C between two system calls of a chunk: the chunk is cut back, and the next one
+    is written right after the last whole one (not where the cut one had got to)."""
+    csv = RowFile(tmp_path / "flight.csv")
+    rows = np.arange(2.0 * len(COLUMNS)).reshape(2, -1)
+    assert csv.append(rows[:1])
+    whole = (tmp_path / "flight.csv").read_bytes()
+    real_write = os.write
+
+    def interrupted(fd, data):
+        real_write(fd, bytes(data)[:10])          # part of it reaches the file, then Ctrl-C
+        raise KeyboardInterrupt
+    monkeypatch.setattr(os, "write", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        csv.append(rows[1:])
+    monkeypatch.setattr(os, "write", real_write)
+    assert (tmp_path / "flight.csv").read_bytes() == whole
+    assert csv.append(rows[1:])
+    text = (tmp_path / "flight.csv").read_bytes()
+    assert b"\x00" not in text and text.startswith(whole) and text.count(b"\n") == 3
+
+
+def test_interrupts_are_held_while_rows_are_written():
+    """fly writes flight.csv's rows with SIGINT and SIGTERM held: they take effect (as
+    KeyboardInterrupt) once the rows are in, not halfway."""
+    import signal
+    from quad_bringup.launcher import _interrupts_held
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with _interrupts_held():
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):          # the handler runs between these bytecodes
+                pass
+            done.append(True)
+    assert done
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
 def test_an_mcap_writer_on_a_full_disk_stops_without_raising(tmp_path):
     with small_disk(tmp_path / "d", "128k") as d:
         w = BagWriter(d / "flight.mcap", chunk_size=16 << 10, compression="none")
