@@ -1,7 +1,8 @@
 """quad_core.node_tools.spin on a real rclpy node (its own domain, no other traffic): in
-both executors, on the main thread (in batches) and on another one (spin_once), it runs
-the timers and the deliveries, returns once told to stop, and lets a callback's exception
-out to the node's entry (which logs it and fails)."""
+both executors, on the main thread and on a thread of its own, it runs the timers and the
+deliveries a batch brings, returns once told to stop, and lets a callback's exception out
+to the node's entry (which logs it and fails); a SpinThread stops before its context is
+shut down."""
 from __future__ import annotations
 
 import threading
