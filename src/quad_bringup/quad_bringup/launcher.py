@@ -262,7 +262,9 @@ class Flight:
         return True
 
     def set_environment(self) -> None:
-        """The graph's environment for this process's rclpy too; SIGTERM acts as Ctrl-C."""
+        """The graph's environment for this process's rclpy too; SIGINT and SIGTERM act as
+        Ctrl-C, even where the shell that started fly left SIGINT ignored (a command put in
+        the background by a script), as the nodes take them."""
         self.env = graph_env(self.domain)
         os.environ.update({k: self.env[k] for k in (
             "ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION",
@@ -272,6 +274,7 @@ class Flight:
         from quad_bringup.recording import Recording  # noqa: F401
         from quad_bringup.metrics import summarize  # noqa: F401
         from rclpy.signals import SignalHandlerOptions  # noqa: F401
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, _terminate)
 
     def start_ros(self) -> bool:

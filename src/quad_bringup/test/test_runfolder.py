@@ -125,15 +125,21 @@ def test_interrupts_are_held_while_rows_are_written():
     KeyboardInterrupt) once the rows are in, not halfway."""
     import signal
     from quad_bringup.launcher import _interrupts_held
-    done = []
-    with pytest.raises(KeyboardInterrupt):
-        with _interrupts_held():
-            os.kill(os.getpid(), signal.SIGINT)
-            for _ in range(1000):          # the handler runs between these bytecodes
-                pass
-            done.append(True)
-    assert done
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # fly's own SIGINT handler (Flight.set_environment), whatever this process inherited
+    # (a test run started in the background by a script has SIGINT ignored).
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        done = []
+        with pytest.raises(KeyboardInterrupt):
+            with _interrupts_held():
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(1000):          # the handler runs between these bytecodes
+                    pass
+                done.append(True)
+        assert done
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_an_mcap_writer_on_a_full_disk_stops_without_raising(tmp_path):
