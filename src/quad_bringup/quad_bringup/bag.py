@@ -369,11 +369,6 @@ class BagWriter:
     def counts(self) -> dict:
         return {t: c.count for t, c in self.channels.items()}
 
-    @property
-    def written(self) -> int:
-        """Messages filed so far, every topic (readable from another thread)."""
-        return self._seq
-
     def close(self) -> dict:
         """Write out the reorder window and the summary; returns what was recorded. After
         a disk error (``failed``, also one here) the file is left unfinished: it holds

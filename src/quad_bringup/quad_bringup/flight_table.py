@@ -53,7 +53,6 @@ class FlightTable:
             self.last_stamp = -1
             self.newest = dict.fromkeys(KEYS, -1)   # per topic: the latest stamp filed
             self.conflicts = 0
-            self.filed_values = 0                   # values filed, every key and stamp
             self.estimation = EstimationErrors()
 
     def handler(self, topic: str):
@@ -91,7 +90,6 @@ class FlightTable:
                     self.conflicts += 1
                 return
             d[ns] = value
-            self.filed_values += 1
             if key == "state" and ns > self.last_stamp:
                 self.last_stamp = ns
             self.newest[key] = max(self.newest[key], ns)

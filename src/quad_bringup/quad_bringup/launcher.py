@@ -27,7 +27,6 @@ import os
 from pathlib import Path
 import signal
 import sys
-import threading
 import time
 
 from quad_bringup.runfolder import RunFolder, check_name, disk_problem
@@ -159,11 +158,8 @@ def _terminate(signum, frame):
 
 @contextlib.contextmanager
 def _interrupts_held():
-    """SIGINT and SIGTERM during the block are held, then raised as KeyboardInterrupt once
-    it is done (on the main thread; elsewhere they never raise, and nothing changes)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
+    """SIGINT and SIGTERM during the block (on the main thread) are held, then raised as
+    KeyboardInterrupt once it is done; an ignored one stays ignored."""
     came: list = []
     old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     for s, h in old.items():
@@ -349,13 +345,14 @@ class Flight:
         try:
             rec = self.recording
             if rec is not None and self.run.error(rec) is None and self.bug is None:
+                held_at = None
                 if self.status in (ABORTED, TIMEOUT) \
-                        and rec.table.status.get("outcome") not in ENDED and rec.hold_plant():
+                        and rec.table.status.get("outcome") not in ENDED:
                     # Stopped by fly (Ctrl-C, its timeout) with the plant still flying: the
-                    # steps the plant ran ahead are recorded whole before the nodes stop.
-                    self._hold_and_record()
-                else:
-                    self._drain()
+                    # steps the plant runs ahead are recorded whole before the nodes stop.
+                    held_at = rec.hold_plant(int(self.plant_values["record_window"])
+                                             * self.period_ns)
+                self._drain(held_at)
         except KeyboardInterrupt:
             pass
         finally:
@@ -371,30 +368,19 @@ class Flight:
                 rclpy.shutdown(context=self.ctx)
             self.ex.shutdown(timeout_sec=1.0)
 
-    def _hold_and_record(self, quiet: float = 0.5, at_most: float = 15.0) -> None:
-        """The plant, held by its record window (the recorder acknowledges nothing more),
-        stops within record_window steps; the recorder takes everything it sent, repairs
-        included, until no message has come for ``quiet`` s and every lockstep topic holds
-        the newest state's step (``at_most`` s in all)."""
+    def _drain(self, held_at: int | None = None) -> None:
+        """Let the recorder drain its queues up to the plant's final state before the nodes
+        stop (in lockstep, with time for the replays of what it lacks). ``held_at``: the
+        last step a plant held by its record window can reach (Recording.hold_plant),
+        drained to unless the plant ends first."""
         rec = self.recording
-        deadline = time.monotonic() + at_most
-        last, since = rec.received(), time.monotonic()
-        while time.monotonic() < deadline:
-            time.sleep(0.02)
-            n = rec.received()
-            if n != last:
-                last, since = n, time.monotonic()
-            elif time.monotonic() - since >= quiet and rec.complete(rec.table.last_stamp):
-                return
-
-    def _drain(self) -> None:
-        # Let the recorder drain its queues up to the final state before stopping the
-        # nodes (in lockstep, with time for the replays of what it lacks).
-        rec = self.recording
-        final_ns = int(round(float(rec.table.status.get("sim_time", "0")) * 1e9))
         deadline = time.monotonic() + (15.0 if self.lockstep else 5.0)
-        while not rec.complete(final_ns) and time.monotonic() < deadline \
-                and self.run.error(rec) is None:
+        while time.monotonic() < deadline and self.run.error(rec) is None:
+            status = rec.table.status
+            end_ns = held_at if held_at is not None and status.get("outcome") not in ENDED \
+                else int(round(float(status.get("sim_time", "0")) * 1e9))
+            if rec.complete(end_ns):
+                return
             time.sleep(0.02)
 
     def close_record(self) -> None:

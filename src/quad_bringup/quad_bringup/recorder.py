@@ -437,18 +437,23 @@ class RecordAck:
         self.every_ns = every_ns
         self.acked_ns = -1
         self.held = False
+        self._lock = threading.Lock()       # hold() against an update() under way
 
-    def hold(self) -> None:
-        """Acknowledge nothing more: the plant stops within its record_window, and what it
-        sent can be recorded whole while the nodes are still there to repair it."""
-        self.held = True
+    def hold(self) -> int:
+        """Acknowledge nothing more; returns the last stamp acknowledged (-1: none). The
+        plant stops within its record_window of it, and what it sent can be recorded whole
+        while the nodes are still there to repair it."""
+        with self._lock:
+            self.held = True
+            return self.acked_ns
 
     def update(self, force: bool = False) -> None:
-        if self.held:
-            return
-        ns = self.settled()
-        if ns > self.acked_ns and (force or ns - self.acked_ns >= self.every_ns
-                                   or self.acked_ns < 0):
-            self.acked_ns = ns
-            self._msg.sec, self._msg.nanosec = divmod(ns, 1_000_000_000)
-            self._pub.publish(self._msg)
+        with self._lock:
+            if self.held:
+                return
+            ns = self.settled()
+            if ns > self.acked_ns and (force or ns - self.acked_ns >= self.every_ns
+                                       or self.acked_ns < 0):
+                self.acked_ns = ns
+                self._msg.sec, self._msg.nanosec = divmod(ns, 1_000_000_000)
+                self._pub.publish(self._msg)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 
 from quad_bringup.recorder import FlightRecorder, GraphRecorder, RecordAck
+from quad_core.lockstep import last_allowed_ns
 
 ACK_PERIOD = 0.02        # s (wall) between the recorder's acknowledgements
 REPAIR_PERIOD = 0.1      # s (wall) between looks for missing steps
@@ -22,6 +23,7 @@ class Recording:
         """``mcap_path``: flight.mcap, or None (``--no-record``: the table alone).
         ``grids``: the framed topics' grids (quad_core.contract.frame_grids)."""
         step_ns = period_ns if lockstep else 0       # real time: no step grid to keep
+        self.period_ns = period_ns
         self.table = FlightRecorder(node, subscribe=mcap_path is None, period_ns=step_ns)
         self.mcap = GraphRecorder(node, mcap_path, namespace, taps=self.table.tap,
                                   period_ns=step_ns, publishers=publishers, grids=grids) \
@@ -52,18 +54,15 @@ class Recording:
         return self.keeper.settled_ns() if self.keeper is not None else \
             self.table.settled_ns()
 
-    def hold_plant(self) -> bool:
-        """Stop acknowledging (lockstep): the plant runs at most its record_window on and
-        then waits. False when nothing is acknowledged (real time)."""
-        if self.keeper is None:
-            return False
-        self.ack.hold()
-        return True
-
-    def received(self) -> int:
-        """Messages taken so far: flight.mcap's writes and the table's new values."""
-        written = self.mcap.bag.written if self.mcap is not None else 0
-        return written + self.table.filed_values
+    def hold_plant(self, window_ns: int) -> int | None:
+        """Stop acknowledging (lockstep): the plant runs at most its record window
+        (``window_ns``) on and then waits. Returns the stamp of the last step it can reach
+        (quad_core.lockstep.last_allowed_ns), or None when nothing is acknowledged (real
+        time, no record window) or no episode has started."""
+        if self.keeper is None or not window_ns or self.keeper.start_ns is None:
+            return None
+        return last_allowed_ns(self.ack.hold(), self.keeper.start_ns, self.period_ns,
+                               window_ns)
 
     def complete(self, final_ns: int) -> bool:
         """Every lockstep topic holds the last step (and, in lockstep, every one before)."""

@@ -159,6 +159,14 @@ class ForeignHold:
         return "; ".join(f"{t} from {', '.join(n)}" for t, n in self.present.items())
 
 
+def last_allowed_ns(acked_ns: int, start_ns: int, period_ns: int, window_ns: int) -> int:
+    """The stamp of the last step a plant with a record window of ``window_ns`` may reach
+    while the recorder's acknowledgement is ``acked_ns`` (-1: none yet) in the episode
+    started at ``start_ns`` (:meth:`Lockstep.record_allows`): on the episode's grid."""
+    bound = max(acked_ns, start_ns - period_ns) + window_ns
+    return start_ns + (bound - start_ns) // period_ns * period_ns
+
+
 class Lockstep:
     """The protocol's decisions for one plant; :attr:`ep` is the current episode."""
 
@@ -278,8 +286,8 @@ class Lockstep:
         w = self.cfg.record_window_ns
         if not w:
             return True
-        acked = max(self.acked_ns, self.ep.start_ns - self.cfg.period_ns)
-        return self.ep.t_ns + self.cfg.period_ns - acked <= w
+        return self.ep.t_ns + self.cfg.period_ns <= last_allowed_ns(
+            self.acked_ns, self.ep.start_ns, self.cfg.period_ns, w)
 
     # -- the watchdog --------------------------------------------------------------------
     def watch(self, now: float, ready: bool = False) -> list:

@@ -107,6 +107,24 @@ def test_the_record_window_counts_from_the_episode_start():
     assert m2.record_allows()
 
 
+def test_the_last_allowed_step_is_where_a_plant_without_new_acks_stops():
+    """last_allowed_ns (what fly waits for once it stops acknowledging) is the stamp the
+    plant steps up to and not beyond."""
+    for acked, want in ((-1, 3 * P), (0, 4 * P), (3 * P, 7 * P)):
+        m = machine(record_window_ns=4 * P)
+        if acked >= 0:
+            m.ack(acked, 0.0)
+        last = L.last_allowed_ns(m.acked_ns, m.ep.start_ns, P, 4 * P)
+        step(m, 0.0)
+        t = 0
+        while True:
+            m.ep.t_ns = t                    # the plant at t, answered: may it go on?
+            if not m.record_allows():
+                break
+            t += P
+        assert t == last == want
+
+
 def test_a_foreign_publisher_holds_without_timeout_and_the_step_is_resent_after_grace():
     m = machine(command_timeout=5.0, foreign_grace=0.5, resend_period=100.0)
     step(m, 0.0)
