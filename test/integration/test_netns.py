@@ -170,11 +170,21 @@ def _peer(kind: str, args: list) -> int:
     def say(*words):
         print(*words, flush=True)
 
+    import signal
+    from rclpy.signals import SignalHandlerOptions
+    stopping: list = []
+
     def spin_until(done):
         while not done():
+            if stopping:
+                raise KeyboardInterrupt
             rclpy.spin_once(node, timeout_sec=0.05)
 
-    rclpy.init()            # its SIGINT handler shuts the context down: spin_once raises
+    # SIGINT sets a flag, as the nodes take it: rclpy's own handler shuts the context down
+    # under a spin_once, which then raises either ExternalShutdownException or, in a race,
+    # an RCLError from rcl_wait ("context is not valid"; seen once in a full test run).
+    signal.signal(signal.SIGINT, lambda *_: stopping.append(True))
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"netns_{kind}")
     try:
         say("started")
@@ -191,7 +201,8 @@ def _peer(kind: str, args: list) -> int:
                 pub.publish(String(data=f"{i:08d} ".ljust(size, "x")))
             say("published", count)
             while not pub.wait_for_all_acked(Duration(seconds=0.2)):
-                pass
+                if stopping:
+                    raise KeyboardInterrupt
             say("acked")
         elif kind == "sub":
             seen = []
