@@ -219,6 +219,14 @@ def test_the_ga_tunes_any_loop_and_its_gains_file_flies(tmp_path):
     assert spent["episodes"] == 4 and spent["graph_starts"] == 1, spent
     assert spent["mean_s"]["flight_s"] > 0.0 and spent["cpu_per_episode_s"]["graph"] > 0.0
     assert 0.0 < spent["busy_share"] <= 1.0
+    # The rate is the candidates' own: one worker flies them one after the other, so
+    # their time holds their episodes' wall time, and not the baseline (with the graph's
+    # start) or the files and the figure written after them.
+    import csv
+    rows = list(csv.DictReader(open(gains.parent / "history.csv")))
+    ga_s = summary["episodes"] * 60.0 / summary["episodes_per_minute"]
+    assert ga_s >= sum(float(r["wall_s"]) for r in rows)
+    assert ga_s < summary["wall_time_s"] - spent["graph_start_s"]
     f, run, s = fly(tmp_path, "tuned", "--position", "se3", "--attitude", "se3",
                     "--gains", str(gains), "--duration", "3", "--no-plots")
     assert f.returncode == 0, f.stderr[-2000:]

@@ -283,8 +283,9 @@ def _flown(r: dict | None) -> dict:
 
 def _run_ga(o, engine, space, log_dir, say, report, stop, out: Path, attached: dict):
     """The baseline, then generations of ``batch`` candidates; (tuner, rows, baseline
-    genes, baseline result, t of the first generation, where the episodes' time went:
-    quad_ga_tuner.engine.breakdown) or None when interrupted."""
+    genes, baseline result, the generations' wall s (their episodes per minute: the
+    baseline, the graphs' start and the files written after are not in it), where the
+    episodes' time went: quad_ga_tuner.engine.breakdown) or None when interrupted."""
     from quad_bringup.graph import cpu_s
     from quad_ga_tuner.engine import Progress, breakdown
     pair = (o["position"], o["attitude"])
@@ -334,11 +335,12 @@ def _run_ga(o, engine, space, log_dir, say, report, stop, out: Path, attached: d
                 "best_fitness": best_f, "median_fitness": tuner.median(),
                 "baseline_fitness": base["total"], "episodes_per_minute": progress.rate(),
                 "best_gains": [round(float(v), 6) for v in best_g], "output": str(out)})
+    ga_s = time.monotonic() - t_ga
     spent = breakdown(timings, time.monotonic() - t0, engine.n_workers(), cpu_s() - cpu0)
-    return tuner, rows, base_g, base, t_ga, spent
+    return tuner, rows, base_g, base, ga_s, spent
 
 
-def _write(o, out: Path, space, tuner, rows, base_g, base, t0, t_ga, spent,
+def _write(o, out: Path, space, tuner, rows, base_g, base, t0, ga_s, spent,
            lost) -> tuple:
     names = space.names()
     wall = time.monotonic() - t0
@@ -352,7 +354,7 @@ def _write(o, out: Path, space, tuner, rows, base_g, base, t0, t_ga, spent,
     from quad_bringup.runfolder import write_json
     write_json(out / "summary.json", {
         "episodes": len(rows), "wall_time_s": wall,
-        "episodes_per_minute": len(rows) / ((time.monotonic() - t_ga) / 60.0),
+        "episodes_per_minute": len(rows) / max(1e-9, ga_s / 60.0),
         "gains": names, "best_gains": [float(v) for v in best_g], "best_fitness": best_f,
         "baseline_gains": [float(v) for v in base_g], "baseline_fitness": base["total"],
         "baseline_status": base["status"],
@@ -401,8 +403,8 @@ def tune(o: dict, report, stop, engine=None) -> tuple:
             say("tuner: interrupted")
             report({"state": "interrupted", "episode": 0, "episodes": o["episodes"]})
             return 130, None
-        tuner, rows, base_g, base, t_ga, spent = ran
-        best_g, best_f, wall = _write(o, out, space, *ran[:4], t0, t_ga, spent,
+        tuner, rows, base_g, base, ga_s, spent = ran
+        best_g, best_f, wall = _write(o, out, space, *ran[:4], t0, ga_s, spent,
                                       engine.lost_attached())
     finally:
         if own:
