@@ -45,8 +45,20 @@ def test_an_episode_task_scores_on_its_process_graph_and_survives_failures(tmp_p
         assert good["status"] == "finished", good
         assert 0.0 < good["total"] < 1000.0
         w = T._GRAPH.worker
+        # Nobody watches an episode: its plant draws no markers, unless asked to.
+        from visualization_msgs.msg import MarkerArray
+        from quad_core.qos import QOS_PUB
+        drawn = []
+        sub = w.node.create_subscription(MarkerArray, "markers", drawn.append, QOS_PUB)
+        wait_for(lambda: sub.get_publisher_count() == 1, 30, "the plant's markers matched")
         again = T.run(job(PAPER_GAINS))        # reset plant + MPC: the same episode again
         assert again["total"] == good["total"] and T._GRAPH.worker is w
+        assert drawn == []
+        w.set_params({"plant": {"viz_period": 0.1}})     # as `ros2 param set` would
+        assert T.run(job(PAPER_GAINS))["total"] == good["total"]
+        wait_for(lambda: len(drawn) >= 15, 30, "the episode's markers")   # 2 s at 0.1 s
+        w.set_params({"plant": {"viz_period": 0.0}})
+        w.node.destroy_subscription(sub)
 
         refused = T.run(job([-1.0, 5, 5, 5, 5, 5]))
         assert refused["status"] == "failed" and "refused" in refused["reason"]

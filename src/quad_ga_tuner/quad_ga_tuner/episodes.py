@@ -44,6 +44,11 @@ FINAL = ENDED            # the plant's outcomes that end an episode (quad_core.l
 ESTIMATOR_SETTLE_S = 3.0
 POLL_S = 0.005           # s between two checks of a condition nothing signals
 WATCH_S = 0.05           # s between two looks for a dead node while waiting on an event
+# The plant of every graph that flies episodes (spawned here, or by worker_graph): it waits
+# for a coordinator's episodes, and draws no path or markers (nobody watches an episode; in
+# a composed graph the drawing was 3-4 % of the container's time). `ros2 param set /plant
+# viz_period 0.1` draws a worker's graph for RViz.
+EPISODE_PLANT = {"autostart": "false", "viz_period": "0.0"}
 
 
 def _value(v) -> ParameterValue:
@@ -209,7 +214,7 @@ class Worker:
 
     # -- graph -----------------------------------------------------------------------------
     def _start_graph(self) -> None:
-        plant = {"autostart": "false", "command_timeout": "10.0", **self.plant_params}
+        plant = {**EPISODE_PLANT, "command_timeout": "10.0", **self.plant_params}
         logs = self.log_dir / f"worker{self.index}" if self.log_dir else None
         params = {**self.node_params, "plant": plant}
         if self.estimator:       # the plant's sensors on, the estimator on its schedule

@@ -7,8 +7,8 @@ running for coordinators to attach to (``./quad compare --attach N``,
 ``--estimator ekf``: the plant's sensors on and the estimator node in the graph
 (docs/estimator.md), as the graphs tune and compare spawn for episodes on the estimator;
 a coordinator sends such a graph its episodes on that estimator only (and the others to
-graphs without one). The plant waits for episodes (autostart false); a coordinator drives it through the
-nodes' services. Discovery: the environment's ROS_AUTOMATIC_DISCOVERY_RANGE /
+graphs without one). The plant waits for episodes and draws nothing for RViz
+(quad_ga_tuner.episodes.EPISODE_PLANT); a coordinator drives it through the nodes' services. Discovery: the environment's ROS_AUTOMATIC_DISCOVERY_RANGE /
 ROS_STATIC_PEERS when set (across machines: ROS_STATIC_PEERS=<the coordinator's address>
 on either side), else localhost only. Ctrl-C (or SIGTERM) stops the nodes with SIGINT;
 if a node dies the graph stops and the exit code is 1 (the coordinator re-runs the
@@ -55,8 +55,9 @@ def graph_of(position: str, attitude: str, estimator: str, config: str) -> tuple
     from quad_bringup.graph import graph_nodes
     from quad_bringup.preflight import estimator_overrides, merged_values
     from quad_core.contract import ESTIMATOR, PLANT
+    from quad_ga_tuner.episodes import EPISODE_PLANT
     nodes = graph_nodes(position, attitude, estimator)
-    plant = {"autostart": "false"}
+    plant = dict(EPISODE_PLANT)
     params = {PLANT: plant}
     if estimator:
         params[ESTIMATOR] = estimator_overrides(config, plant)
