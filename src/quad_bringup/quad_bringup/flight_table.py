@@ -28,15 +28,27 @@ KEYS = tuple(KEY_TOPIC)
 LOCKSTEP_KEYS = tuple(k for k, t in KEY_TOPIC.items() if C.BY_NAME[t].stepped)
 
 
+def recorded_lockstep(keys) -> tuple:
+    """The lockstep keys among table ``keys`` (ValueError for a key the table has not)."""
+    unknown = set(keys) - set(KEYS)
+    if unknown:
+        raise ValueError(f"no table key {', '.join(sorted(unknown))} (the keys: "
+                         f"{', '.join(KEYS)})")
+    return tuple(k for k in LOCKSTEP_KEYS if k in keys)
+
+
 def _nothing(*_) -> None:
     pass
 
 
 class FlightTable:
     """``on_filed(key, ns)`` is told of each new stamp a key files, ``on_started(ns)`` of
-    each episode start seen (quad_bringup.steps.StepKeeper keeps every step from them)."""
+    each episode start seen (quad_bringup.steps.StepKeeper keeps every step from them).
+    ``keys``: the table keys recorded (default all); a flight is complete on the lockstep
+    ones among them, and the columns of the others are NaN."""
 
-    def __init__(self):
+    def __init__(self, keys=None):
+        self.lockstep_keys = LOCKSTEP_KEYS if keys is None else recorded_lockstep(keys)
         self.lock = threading.Lock()
         self.status = {}
         self.status_seq = 0
@@ -70,13 +82,13 @@ class FlightTable:
         """True once every lockstep topic's message stamped ``ns`` has arrived (the last
         step of a flight: the state may come before its reference or commands)."""
         with self.lock:
-            return all(ns in self.data[k] for k in LOCKSTEP_KEYS)
+            return all(ns in self.data[k] for k in self.lockstep_keys)
 
     def missing(self, start_ns: int, end_ns: int, period_ns: int) -> dict:
         """Per lockstep key, the steps start..end (inclusive) that have no message yet."""
         steps = range(start_ns, end_ns + 1, period_ns)
         with self.lock:
-            return {k: [ns for ns in steps if ns not in self.data[k]] for k in LOCKSTEP_KEYS
+            return {k: [ns for ns in steps if ns not in self.data[k]] for k in self.lockstep_keys
                     if any(ns not in self.data[k] for ns in steps)}
 
     def _put_ns(self, key, ns, value):
@@ -100,7 +112,7 @@ class FlightTable:
         messages come in stamp order (reliable, one writer), so the rows before it will not
         gain a message any more: they can be taken (-1 before every topic has one)."""
         with self.lock:
-            return min(self.newest[k] for k in LOCKSTEP_KEYS)
+            return min(self.newest[k] for k in self.lockstep_keys)
 
     # One decoder per topic, on the serialized message (the values are the floats sent; no
     # rclpy message object is built: ~40 us for an Odometry). Each returns whether the bytes

@@ -28,10 +28,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 
 from quad_bringup import bag
 from quad_core import wire as W
-from quad_bringup.flight_table import (KEY_TOPIC, LOCKSTEP_KEYS, TOPICS as TABLE_TOPICS,
-                                       FlightTable)
+from quad_bringup.flight_table import EPISODE, KEY_TOPIC, TOPICS as TABLE_TOPICS, FlightTable
 from quad_core import messages as M
-from quad_core.contract import publishers as contract_publishers
+from quad_core.contract import TABLE as TABLE_KEY, publishers as contract_publishers
 from quad_bringup import metrics
 from quad_bringup.steps import StepKeeper
 from quad_bringup.metrics import COLUMNS
@@ -52,24 +51,31 @@ class FlightRecorder(FlightTable):
     twice (each delivery costs the 2-core machine two thread wake-ups).
 
     With its own subscriptions and ``period_ns``, it keeps every step of the lockstep
-    topics in ``keeper`` (quad_bringup.steps.StepKeeper), as the MCAP recorder does."""
+    topics in ``keeper`` (quad_bringup.steps.StepKeeper), as the MCAP recorder does.
+
+    ``keys``: the table keys it subscribes to (default all; the episode's tick and
+    ``status`` always): a scorer that reads a few columns takes no delivery of the others,
+    each of which costs the publishing process a hand-over per step."""
 
     # The topics of the table (the plant's clock aside), as quad_core.contract types them.
     TOPICS = tuple((M.message_type(t), t) for t in TABLE_TOPICS)
 
-    def __init__(self, node, prefix: str = "", subscribe: bool = True, period_ns: int = 0):
-        super().__init__()
+    def __init__(self, node, prefix: str = "", subscribe: bool = True, period_ns: int = 0,
+                 keys=None):
+        super().__init__(keys)
+        topics = self.TOPICS if keys is None else tuple(
+            (m, t) for m, t in self.TOPICS if TABLE_KEY[t] in (*keys, EPISODE))
         from std_msgs.msg import String
         self.node = node
         p = self.prefix = prefix
         self.subs = {}
         # Fully qualified name -> raw handler (the node's namespace and remappings apply).
-        self.taps = {node.resolve_topic_name(p + t): self.handler(t) for _, t in self.TOPICS}
+        self.taps = {node.resolve_topic_name(p + t): self.handler(t) for _, t in topics}
         self.guards = {}
-        self.keeper = StepKeeper(period_ns, LOCKSTEP_KEYS) if subscribe and period_ns \
+        self.keeper = StepKeeper(period_ns, self.lockstep_keys) if subscribe and period_ns \
             else None
         if self.keeper is not None:
-            for key in LOCKSTEP_KEYS:
+            for key in self.lockstep_keys:
                 self.keeper.track(key)
             self.on_filed, self.on_started = self.keeper.file, self.keeper.start
 
@@ -81,7 +87,7 @@ class FlightRecorder(FlightTable):
             self.subs[p + topic], self.guards[p + topic] = guarded_subscription(
                 node, msg_type, p + topic, self.handler(topic), qos, raw=raw)
         if subscribe:
-            for msg_type, topic in self.TOPICS:
+            for msg_type, topic in topics:
                 sub(msg_type, topic, QOS_RECORD)
                 # The steps it missed come back on replay/<topic> when asked (repair()).
                 name = replay_topic(node.resolve_topic_name(p + topic))

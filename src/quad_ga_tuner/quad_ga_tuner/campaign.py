@@ -81,6 +81,9 @@ def error_window(trajectory: str) -> float:
 
 
 HOVER_THRUST = 1.8 * 9.81     # N: m g of the study's vehicle, as every loop's model has it
+# The flight table's keys episode_metrics and the path plots read (an episode's recorder
+# takes only these; tested: a table of these alone gives the metrics of a whole one).
+RECORDED = ("state", "truth", "ref", "thrust", "torque")
 START = (0.0, 0.0, -1.0)      # the default initial position (the plant's preset)
 START_OFFSET = 0.3            # m: seeded uniform offset per axis
 START_ANGLE = math.radians(5.0)   # rad: seeded uniform roll and pitch

@@ -8,8 +8,9 @@ die with the worker process however it dies (kill -9 too). A graph that broke un
 episode (a node died, a service or the episode did not answer in time) is dropped; the next
 episode starts a new one. A job of another pair, or with another state estimator
 (``estimator``: the plant's sensors on and the estimator node in the graph, a read-only
-choice of the plant's), replaces the graph; a graph left idle for GRAPH_IDLE_S s is
-stopped (the coordinator that sent the jobs may be gone).
+choice of the plant's), or of another kind (a tuning's and a campaign's episodes record
+different topics: :func:`recorded_keys`), replaces the graph; a graph left idle for
+GRAPH_IDLE_S s is stopped (the coordinator that sent the jobs may be gone).
 
 A job can name, for some engine workers (by their name), the ROS domain of a graph started
 elsewhere (``worker_graph``, ``--attach``): those workers fly it over DDS instead of a
@@ -72,8 +73,9 @@ class _Graph:
     def get(self, job: Job, domain: int | None):
         t0 = time.monotonic()
         from quad_ga_tuner.episodes import Worker     # rclpy's import: part of the start
+        recorded = recorded_keys(job)
         key = (job.position, job.attitude, job.config, domain, job.log_dir, job.compose,
-               job.estimator)
+               job.estimator, recorded)
         if self.worker is not None and self.key != key:
             self.close()
         self.started_s = 0.0
@@ -86,7 +88,8 @@ class _Graph:
                                  episode_timeout=job.timeout, log_dir=log, domain=domain,
                                  spawn=domain is None, position=job.position,
                                  attitude=job.attitude, space=job.space,
-                                 compose=job.compose, estimator=job.estimator)
+                                 compose=job.compose, estimator=job.estimator,
+                                 recorded=recorded)
             self.key = key
             self.started_s = time.monotonic() - t0
         w = self.worker
@@ -115,6 +118,16 @@ class _Graph:
 
 
 _GRAPH = _Graph()
+
+
+def recorded_keys(job: Job) -> tuple:
+    """What the episode's recorder takes (quad_bringup.flight_table keys): what the
+    tuner's fitness reads for a tuning job, what the campaign's metrics read otherwise."""
+    if job.gains is not None:
+        from quad_ga_tuner.fitness import RECORDED
+    else:
+        from quad_ga_tuner.campaign import RECORDED
+    return RECORDED
 
 
 def close_graph() -> None:

@@ -154,13 +154,14 @@ class Worker:
                  position: str = DEFAULT_LOOPS[POSITION_LOOP],
                  attitude: str = DEFAULT_LOOPS[ATTITUDE_LOOP],
                  space: GeneSpace | None = None, node_params: dict | None = None,
-                 compose: bool = True, estimator: str = ""):
+                 compose: bool = True, estimator: str = "", recorded=None):
         """``space``: what a gain vector means (default: the position loop's gains).
         ``node_params``: node -> {parameter: value} given to the graph's nodes at start
         (plant_params are the plant's). ``compose``: the spawned graph's nodes in one
         container process (quad_bringup.container), else one process each.
         ``estimator``: one of quad_core.contract.ESTIMATORS in the graph, the plant's
-        sensors on (docs/estimator.md); "" for none."""
+        sensors on (docs/estimator.md); "" for none. ``recorded``: the flight table's keys
+        its recorder takes (quad_bringup.recorder.FlightRecorder; default all)."""
         self.compose = compose
         self.estimator = estimator
         self.index = index
@@ -187,7 +188,7 @@ class Worker:
         rclpy.init(context=self.ctx, domain_id=self.domain,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f"tuner_worker_{index}", context=self.ctx)
-        self.rec = FlightRecorder(self.node, self.ns)
+        self.rec = FlightRecorder(self.node, self.ns, keys=recorded)
         loops = [n for _, _, n in self.nodes[2:]]
         self.cli_params = {n: self.node.create_client(
             SetParametersAtomically, f"/{self.ns}{n}/set_parameters_atomically")

@@ -25,6 +25,12 @@ import numpy as np
 from quad_bringup.metrics import IDX, tilt
 
 
+# The flight table's keys (quad_bringup.flight_table) that score() reads: an episode's
+# recorder takes only these (the state, the reference; the ground truth in their place
+# when the plant's sensors are on). Tested: a table of these alone scores as a whole one.
+RECORDED = ("state", "truth", "ref")
+
+
 @dataclass
 class FitnessSpec:
     error_bound: float = 5.0          # m
