@@ -88,8 +88,8 @@ class FlightTable:
         """Per lockstep key, the steps start..end (inclusive) that have no message yet."""
         steps = range(start_ns, end_ns + 1, period_ns)
         with self.lock:
-            return {k: [ns for ns in steps if ns not in self.data[k]] for k in self.lockstep_keys
-                    if any(ns not in self.data[k] for ns in steps)}
+            return {k: [ns for ns in steps if ns not in self.data[k]]
+                    for k in self.lockstep_keys if any(ns not in self.data[k] for ns in steps)}
 
     def _put_ns(self, key, ns, value):
         """File a value; the first one for a stamp stays (a re-sent tick repeats the same

@@ -8,7 +8,8 @@ running for coordinators to attach to (``./quad compare --attach N``,
 (docs/estimator.md), as the graphs tune and compare spawn for episodes on the estimator;
 a coordinator sends such a graph its episodes on that estimator only (and the others to
 graphs without one). The plant waits for episodes and draws nothing for RViz
-(quad_ga_tuner.episodes.EPISODE_PLANT); a coordinator drives it through the nodes' services. Discovery: the environment's ROS_AUTOMATIC_DISCOVERY_RANGE /
+(quad_ga_tuner.episodes.EPISODE_PLANT); a coordinator drives it through the nodes'
+services. Discovery: the environment's ROS_AUTOMATIC_DISCOVERY_RANGE /
 ROS_STATIC_PEERS when set (across machines: ROS_STATIC_PEERS=<the coordinator's address>
 on either side), else localhost only. Ctrl-C (or SIGTERM) stops the nodes with SIGINT;
 if a node dies the graph stops and the exit code is 1 (the coordinator re-runs the

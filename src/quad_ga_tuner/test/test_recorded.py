@@ -30,8 +30,8 @@ def messages(k: int) -> dict:
          math.cos(roll / 2) * math.sin(pitch / 2), -math.sin(roll / 2) * math.sin(pitch / 2))
     st = VehicleState(t, (math.cos(t) + 0.1 * math.sin(3 * t), math.sin(t), 0.5 * t),
                       (-math.sin(t), math.cos(t), 0.5), q, (0.1, -0.2, 0.05))
-    ref = Reference(t, (math.cos(t), math.sin(t), 0.5 * t + 0.02), (-math.sin(t), math.cos(t), 0.5),
-                    (0.0, 0.0, 0.0), 0.3)
+    ref = Reference(t, (math.cos(t), math.sin(t), 0.5 * t + 0.02),
+                    (-math.sin(t), math.cos(t), 0.5), (0.0, 0.0, 0.0), 0.3)
     return {
         "state": W.encode_state(ns, st),
         "reference": W.encode_reference(*divmod(ns, 1_000_000_000), ref),
