@@ -66,15 +66,17 @@ def test_a_worker_graph_on_the_estimator_is_the_graph_the_coordinators_spawn():
     estimator given the plant's schedule, as quad_ga_tuner.episodes.Worker spawns it."""
     from quad_bringup.preflight import estimator_overrides
     from quad_core.contract import ESTIMATOR, ESTIMATORS, PLANT
+    from quad_ga_tuner.episodes import EPISODE_PLANT
     from quad_ga_tuner.worker_graph import graph_of
     nodes, params = graph_of("se3", "pid", ESTIMATORS[0], "tuned")
     assert [n for _, _, n in nodes][-1] == ESTIMATOR
     assert ("quad_estimator", "estimator", ESTIMATOR) in nodes
-    assert params[PLANT] == {"autostart": "false", "sensors": "true"}
+    assert params[PLANT] == {**EPISODE_PLANT, "sensors": "true"}
+    assert EPISODE_PLANT == {"autostart": "false", "viz_period": "0.0"}
     assert params[ESTIMATOR] == estimator_overrides("tuned", {})
     assert set(params[ESTIMATOR]) == {"control_period", "pose_period", "pose_latency"}
     plain, params = graph_of("se3", "pid", "", "tuned")
-    assert plain == nodes[:-1] and params == {PLANT: {"autostart": "false"}}
+    assert plain == nodes[:-1] and params == {PLANT: EPISODE_PLANT}
 
 
 def test_worker_graph_refuses_an_estimator_with_the_options_reason(capsys):
