@@ -256,3 +256,39 @@ def test_a_tuning_the_loops_cannot_do_is_refused_at_start(args, why):
     p = tuner(*args, timeout=60)
     assert p.returncode == 2, (args, p.stderr)
     assert why in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
+
+
+def test_an_intruder_on_the_graph_changes_no_tuning_score(tmp_path):
+    """A foreign node publishing plausible state, reference, thrust and torque in the
+    middle of a tuning episode: the episode (its recorder taking only what the fitness
+    reads) is held while the intruder is there and scores exactly as the clean one."""
+    from quad_ga_tuner import episode_task as T
+    from quad_ga_tuner.space import GeneSpace
+    from quad_ga_tuner.fitness import RECORDED
+    space = GeneSpace.of("backstepping", "mpc", "position", "tuned")
+    job = T.Job("backstepping", "mpc", duration=20.0, timeout=120.0, gains=tuple(PAPER_GAINS),
+                space=space, log_dir=str(tmp_path))
+    intruder = None
+    try:
+        clean = T.run(job)
+        assert clean["status"] == "finished", clean
+        w = T._GRAPH.worker
+        assert float(w.rec.status["foreign_held_s"]) == 0.0
+        assert sorted(w.rec.lockstep_keys) == sorted(k for k in RECORDED if k != "truth")
+        ready = tmp_path / "intruder-listens"
+        intruder = subprocess.Popen(
+            [sys.executable, str(Path(__file__).parent / "tools" / "intruder.py"),
+             "--seconds", "1.5", "--ready-file", str(ready), "--max-wait", "120"],
+            env=graph_env(w.domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_for(lambda: ready.exists() or intruder.poll() is not None, 60,
+                 "the intruder to listen")
+        hit = T.run(job)                 # the intruder publishes from its first state on
+        out, err = intruder.communicate(timeout=120)
+        assert intruder.returncode == 0, out + err       # it did publish, mid-episode
+        assert T._GRAPH.worker is w
+        assert float(w.rec.status["foreign_held_s"]) > 0.0   # held while it was there
+        assert hit["status"] == "finished" and hit["total"] == clean["total"], hit["reason"]
+    finally:
+        if intruder is not None and intruder.poll() is None:
+            intruder.kill()
+        T.close_graph()

@@ -39,9 +39,8 @@ from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, ESTIMAT
                                 POSITION_LOOP, loop_names)
 from quad_core.dds import DDS_PROFILE_VAR, lease_s
 from quad_core.environment import check_ros_environment
-from quad_core.lockstep import ABORTED, ENDED
+from quad_core.lockstep import ABORTED, ENDED, RECORD_WINDOW
 
-RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder (lockstep)
 # fly's own outcomes: quad_bringup.supervision (NODE_DIED, TIMEOUT, PLANT_SILENT) and
 # quad_bringup.verdict (RECORD_INCOMPLETE, FAR_OFF); the disk's: quad_bringup.runfolder.
 

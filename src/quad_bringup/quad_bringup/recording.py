@@ -17,6 +17,21 @@ ACK_PERIOD = 0.02        # s (wall) between the recorder's acknowledgements
 REPAIR_PERIOD = 0.1      # s (wall) between looks for missing steps
 
 
+def acknowledge(node, source, period_ns: int) -> RecordAck:
+    """The recorder's half of the record window, on ``node``'s timers: acknowledge to the
+    plant the steps ``source.keeper`` (quad_bringup.steps.StepKeeper) holds, every
+    ACK_PERIOD (the plant runs at most its record_window ahead of that), and ask ``source``
+    again for the steps it misses, every REPAIR_PERIOD, while the publishers' replay caches
+    still hold them. ``source``: a FlightRecorder or GraphRecorder that subscribes to the
+    lockstep topics itself."""
+    keeper = source.keeper
+    ack = RecordAck(node, keeper.settled_ns, every_ns=period_ns)
+    node.create_timer(ACK_PERIOD, ack.update)
+    node.create_timer(REPAIR_PERIOD,
+                      lambda: keeper.repair(time.monotonic(), source.ask, source.may_ask))
+    return ack
+
+
 class Recording:
     def __init__(self, node, mcap_path, namespace: str, period_ns: int, lockstep: bool,
                  publishers: dict, grids: dict | None = None):
@@ -29,15 +44,9 @@ class Recording:
                                   period_ns=step_ns, publishers=publishers, grids=grids) \
             if mcap_path is not None else None
         source = self.mcap if self.mcap is not None else self.table
-        self.keeper, self._source = source.keeper, source
+        self.keeper = source.keeper
         if self.keeper is not None:
-            # The plant runs at most its record_window ahead of what is acknowledged here.
-            self.ack = RecordAck(node, self.keeper.settled_ns, every_ns=period_ns)
-            node.create_timer(ACK_PERIOD, self.ack.update)
-            node.create_timer(REPAIR_PERIOD, self.repair)
-
-    def repair(self) -> None:
-        self.keeper.repair(time.monotonic(), self._source.ask, self._source.may_ask)
+            self.ack = acknowledge(node, source, period_ns)
 
     def connected(self) -> bool:
         """The table's subscriptions have their publishers."""

@@ -50,7 +50,11 @@ class StepKeeper:
 
     def start(self, start_ns: int) -> None:
         """The episode's first stamp; a different one starts the grid anew (a new
-        episode), the same one again changes nothing."""
+        episode), the same one again changes nothing. The stamps of the new episode filed
+        before its start was known stay held, those a previous episode's run took in too
+        (a plant reuses no stamp: quad_core.lockstep.Lockstep.next_start_ns, on the same
+        grid, so the state of the new episode's first step, come before its tick, was
+        just the next step of the old run)."""
         with self.lock:
             if start_ns == self.start_ns:
                 return
@@ -58,8 +62,11 @@ class StepKeeper:
             self.want_ns = -1
             for t in self.topics:
                 p, off = self.grids[t]
-                self.above[t] = {s for s in self.above[t] if s >= start_ns + off}
-                self.contig[t] = start_ns + off - p
+                first = start_ns + off
+                self.above[t] = {s for s in self.above[t] if s >= first}
+                run = self.contig.get(t)
+                self.contig[t] = run if run is not None and run >= first \
+                    and (run - first) % p == 0 else first - p
                 self._advance(t)
 
     def has(self, topic, stamp: int) -> bool:

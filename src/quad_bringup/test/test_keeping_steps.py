@@ -118,6 +118,28 @@ def test_a_new_episode_starts_the_grid_anew():
     assert k.settled_ns() == T0 + 99 * P
 
 
+def test_a_new_episodes_steps_come_before_its_start_are_held():
+    """The next episode starts on the same grid one step after the last one (no stamp
+    reused): its first state, come before its tick, runs on from the old episode's steps;
+    the new start must not forget it (it is filed once: a replay of it would be a
+    duplicate the table does not file again, and the plant would wait for it)."""
+    k = _keeper()
+    k.start(T0)
+    for s in range(T0, T0 + 10 * P, P):
+        k.file("a", s)
+        k.file("b", s)
+    nxt = T0 + 10 * P
+    k.file("a", nxt)                      # the new episode's first step, before its tick
+    k.file("b", nxt + P)                  # and b's second, above a hole
+    k.start(nxt)
+    assert k.has("a", nxt) and not k.has("b", nxt) and k.has("b", nxt + P)
+    k.file("b", nxt)
+    assert k.settled_ns() == nxt
+    late = T0 + 100 * P                   # a start off the old run: nothing of it held
+    k.start(late)
+    assert k.settled_ns() == late - P and not k.has("a", late)
+
+
 def test_the_table_without_mcap_keeps_every_step_the_same_way():
     """The flight table's own subscriptions file into the keeper (on_filed/on_started)."""
     t = FlightTable()

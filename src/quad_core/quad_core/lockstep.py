@@ -42,6 +42,9 @@ FLEW_AWAY = "flew_away"        # farther than max_distance from the origin
 TUMBLED = "tumbled"            # tilt beyond 90 degrees: upside down
 ENDED = (FINISHED, DIVERGED, FLEW_AWAY, TUMBLED, COMMAND_TIMEOUT, ABORTED, RECORD_TIMEOUT)
 
+# The record window a recorder of every step gives the plant (its ``record_window``
+# parameter): fly's, and every graph that flies tuning or campaign episodes.
+RECORD_WINDOW = 200      # steps the plant may run ahead of the recorder's acknowledgement
 COMMANDS = ("thrust", "torque")
 
 # A watchdog call later than this many of its periods means the node itself stood still

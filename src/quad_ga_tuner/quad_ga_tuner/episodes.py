@@ -32,10 +32,11 @@ from quad_ga_tuner.fitness import FitnessSpec, failed, score
 from quad_ga_tuner.space import GeneSpace
 from quad_bringup.graph import (cpu_s, graph_env, graph_nodes, pick_domain_id, release_domain_id,
                                 start_graph, stop_all)
-from quad_bringup.preflight import estimator_overrides
-from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, ESTIMATORS,
+from quad_bringup.preflight import estimator_overrides, merged_values
+from quad_bringup.recording import acknowledge
+from quad_core.contract import (ATTITUDE_LOOP, DEFAULT_LOOPS, ESTIMATOR, ESTIMATORS, PLANT,
                                 POSITION_LOOP, loop_of_node)
-from quad_core.lockstep import ENDED
+from quad_core.lockstep import ENDED, RECORD_WINDOW
 from quad_core.node_tools import SpinThread, make_executor
 from quad_bringup.recorder import FlightRecorder
 
@@ -45,10 +46,14 @@ ESTIMATOR_SETTLE_S = 3.0
 POLL_S = 0.005           # s between two checks of a condition nothing signals
 WATCH_S = 0.05           # s between two looks for a dead node while waiting on an event
 # The plant of every graph that flies episodes (spawned here, or by worker_graph): it waits
-# for a coordinator's episodes, and draws no path or markers (nobody watches an episode; in
-# a composed graph the drawing was 3-4 % of the container's time). `ros2 param set /plant
-# viz_period 0.1` draws a worker's graph for RViz.
-EPISODE_PLANT = {"autostart": "false", "viz_period": "0.0"}
+# for a coordinator's episodes; it runs at most RECORD_WINDOW steps ahead of the worker's
+# recorder, as a flight of fly does, so a step the recorder refused or lost (a second
+# publisher on a topic) is still in the publishers' replay caches when it is asked for
+# again; and it draws no path or markers (nobody watches an episode; in a composed graph
+# the drawing was 3-4 % of the container's time: `ros2 param set /plant viz_period 0.1`
+# draws a worker's graph for RViz).
+EPISODE_PLANT = {"autostart": "false", "record_window": str(RECORD_WINDOW),
+                 "viz_period": "0.0"}
 
 
 def _value(v) -> ParameterValue:
@@ -188,7 +193,13 @@ class Worker:
         rclpy.init(context=self.ctx, domain_id=self.domain,
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f"tuner_worker_{index}", context=self.ctx)
-        self.rec = FlightRecorder(self.node, self.ns, keys=recorded)
+        # The step grid the recorder keeps and acknowledges: the plant's control period
+        # in this config (an attached graph's is checked at each episode's start).
+        self.period_ns = int(round(merged_values(
+            PLANT, config, (), {k: str(v) for k, v in self.plant_params.items()}
+        )["control_period"] * 1e9))
+        self.rec = FlightRecorder(self.node, self.ns, keys=recorded, period_ns=self.period_ns)
+        self.ack = acknowledge(self.node, self.rec, self.period_ns)
         loops = [n for _, _, n in self.nodes[2:]]
         self.cli_params = {n: self.node.create_client(
             SetParametersAtomically, f"/{self.ns}{n}/set_parameters_atomically")
@@ -339,6 +350,9 @@ class Worker:
         final_ns = int(round(float(st["sim_time"]) * 1e9))
         start_ns = int(round(float(st["episode_start"]) * 1e9))
         period_ns = int(round(float(st.get("control_period", "0.01")) * 1e9))
+        if period_ns != self.period_ns:      # an attached graph of another config
+            raise EpisodeError(f"the graph's control period is {period_ns * 1e-9:g} s, not "
+                               f"{self.period_ns * 1e-9:g} s as in config {self.config}")
         # Every step up to the last: a step this recorder refused or lost (a second
         # publisher on a topic, e.g. a killed node not yet dropped from discovery) is asked
         # for again from the publishers' replay caches.

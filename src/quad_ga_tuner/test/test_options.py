@@ -72,7 +72,6 @@ def test_a_worker_graph_on_the_estimator_is_the_graph_the_coordinators_spawn():
     assert [n for _, _, n in nodes][-1] == ESTIMATOR
     assert ("quad_estimator", "estimator", ESTIMATOR) in nodes
     assert params[PLANT] == {**EPISODE_PLANT, "sensors": "true"}
-    assert EPISODE_PLANT == {"autostart": "false", "viz_period": "0.0"}
     assert params[ESTIMATOR] == estimator_overrides("tuned", {})
     assert set(params[ESTIMATOR]) == {"control_period", "pose_period", "pose_latency"}
     plain, params = graph_of("se3", "pid", "", "tuned")
