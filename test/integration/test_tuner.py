@@ -258,7 +258,8 @@ def test_a_tuning_the_loops_cannot_do_is_refused_at_start(args, why):
     assert why in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
 
 
-def test_an_intruder_on_the_graph_changes_no_tuning_score(tmp_path):
+@pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
+def test_an_intruder_on_the_graph_changes_no_tuning_score(tmp_path, compose):
     """A foreign node publishing plausible state, reference, thrust and torque in the
     middle of a tuning episode: the episode (its recorder taking only what the fitness
     reads) is held while the intruder is there and scores exactly as the clean one."""
@@ -267,7 +268,7 @@ def test_an_intruder_on_the_graph_changes_no_tuning_score(tmp_path):
     from quad_ga_tuner.fitness import RECORDED
     space = GeneSpace.of("backstepping", "mpc", "position", "tuned")
     job = T.Job("backstepping", "mpc", duration=20.0, timeout=120.0, gains=tuple(PAPER_GAINS),
-                space=space, log_dir=str(tmp_path))
+                space=space, log_dir=str(tmp_path), compose=compose)
     intruder = None
     try:
         clean = T.run(job)
