@@ -194,7 +194,7 @@ class Worker:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f"tuner_worker_{index}", context=self.ctx)
         # The step grid the recorder keeps and acknowledges: the plant's control period
-        # in this config (an attached graph's is checked at each episode's start).
+        # in this config (an attached graph's is checked at each episode's end).
         self.period_ns = int(round(merged_values(
             PLANT, config, (), {k: str(v) for k, v in self.plant_params.items()}
         )["control_period"] * 1e9))
@@ -352,7 +352,8 @@ class Worker:
         period_ns = int(round(float(st.get("control_period", "0.01")) * 1e9))
         if period_ns != self.period_ns:      # an attached graph of another config
             raise EpisodeError(f"the graph's control period is {period_ns * 1e-9:g} s, not "
-                               f"{self.period_ns * 1e-9:g} s as in config {self.config}")
+                               f"{self.period_ns * 1e-9:g} s as in config {self.config}",
+                               broken=True)
         # Every step up to the last: a step this recorder refused or lost (a second
         # publisher on a topic, e.g. a killed node not yet dropped from discovery) is asked
         # for again from the publishers' replay caches.
