@@ -180,6 +180,22 @@ def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
     assert set(graph.stop().values()) == {0}
 
 
+def test_an_attached_graph_of_another_control_period_is_broken_not_scored(graph):
+    """The worker's recorder keeps and acknowledges the steps on its config's grid: a graph
+    stepping at another period cannot fly its episodes, and says so at once."""
+    graph.start_stack(plant={"autostart": "false", "command_timeout": 10.0,
+                             "control_period": 0.02})
+    w = Worker(0, episode_duration=2.0, episode_timeout=60.0, domain=graph.domain,
+               spawn=False)
+    try:
+        r = w.evaluate(PAPER_GAINS)
+        assert r["status"] == "failed" and r["broken"], r
+        assert "control period is 0.02 s, not 0.01 s as in config tuned" in r["reason"]
+    finally:
+        w.close()
+    assert set(graph.stop().values()) == {0}
+
+
 def test_ctrl_c_ends_the_tuning_after_the_episode_under_way(tmp_path):
     from diagnostic_msgs.msg import DiagnosticStatus
     from harness import Graph, wait_for

@@ -335,6 +335,7 @@ class Worker:
         for node, cli in self.cli_reset.items():
             if not self._call(cli, Trigger.Request(), f"{node} reset").success:
                 raise EpisodeError(f"{node} reset failed")
+        self._check_period(self.rec.status)          # the plant's latest status, if any
         self.rec.clear()
         r = self._call(self.cli_plant, Trigger.Request(), "plant reset")
         m = re.match(r"episode (\d+) started at t=([0-9.]+)", r.message)
@@ -349,11 +350,8 @@ class Worker:
         clock.lap("flight_s")
         final_ns = int(round(float(st["sim_time"]) * 1e9))
         start_ns = int(round(float(st["episode_start"]) * 1e9))
-        period_ns = int(round(float(st.get("control_period", "0.01")) * 1e9))
-        if period_ns != self.period_ns:      # an attached graph of another config
-            raise EpisodeError(f"the graph's control period is {period_ns * 1e-9:g} s, not "
-                               f"{self.period_ns * 1e-9:g} s as in config {self.config}",
-                               broken=True)
+        self._check_period(st)
+        period_ns = self.period_ns
         # Every step up to the last: a step this recorder refused or lost (a second
         # publisher on a topic, e.g. a killed node not yet dropped from discovery) is asked
         # for again from the publishers' replay caches.
@@ -379,6 +377,18 @@ class Worker:
         clock.lap("table_s")
         clock.cpu()
         return st, table
+
+    def _check_period(self, status: dict) -> None:
+        """The plant's control period (in its ``status``; nothing to check without one)
+        must be the recorder's step grid: an attached graph of another config cannot fly
+        this worker's episodes (its recorder would acknowledge no step), so it is broken."""
+        if "control_period" not in status:
+            return
+        period_ns = int(round(float(status["control_period"]) * 1e9))
+        if period_ns != self.period_ns:
+            raise EpisodeError(f"the graph's control period is {period_ns * 1e-9:g} s, not "
+                               f"{self.period_ns * 1e-9:g} s as in config {self.config}",
+                               broken=True)
 
     def estimation_errors(self) -> dict:
         """The last episode's estimation errors (flight_table.EstimationErrors: the
