@@ -1,6 +1,7 @@
 """The GA's episode driver over DDS: scoring, refused gains, a dying node, reproducibility."""
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 import signal
@@ -158,15 +159,26 @@ def test_same_seed_gives_bit_identical_gains_over_the_graph(tmp_path):
         assert (a / f).stat().st_size > 0
 
 
-def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
-    # `./quad tune --attach N`: the graph runs elsewhere (here: the harness's processes in
-    # their own domain); the worker only drives its parameter and reset services. The graph
-    # was started for 60 s episodes: the worker's episodes are its own 2 s all the same.
-    graph.start_stack(plant={"autostart": "false", "duration": 60.0,
-                             "command_timeout": 10.0})
+@contextlib.contextmanager
+def attached_worker(graph, **plant):
+    """A worker attached to the harness's graph (its processes in their own domain, the
+    plant waiting for episodes with ``plant``'s parameters), flying 2 s episodes; the
+    graph's nodes exit 0 afterwards."""
+    graph.start_stack(plant={"autostart": "false", "command_timeout": 10.0, **plant})
     w = Worker(0, episode_duration=2.0, episode_timeout=60.0, domain=graph.domain,
                spawn=False)
     try:
+        yield w
+    finally:
+        w.close()
+    assert set(graph.stop().values()) == {0}
+
+
+def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
+    # `./quad tune --attach N`: the graph runs elsewhere; the worker only drives its
+    # parameter and reset services. The graph was started for 60 s episodes: the worker's
+    # episodes are its own 2 s all the same.
+    with attached_worker(graph, duration=60.0) as w:
         first = w.evaluate(PAPER_GAINS)
         assert first["status"] == "finished", first
         assert 0.0 < first["total"] < 1000.0
@@ -175,25 +187,15 @@ def test_a_worker_attached_to_a_graph_started_elsewhere_scores_it(graph):
         status, table = w.run_episode()
         assert int(status["steps"]) == 200 and len(table) == 201
         assert w.procs == []                            # it never started nodes
-    finally:
-        w.close()
-    assert set(graph.stop().values()) == {0}
 
 
 def test_an_attached_graph_of_another_control_period_is_broken_not_scored(graph):
     """The worker's recorder keeps and acknowledges the steps on its config's grid: a graph
     stepping at another period cannot fly its episodes, and says so at once."""
-    graph.start_stack(plant={"autostart": "false", "command_timeout": 10.0,
-                             "control_period": 0.02})
-    w = Worker(0, episode_duration=2.0, episode_timeout=60.0, domain=graph.domain,
-               spawn=False)
-    try:
+    with attached_worker(graph, control_period=0.02) as w:
         r = w.evaluate(PAPER_GAINS)
         assert r["status"] == "failed" and r["broken"], r
         assert "control period is 0.02 s, not 0.01 s as in config tuned" in r["reason"]
-    finally:
-        w.close()
-    assert set(graph.stop().values()) == {0}
 
 
 def test_ctrl_c_ends_the_tuning_after_the_episode_under_way(tmp_path):
@@ -276,9 +278,9 @@ def test_a_tuning_the_loops_cannot_do_is_refused_at_start(args, why):
 
 @pytest.mark.parametrize("compose", [True, False], ids=["composed", "separate"])
 def test_an_intruder_on_the_graph_changes_no_tuning_score(tmp_path, compose):
-    """A foreign node publishing plausible state, reference, thrust and torque in the
-    middle of a tuning episode: the episode (its recorder taking only what the fitness
-    reads) is held while the intruder is there and scores exactly as the clean one."""
+    """A foreign node publishing plausible state, reference, thrust and torque during a
+    tuning episode: the episode (its recorder taking only what the fitness reads) is held
+    while the intruder is there and scores exactly as the clean one."""
     from quad_ga_tuner import episode_task as T
     from quad_ga_tuner.space import GeneSpace
     from quad_ga_tuner.fitness import RECORDED
@@ -299,6 +301,10 @@ def test_an_intruder_on_the_graph_changes_no_tuning_score(tmp_path, compose):
             env=graph_env(w.domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         wait_for(lambda: ready.exists() or intruder.poll() is not None, 60,
                  "the intruder to listen")
+        # Its publishers known to the graph before the episode starts: the episode is held
+        # from its first step, however fast this machine flies it.
+        wait_for(lambda: w.node.count_publishers("/state") == 2 or intruder.poll() is not None,
+                 60, "the intruder's publishers discovered")
         hit = T.run(job)                 # the intruder publishes from its first state on
         out, err = intruder.communicate(timeout=120)
         assert intruder.returncode == 0, out + err       # it did publish, mid-episode

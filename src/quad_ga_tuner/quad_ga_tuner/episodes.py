@@ -194,7 +194,7 @@ class Worker:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node(f"tuner_worker_{index}", context=self.ctx)
         # The step grid the recorder keeps and acknowledges: the plant's control period
-        # in this config (an attached graph's is checked at each episode's end).
+        # in this config (an attached graph's is checked before each episode).
         self.period_ns = int(round(merged_values(
             PLANT, config, (), {k: str(v) for k, v in self.plant_params.items()}
         )["control_period"] * 1e9))
@@ -319,7 +319,11 @@ class Worker:
         ``timing`` says afterwards where the episode's wall time and CPU went."""
         clock = _Clock(self)
         self.timing = clock.out
-        self._wait(self.rec.connected, 60.0, "graph connected")
+        # Connected, and the plant's status (latched: sent as it starts) known, whose
+        # control period must be the step grid the recorder keeps.
+        self._wait(lambda: self.rec.connected() and "control_period" in self.rec.status,
+                   60.0, "graph connected")
+        self._check_period(self.rec.status)
         clock.lap("connect_s")
         clock.connected()
         if gains is not None:
@@ -335,7 +339,6 @@ class Worker:
         for node, cli in self.cli_reset.items():
             if not self._call(cli, Trigger.Request(), f"{node} reset").success:
                 raise EpisodeError(f"{node} reset failed")
-        self._check_period(self.rec.status)          # the plant's latest status, if any
         self.rec.clear()
         r = self._call(self.cli_plant, Trigger.Request(), "plant reset")
         m = re.match(r"episode (\d+) started at t=([0-9.]+)", r.message)
@@ -350,26 +353,15 @@ class Worker:
         clock.lap("flight_s")
         final_ns = int(round(float(st["sim_time"]) * 1e9))
         start_ns = int(round(float(st["episode_start"]) * 1e9))
-        self._check_period(st)
-        period_ns = self.period_ns
-        # Every step up to the last: a step this recorder refused or lost (a second
-        # publisher on a topic, e.g. a killed node not yet dropped from discovery) is asked
-        # for again from the publishers' replay caches.
-        last = [0.0]
-        gaps = [{}]
-
-        def whole():
-            if self.rec.complete(final_ns) and not self.rec.missing(start_ns, final_ns,
-                                                                     period_ns):
-                return True
-            if time.monotonic() - last[0] > 0.25:
-                last[0] = time.monotonic()
-                gaps[0] = self.rec.repair(start_ns, final_ns, period_ns)
-            return False
+        # Every step up to the last: the keeper asks for a step this recorder refused or
+        # lost (a second publisher on a topic, e.g. a killed node not yet dropped from
+        # discovery) again from the publishers' replay caches, up to the last one now.
         try:
-            self._wait(whole, 10.0, "every step recorded")
+            self._wait(lambda: self.rec.keeper.complete(final_ns), 10.0,
+                       "every step recorded")
         except EpisodeError as e:
-            what = {k: f"{len(v)} from t={v[0] * 1e-9:.2f} s" for k, v in gaps[0].items()}
+            gaps = self.rec.missing(start_ns, final_ns, self.period_ns)
+            what = {k: f"{len(v)} from t={v[0] * 1e-9:.2f} s" for k, v in gaps.items()}
             raise EpisodeError(f"{e}: missing {what}") from None
         clock.lap("record_s")
         self.episode_start_ns = start_ns
@@ -379,11 +371,9 @@ class Worker:
         return st, table
 
     def _check_period(self, status: dict) -> None:
-        """The plant's control period (in its ``status``; nothing to check without one)
-        must be the recorder's step grid: an attached graph of another config cannot fly
-        this worker's episodes (its recorder would acknowledge no step), so it is broken."""
-        if "control_period" not in status:
-            return
+        """The plant's control period (in its ``status``) must be the recorder's step grid:
+        an attached graph of another config cannot fly this worker's episodes (its
+        recorder would acknowledge no step), so it is broken."""
         period_ns = int(round(float(status["control_period"]) * 1e9))
         if period_ns != self.period_ns:
             raise EpisodeError(f"the graph's control period is {period_ns * 1e-9:g} s, not "
